@@ -1,0 +1,151 @@
+cmake_minimum_required(VERSION 3.10)
+project(virtual_sensor_calibration)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(catkin REQUIRED COMPONENTS
+  diagnostic_msgs
+  diagnostic_updater
+  geometry_msgs
+  nodelet
+  pcl_conversions
+  pluginlib
+  roscpp
+  roslib
+  sensor_msgs
+  std_srvs
+  tf2
+  tf2_eigen
+  tf2_ros
+)
+find_package(Eigen3 REQUIRED)
+find_package(PCL REQUIRED COMPONENTS common io filters kdtree search features registration sample_consensus segmentation)
+find_package(urdfdom REQUIRED)
+find_package(urdfdom_headers REQUIRED)
+find_package(assimp REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(ZLIB REQUIRED)
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES ${PROJECT_NAME}_core ${PROJECT_NAME}_nodelets
+  CATKIN_DEPENDS diagnostic_msgs diagnostic_updater geometry_msgs nodelet pcl_conversions pluginlib roscpp roslib
+                 sensor_msgs std_srvs tf2 tf2_eigen tf2_ros
+  DEPENDS EIGEN3 PCL urdfdom
+)
+
+set(VSC_WARNINGS -Wall -Wextra)
+
+# assimp's exported target name differs between releases.
+if(TARGET assimp::assimp)
+  set(VSC_ASSIMP_LIBRARIES assimp::assimp)
+else()
+  set(VSC_ASSIMP_LIBRARIES ${ASSIMP_LIBRARIES})
+  link_directories(${ASSIMP_LIBRARY_DIRS})
+endif()
+if(TARGET yaml-cpp::yaml-cpp)
+  set(VSC_YAML_LIBRARIES yaml-cpp::yaml-cpp)
+elseif(TARGET yaml-cpp)
+  set(VSC_YAML_LIBRARIES yaml-cpp)
+else()
+  set(VSC_YAML_LIBRARIES ${YAML_CPP_LIBRARIES})
+endif()
+
+# ---- Core library: no ROS header, no ROS library --------------------------------------------------------
+add_library(${PROJECT_NAME}_core
+  src/core/common.cpp
+  src/core/mesh.cpp
+  src/core/mesh_loader.cpp
+  src/core/robot_model.cpp
+  src/core/virtual_sensor.cpp
+  src/core/kinect_simulator.cpp
+  src/core/settings.cpp
+  src/core/preprocessor.cpp
+  src/core/registration.cpp
+  src/core/coarse_search.cpp
+  src/core/calibrator.cpp
+  src/core/tracker.cpp
+  src/core/result_io.cpp
+  src/core/frame_io.cpp
+  src/core/image_report.cpp
+)
+target_include_directories(${PROJECT_NAME}_core PUBLIC include)
+target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
+  ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})
+target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${ASSIMP_INCLUDE_DIRS} ${ZLIB_INCLUDE_DIRS})
+target_compile_definitions(${PROJECT_NAME}_core PUBLIC ${PCL_DEFINITIONS})
+target_compile_options(${PROJECT_NAME}_core PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_core
+  ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}
+  ${PCL_SEARCH_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
+  ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
+  ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES} ${ZLIB_LIBRARIES})
+
+option(VSC_CORE_ONLY "Build only the core library and tools (no nodelets, no rostest)" OFF)
+
+# ---- ROS layer: nodelets (wiring only) -------------------------------------------------------------------
+if(NOT VSC_CORE_ONLY)
+add_library(${PROJECT_NAME}_nodelets
+  src/ros/ros_conversions.cpp
+  src/ros/joint_state_buffer.cpp
+  src/ros/calibration_nodelet.cpp
+  src/ros/sim_sensor_nodelet.cpp
+  src/ros/joint_motion_nodelet.cpp
+)
+target_include_directories(${PROJECT_NAME}_nodelets SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+target_compile_options(${PROJECT_NAME}_nodelets PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+endif()
+
+# ---- Tools -----------------------------------------------------------------------------------------------
+cmake_host_system_information(RESULT VSC_CORES QUERY NUMBER_OF_PHYSICAL_CORES)
+cmake_host_system_information(RESULT VSC_CPU QUERY PROCESSOR_DESCRIPTION)
+foreach(tool calibrate simulate bench model_info)
+  add_executable(${tool} src/tools/${tool}.cpp)
+  target_compile_options(${tool} PRIVATE ${VSC_WARNINGS})
+  target_link_libraries(${tool} ${PROJECT_NAME}_core)
+endforeach()
+target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
+  VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
+if(NOT VSC_CORE_ONLY)
+add_executable(demo_monitor src/tools/demo_monitor.cpp)
+target_include_directories(demo_monitor SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+target_compile_options(demo_monitor PRIVATE ${VSC_WARNINGS})
+target_link_libraries(demo_monitor ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+endif()
+
+install(TARGETS ${PROJECT_NAME}_core
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
+install(TARGETS calibrate simulate bench model_info
+  RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY launch config urdf DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# ---- Tests -----------------------------------------------------------------------------------------------
+if(CATKIN_ENABLE_TESTING)
+  find_package(rostest REQUIRED)
+  set(VSC_TEST_DEFS VSC_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VSC_TOOL_DIR="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
+  foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools)
+    catkin_add_gtest(${t} test/${t}.cpp)
+    target_compile_definitions(${t} PRIVATE ${VSC_TEST_DEFS})
+    target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
+    target_link_libraries(${t} ${PROJECT_NAME}_core)
+  endforeach()
+  add_dependencies(test_tools calibrate simulate)
+
+  if(NOT VSC_CORE_ONLY)
+  add_rostest_gtest(test_nodelet_ros test/nodelet.test test/test_nodelet_ros.cpp)
+  target_include_directories(test_nodelet_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+  target_compile_definitions(test_nodelet_ros PRIVATE ${VSC_TEST_DEFS})
+  target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+  add_dependencies(test_nodelet_ros ${PROJECT_NAME}_nodelets)
+  endif()
+endif()

@@ -1,0 +1,118 @@
+// The calibration: preprocessing, ICP against the virtual scan, the outer re-scan loop, multi-frame,
+// coarse initialisation, quality and observability.
+//
+// Frames: `base` is the robot model's base frame; `camera` is the frame of the clouds (an optical
+// frame, z forward). The result is T_base_camera. The real cloud is ICP's source (in the camera frame,
+// moved by the estimate), the virtual scan its target (base frame).
+#pragma once
+
+#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/settings.h"
+#include "virtual_sensor_calibration/virtual_sensor.h"
+
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+/// One view of the fixed camera: a cloud in the camera frame and the joint positions at its stamp.
+struct CalibrationFrame
+{
+  pcl::PointCloud<pcl::PointXYZ>::ConstPtr cloud;
+  JointPositions joints;
+};
+
+/// Milliseconds spent per stage (sums over frames, rescans and hypotheses).
+struct StageTimings
+{
+  double forward_kinematics = 0.0;
+  double virtual_scan = 0.0;
+  double preprocess = 0.0;
+  double registration = 0.0;
+  double total = 0.0;
+};
+
+struct Observability
+{
+  /// Eigenvalues of the 6 x 6 information matrix of the final point-to-plane problem, ascending,
+  /// per correspondence; rotations scaled by the scene radius so all six are in m^2.
+  std::array<double, 6> eigenvalues{};
+  double ratio = 0.0;  ///< smallest / largest
+  bool weak = false;
+  std::string weak_direction;  ///< e.g. "rotation about base axis (0.00, 0.00, 1.00)"
+};
+
+/// The one result type of the package.
+struct CalibrationResult
+{
+  Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_base_camera_initial = Eigen::Isometry3d::Identity();
+  bool converged = false;
+  std::string reason;  ///< why not converged (empty when converged)
+  double rmse_m = 0.0;  ///< of the inliers, at the result
+  double initial_rmse_m = 0.0;  ///< of the inliers, at the initial guess
+  double inlier_ratio = 0.0;  ///< inliers / cropped real points, at the result
+  double initial_inlier_ratio = 0.0;
+  double fitness = 0.0;  ///< ICP fitness score of the last stage, m^2
+  int iterations = 0;  ///< ICP iterations over all stages and rescans
+  int rescans = 0;
+  int hypotheses = 1;
+  int frame_count = 0;
+  int source_points = 0;  ///< cropped, downsampled real points over all frames
+  int target_points = 0;
+  Observability observability;
+  StageTimings ms;
+  std::vector<std::string> warnings;
+};
+
+/// Intermediate clouds of the last solve, for display (rviz) and reports.
+struct CalibrationDebug
+{
+  pcl::PointCloud<pcl::PointNormal> virtual_cloud_base;  ///< the virtual scan of frame 0, base frame
+  pcl::PointCloud<pcl::PointXYZ> cropped_camera;  ///< cropped real points of frame 0, camera frame
+};
+
+class Calibrator
+{
+public:
+  Calibrator(std::shared_ptr<const RobotModel> model, const CalibrationSettings& settings,
+             const CameraIntrinsics& intrinsics = {});
+  ~Calibrator();
+  Calibrator(const Calibrator&) = delete;
+  Calibrator& operator=(const Calibrator&) = delete;
+
+  /// Full calibration from a rough guess; several frames are solved jointly for one camera pose.
+  /// Throws InputError for frames the model cannot use (missing joints, empty cloud).
+  CalibrationResult calibrate(const std::vector<CalibrationFrame>& frames, const Eigen::Isometry3d& T_base_camera_guess,
+                              CalibrationDebug* debug = nullptr);
+
+  /// A tracking update: one frame, warm-started from the last estimate, no coarse initialisation.
+  CalibrationResult track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
+                          CalibrationDebug* debug = nullptr);
+
+  /// Inlier statistics of frames at a fixed pose (no registration).
+  CalibrationResult evaluate(const std::vector<CalibrationFrame>& frames, const Eigen::Isometry3d& T_base_camera);
+
+  const CalibrationSettings& settings() const { return settings_; }
+  const RobotModel& model() const { return *model_; }
+
+private:
+  struct Impl;
+  std::shared_ptr<const RobotModel> model_;
+  CalibrationSettings settings_;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Indices of the points of an organized or unorganized cloud (camera frame) that lie on the posed robot
+/// seen from T_base_camera: within `distance_m` of the virtual visible surface.
+std::vector<int> robotPointIndices(const RobotModel& model, const JointPositions& joints,
+                                   const pcl::PointCloud<pcl::PointXYZ>& cloud_camera,
+                                   const Eigen::Isometry3d& T_base_camera, double distance_m,
+                                   const CameraIntrinsics& intrinsics = {});
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,55 @@
+// Shared vocabulary of the core library: errors, logging, joint maps and pose helpers.
+//
+// Conventions (see README): a transform T_a_b maps coordinates in frame b into frame a,
+// p_a = T_a_b * p_b. Units are SI (metres, radians, seconds). Roll-pitch-yaw follows URDF:
+// fixed axes, R = Rz(yaw) * Ry(pitch) * Rx(roll); it is used only at the edges (files, command line).
+#pragma once
+
+#include <Eigen/Geometry>
+
+#include <functional>
+#include <map>
+#include <stdexcept>
+#include <string>
+
+namespace virtual_sensor_calibration
+{
+/// Bad user input (file, URDF, parameter, joint values). The message names the input.
+class InputError : public std::runtime_error
+{
+public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Joint name -> position (rad or m).
+using JointPositions = std::map<std::string, double>;
+
+enum class LogLevel
+{
+  Debug,
+  Info,
+  Warn,
+  Error
+};
+using LogSink = std::function<void(LogLevel, const std::string&)>;
+
+/// Routes core log lines; the default sink writes warnings and errors to stderr.
+/// The ROS layer installs a sink that forwards to rosconsole.
+void setLogSink(LogSink sink);
+void logMessage(LogLevel level, const std::string& message);
+
+Eigen::Isometry3d poseFromXyzRpy(const Eigen::Vector3d& xyz_m, const Eigen::Vector3d& rpy_rad);
+Eigen::Isometry3d poseFromXyzQuat(const Eigen::Vector3d& xyz_m, const Eigen::Quaterniond& q);
+/// URDF roll-pitch-yaw of a rotation; pitch in [-pi/2, pi/2].
+Eigen::Vector3d rpyFromRotation(const Eigen::Matrix3d& R);
+/// Parses "x y z roll pitch yaw" (metres, radians). Throws InputError naming `what` on bad text.
+Eigen::Isometry3d parseXyzRpy(const std::string& text, const std::string& what);
+/// Angle of the rotation between two orientations, radians.
+double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b);
+/// "12.3 mm, 0.45 deg" style summary of the difference of two poses.
+std::string describePoseError(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true);
+
+constexpr double kRadToDeg = 57.29577951308232;
+constexpr double kDegToRad = 0.017453292519943295;
+
+}  // namespace virtual_sensor_calibration

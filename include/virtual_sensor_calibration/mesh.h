@@ -1,0 +1,39 @@
+// Triangle meshes: loading through assimp, primitive tessellation, and area-weighted sampling data.
+#pragma once
+
+#include <Eigen/Geometry>
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+/// An indexed triangle mesh. Triangles wind counter-clockwise seen from outside, so the face normal
+/// (v1 - v0) x (v2 - v0) points outwards.
+struct TriangleMesh
+{
+  std::vector<Eigen::Vector3f> vertices;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+
+  bool empty() const { return triangles.empty(); }
+  /// Appends `other` moved by T_this_other.
+  void append(const TriangleMesh& other, const Eigen::Isometry3f& T_this_other = Eigen::Isometry3f::Identity());
+  void scale(const Eigen::Vector3f& factors);
+  double surfaceArea() const;
+  Eigen::AlignedBox3f bounds() const;
+};
+
+TriangleMesh makeBox(const Eigen::Vector3d& size_m);
+/// A cylinder along z, centred at the origin, as URDF defines it.
+TriangleMesh makeCylinder(double radius_m, double length_m, int segments = 32);
+TriangleMesh makeSphere(double radius_m, int rings = 12, int segments = 24);
+
+/// Loads every mesh of a file through assimp (STL binary/ASCII, COLLADA, OBJ, PLY, ...), in metres.
+/// Like rviz and MoveIt, the transform of assimp's root node (its up-axis conversion) is skipped, and a
+/// COLLADA <unit meter=...> is honoured. Throws InputError naming the file when it cannot be read or
+/// holds no triangles.
+TriangleMesh loadMeshFile(const std::string& path);
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,42 @@
+// Result files: a YAML record of the calibration, a roslaunch snippet that publishes it with
+// tf2_ros static_transform_publisher, and a URDF <joint> snippet for the camera mount.
+#pragma once
+
+#include "virtual_sensor_calibration/calibrator.h"
+
+#include <string>
+
+namespace virtual_sensor_calibration
+{
+/// What a result file records. T_parent_child is the published transform (for example
+/// base_link -> kinect2_link), which may differ from the result's T_base_camera by the camera's own
+/// internal transforms.
+struct ResultRecord
+{
+  std::string parent_frame;
+  std::string child_frame;
+  Eigen::Isometry3d T_parent_child = Eigen::Isometry3d::Identity();
+  bool converged = false;
+  double rmse_m = 0.0;
+  double inlier_ratio = 0.0;
+  int frame_count = 0;
+  std::string stamp;  ///< ISO 8601, UTC
+};
+
+ResultRecord makeRecord(const CalibrationResult& result, const std::string& parent_frame, const std::string& child_frame,
+                        const Eigen::Isometry3d& T_camera_child = Eigen::Isometry3d::Identity());
+
+/// Writes `path` (YAML) plus `path` with .launch and .urdf suffixes replacing .yaml. Each write goes to a
+/// temporary file, then is renamed; an existing file is kept as `<file>.bak`. Throws InputError on I/O errors.
+void writeResultFiles(const ResultRecord& record, const std::string& path);
+/// Reads a result YAML. Throws InputError naming the file or the missing key.
+ResultRecord readResultYaml(const std::string& path);
+
+std::string resultYaml(const ResultRecord& record);
+std::string resultLaunchSnippet(const ResultRecord& record);
+std::string resultUrdfSnippet(const ResultRecord& record);
+
+/// Atomic text write with a .bak of the previous file.
+void writeFileAtomic(const std::string& path, const std::string& content);
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,117 @@
+// The robot's shape at any joint configuration: a URDF parsed by urdfdom, link geometry loaded once
+// (assimp meshes and tessellated primitives, in each link's frame), and forward kinematics.
+//
+// Frames: `base` is the URDF root link unless RobotModelOptions::base_frame names another link.
+// forwardKinematics() returns T_base_link for every link.
+#pragma once
+
+#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/mesh.h"
+
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+struct RobotModelOptions
+{
+  /// Load <collision> instead of <visual> geometry.
+  bool use_collision = false;
+  /// A link whose mesh cannot be loaded is skipped with a warning instead of failing.
+  bool skip_missing_meshes = false;
+  /// Explicit package name -> directory mappings for package:// URIs (searched first).
+  std::map<std::string, std::string> package_dirs;
+  /// Optional resolver for package:// URIs (the ROS layer plugs ros::package::getPath in).
+  /// Returns an empty string when the package is unknown.
+  std::function<std::string(const std::string&)> package_resolver;
+  /// Frame the poses are expressed in; empty means the URDF root link.
+  std::string base_frame;
+  int cylinder_segments = 32;
+};
+
+/// The geometry of one link (all its visuals, their origins and scales applied), in the link frame.
+struct LinkGeometry
+{
+  std::string link;
+  int link_index = -1;
+  TriangleMesh mesh;
+};
+
+/// A posed robot: link transforms and the geometry bounding box, all in the base frame.
+struct PosedRobot
+{
+  std::vector<Eigen::Isometry3d> T_base_link;  ///< indexed like RobotModel::linkNames()
+  std::vector<Eigen::Isometry3f> T_base_geometry;  ///< indexed like RobotModel::geometry()
+  Eigen::AlignedBox3d bounds_base;  ///< axis-aligned box of all posed geometry
+  /// All geometry merged into one mesh in the base frame.
+  TriangleMesh mergedMesh(const std::vector<LinkGeometry>& geometry) const;
+};
+
+class RobotModel
+{
+public:
+  /// `urdf_dir` anchors relative mesh paths. Throws InputError on invalid URDF or missing meshes.
+  static std::shared_ptr<RobotModel> fromUrdfString(const std::string& urdf_xml, const RobotModelOptions& options = {},
+                                                    const std::string& urdf_dir = "");
+  static std::shared_ptr<RobotModel> fromUrdfFile(const std::string& path, const RobotModelOptions& options = {});
+
+  const std::string& name() const { return name_; }
+  const std::string& baseFrame() const { return base_frame_; }
+  const std::string& rootLink() const { return root_link_; }
+  const std::vector<std::string>& linkNames() const { return link_names_; }
+  int linkIndex(const std::string& link) const;
+  /// Joints whose positions must be given (movable, not mimic), in URDF order.
+  const std::vector<std::string>& activeJointNames() const { return active_joints_; }
+  bool hasJoint(const std::string& joint) const;
+  /// Every joint of the URDF, fixed and mimic ones included.
+  std::vector<std::string> jointNames() const;
+  const std::vector<LinkGeometry>& geometry() const { return geometry_; }
+  std::size_t triangleCount() const;
+
+  /// T_base_link for every link and the posed geometry. Throws InputError naming every missing joint,
+  /// or a joint whose position is not finite. Positions beyond the URDF limits only warn (once per joint).
+  PosedRobot forwardKinematics(const JointPositions& positions) const;
+  /// Same, reusing `out`'s storage (for per-frame use).
+  void forwardKinematics(const JointPositions& positions, PosedRobot& out) const;
+
+  /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found.
+  static std::string resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options);
+
+private:
+  RobotModel() = default;
+
+  enum class JointType
+  {
+    Fixed,
+    Revolute,
+    Prismatic
+  };
+  struct Joint
+  {
+    std::string name;
+    JointType type = JointType::Fixed;
+    int parent_link = -1;
+    int child_link = -1;
+    Eigen::Isometry3d T_parent_joint = Eigen::Isometry3d::Identity();
+    Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+    bool has_limits = false;
+    double lower = 0.0, upper = 0.0;
+    std::string mimic_of;  ///< empty unless mimic
+    double multiplier = 1.0, offset = 0.0;
+  };
+
+  std::string name_, base_frame_, root_link_;
+  std::vector<std::string> link_names_;
+  std::vector<Joint> joints_;  ///< topological order: a parent's joint before its children's
+  std::vector<std::string> active_joints_;
+  std::vector<LinkGeometry> geometry_;
+  int base_link_index_ = 0;
+  mutable std::mutex warn_mutex_;
+  mutable std::map<std::string, bool> warned_limits_;
+};
+
+}  // namespace virtual_sensor_calibration

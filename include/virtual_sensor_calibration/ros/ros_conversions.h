@@ -1,0 +1,81 @@
+// The edge between ROS and the core: message conversions, parameter reading and the log sink.
+//
+// Parameters are read from a node's private namespace. Each reader logs the value in force with its
+// unit, once, and throws InputError naming the parameter, the value and the allowed range when the
+// value is out of range or of the wrong type, so a nodelet can refuse to start with that message.
+#pragma once
+
+#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/settings.h"
+
+#include <geometry_msgs/Pose.h>
+#include <geometry_msgs/Transform.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <ros/node_handle.h>
+#include <ros/time.h>
+#include <sensor_msgs/PointCloud2.h>
+
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+// ---- Clouds --------------------------------------------------------------------------------------------
+
+/// Copies x, y, z of a PointCloud2 (float32 fields, any other fields ignored), keeping width and height
+/// so an organized cloud stays organized. Throws InputError when the fields are missing or of another
+/// type, or the data is shorter than the header says.
+pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg);
+
+/// Points with finite x, y and z.
+std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// Serialises a pcl cloud into a message with the given header.
+template <typename PointT>
+sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<PointT>& cloud, const std::string& frame_id,
+                                    const ros::Time& stamp);
+
+// ---- Transforms ----------------------------------------------------------------------------------------
+
+geometry_msgs::Transform transformFromEigen(const Eigen::Isometry3d& T);
+Eigen::Isometry3d eigenFromTransform(const geometry_msgs::Transform& t);
+geometry_msgs::Pose poseFromEigen(const Eigen::Isometry3d& T);
+/// Throws InputError when the pose is not finite or its quaternion is far from unit length.
+Eigen::Isometry3d eigenFromPose(const geometry_msgs::Pose& p);
+/// T_parent_child as a TransformStamped (header.frame_id = parent, child_frame_id = child).
+geometry_msgs::TransformStamped stampedTransform(const Eigen::Isometry3d& T_parent_child, const std::string& parent,
+                                                 const std::string& child, const ros::Time& stamp);
+/// "xyz (1.020, 0.300, 0.360) m, rpy (0.000, 0.175, 3.142) rad" for logs.
+std::string describePose(const Eigen::Isometry3d& T);
+
+// ---- Parameters ----------------------------------------------------------------------------------------
+
+/// Reads every core tunable of parameterTable() that is set in `nh`'s namespace into `settings` and
+/// logs every value in force (set or default) with its unit on `logger`. Throws InputError.
+void readCoreParameters(const ros::NodeHandle& nh, CalibrationSettings& settings, const std::string& logger);
+
+/// Readers of the node's own parameters. Each logs "name = value unit" and throws InputError when the
+/// value is outside [min, max] or of the wrong type.
+double readDoubleParam(const ros::NodeHandle& nh, const std::string& name, double default_value, double min_value,
+                       double max_value, const std::string& unit, const std::string& logger);
+int readIntParam(const ros::NodeHandle& nh, const std::string& name, int default_value, int min_value, int max_value,
+                 const std::string& unit, const std::string& logger);
+bool readBoolParam(const ros::NodeHandle& nh, const std::string& name, bool default_value, const std::string& logger);
+std::string readStringParam(const ros::NodeHandle& nh, const std::string& name, const std::string& default_value,
+                            const std::string& logger, const std::vector<std::string>& choices = {});
+/// A list of numbers (ints are taken as doubles). Returns false when the parameter is not set.
+bool readDoubleListParam(const ros::NodeHandle& nh, const std::string& name, std::vector<double>& out);
+
+/// A pose given as a "x y z roll pitch yaw" string or a list of six numbers (metres, radians, URDF
+/// roll-pitch-yaw). Returns false when the parameter is not set; throws InputError when it is malformed.
+bool readPoseParam(const ros::NodeHandle& nh, const std::string& name, Eigen::Isometry3d& pose);
+
+/// Warns once about private parameters that are neither in `known` nor core tunables (typos).
+void warnUnknownParams(const ros::NodeHandle& nh, const std::vector<std::string>& known, const std::string& logger);
+
+/// Routes the core's log lines to rosconsole (logger name "<package>.core").
+void installRosLogSink();
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,124 @@
+// Every tunable of the calibration, with its unit and default, and the single table through which
+// both the offline tools (--params YAML) and the nodelet (private ROS parameters) set them.
+#pragma once
+
+#include "virtual_sensor_calibration/virtual_sensor.h"
+
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+enum class Downsample
+{
+  Voxel,
+  Uniform,
+  None
+};
+
+struct PreprocessSettings
+{
+  double min_range_m = 0.5;
+  double max_range_m = 4.5;
+  double crop_margin_m = 0.10;  ///< around the posed robot's box, seen through the estimate
+  bool remove_table_plane = true;
+  double plane_distance_m = 0.012;  ///< RANSAC inlier distance of the table plane
+  Downsample downsample = Downsample::Voxel;
+  double voxel_leaf_m = 0.01;
+  bool outlier_removal = false;
+  int outlier_mean_k = 10;
+  double outlier_stddev = 2.0;
+};
+
+enum class IcpMethod
+{
+  PointToPoint,
+  PointToPlane
+};
+
+struct RegistrationSettings
+{
+  IcpMethod method = IcpMethod::PointToPlane;
+  /// Coarse-to-fine maximum correspondence distances, metres, one ICP stage each.
+  std::vector<double> correspondence_schedule_m{0.06, 0.025, 0.012};
+  int max_iterations_per_stage = 12;
+  double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
+  double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
+  double trim_ratio = 0.9;  ///< keep this fraction of the closest correspondences (1 = off)
+  int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
+  double rescan_translation_tolerance_m = 0.0003;
+  double rescan_rotation_tolerance_rad = 0.0005;
+  bool coarse_init = true;  ///< try start hypotheses when the first solution scores badly
+  double coarse_rotation_step_rad = 0.25;
+  double coarse_translation_step_m = 0.12;
+  double coarse_crop_margin_m = 0.30;
+};
+
+struct QualitySettings
+{
+  double inlier_distance_m = 0.01;  ///< a real point within this of the virtual surface is an inlier
+  double max_rmse_m = 0.008;  ///< of the inliers
+  double min_inlier_ratio = 0.45;  ///< of the cropped real points
+  int min_points = 150;  ///< cropped real points needed per frame
+  double weak_observability_ratio = 0.01;  ///< smallest / largest information eigenvalue below this warns
+};
+
+struct TrackingSettings
+{
+  double smoothing = 0.5;  ///< weight of a new tracking estimate, (0, 1]
+  double bump_rmse_m = 0.006;  ///< residual that counts as a jump
+  int bump_frames = 3;  ///< frames above bump_rmse_m before re-calibrating
+};
+
+struct CalibrationSettings
+{
+  VirtualSensorSettings virtual_sensor;
+  PreprocessSettings preprocess;
+  RegistrationSettings registration;
+  QualitySettings quality;
+  TrackingSettings tracking;
+
+  /// The original method's pipeline: whole-surface sampling, uniform sampling, point-to-point ICP.
+  static CalibrationSettings paperPipeline();
+};
+
+/// One tunable: flat name (a YAML key or a private ROS parameter), unit, description and range.
+struct ParameterInfo
+{
+  enum class Type
+  {
+    Double,
+    Int,
+    Bool,
+    String,
+    DoubleList
+  };
+  std::string name;
+  Type type;
+  std::string unit;
+  std::string description;
+  double min_value;
+  double max_value;
+  std::vector<std::string> choices;  ///< String parameters
+};
+
+/// The table of every tunable.
+const std::vector<ParameterInfo>& parameterTable();
+
+/// Typed access to a tunable by name. Setters check the range and throw InputError naming the parameter,
+/// the value and the allowed range.
+void setParameter(CalibrationSettings& settings, const std::string& name, double value);
+void setParameter(CalibrationSettings& settings, const std::string& name, const std::string& value);
+void setParameter(CalibrationSettings& settings, const std::string& name, const std::vector<double>& value);
+/// Current value as text with its unit, for logs.
+std::string parameterValueText(const CalibrationSettings& settings, const std::string& name);
+double getNumericParameter(const CalibrationSettings& settings, const std::string& name);
+std::string getStringParameter(const CalibrationSettings& settings, const std::string& name);
+std::vector<double> getListParameter(const CalibrationSettings& settings, const std::string& name);
+
+/// Loads a YAML file of flat `name: value` pairs. Unknown keys and bad values throw InputError.
+void loadParametersYaml(const std::string& path, CalibrationSettings& settings);
+/// Markdown table of every tunable (for the README).
+std::string parameterTableMarkdown();
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,110 @@
+// The virtual sensor: what a depth camera at T_base_camera would measure of a posed triangle scene.
+//
+// Frames: the camera frame is an optical frame (REP 103: z forward, x right, y down). Points and
+// normals of a VirtualScan are in the base frame.
+#pragma once
+
+#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/robot_model.h"
+
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+/// Pinhole intrinsics, pixels. Defaults: the Kinect V2 depth (IR) camera.
+struct CameraIntrinsics
+{
+  int width = 512;
+  int height = 424;
+  double fx = 365.5;
+  double fy = 365.5;
+  double cx = 255.5;
+  double cy = 207.5;
+
+  /// The same camera at `fraction` of the resolution (0 < fraction <= 1).
+  CameraIntrinsics scaled(double fraction) const;
+};
+
+/// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
+struct TriangleScene
+{
+  std::vector<Eigen::Vector3f> v0, v1, v2;  ///< triangle corners, base frame
+  std::vector<Eigen::Vector3f> normal;  ///< unit outward face normals, base frame
+  std::vector<int> tag;
+
+  void clear();
+  void add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int tag);
+  /// The posed robot: every link's geometry, tagged with its link index.
+  void addRobot(const RobotModel& model, const PosedRobot& posed);
+  std::size_t size() const { return tag.size(); }
+};
+
+/// A z-buffer render: per pixel the depth along the optical axis (NaN for no hit) and the triangle hit.
+struct DepthImage
+{
+  int width = 0, height = 0;
+  std::vector<float> depth_m;
+  std::vector<std::int32_t> triangle;  ///< index into the scene, -1 for no hit
+};
+
+/// Renders `scene` seen from T_base_camera into `out`. Back faces (normal pointing away from the camera)
+/// are skipped when `cull_back_faces` is true. Depth is exact per pixel (ray-plane intersection).
+void renderDepth(const TriangleScene& scene, const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_base_camera,
+                 bool cull_back_faces, DepthImage& out);
+
+/// Virtual measurement: points with their triangle normals and link indices, all in the base frame.
+struct VirtualScan
+{
+  pcl::PointCloud<pcl::PointNormal> points;
+  std::vector<int> link_index;
+};
+
+enum class VirtualScanMode
+{
+  Visible,  ///< the surfaces the camera sees from its pose (depth-buffer render)
+  Surface   ///< area-uniform random samples of the whole surface, as in the original method
+};
+
+struct VirtualSensorSettings
+{
+  VirtualScanMode mode = VirtualScanMode::Visible;
+  /// Visible mode: render at this fraction of the sensor resolution (0..1].
+  double resolution_fraction = 0.5;
+  /// Surface mode: number of samples, or, when > 0, samples per square metre instead.
+  int surface_points = 20000;
+  double surface_density_per_m2 = 0.0;
+  unsigned surface_seed = 42;
+};
+
+/// Per-link data computed once (link frames); every scan moves it by the posed robot.
+class VirtualSensor
+{
+public:
+  VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics, const VirtualSensorSettings& settings);
+
+  /// Scans the posed robot from T_base_camera (the camera's optical frame in the base frame).
+  void scan(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out);
+
+  const CameraIntrinsics& intrinsics() const { return intrinsics_; }
+  const VirtualSensorSettings& settings() const { return settings_; }
+
+private:
+  void scanVisible(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out);
+  void scanSurface(const PosedRobot& posed, VirtualScan& out) const;
+
+  const RobotModel& model_;
+  CameraIntrinsics intrinsics_;
+  CameraIntrinsics render_intrinsics_;
+  VirtualSensorSettings settings_;
+  TriangleScene scene_;
+  DepthImage depth_;
+  // Surface sampling: cumulative triangle areas over all geometry, and each triangle's geometry index.
+  std::vector<double> cumulative_area_;
+  std::vector<std::pair<int, int>> triangle_ref_;  ///< (geometry index, triangle index)
+};
+
+}  // namespace virtual_sensor_calibration

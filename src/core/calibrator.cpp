@@ -1,0 +1,320 @@
+#include "virtual_sensor_calibration/calibrator.h"
+
+#include "pipeline.h"
+
+#include <chrono>
+#include <cstdio>
+#include <cmath>
+#include <sstream>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point start)
+{
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+struct Solution
+{
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  FitStatistics fit;
+  FitStatistics initial_fit;
+  int iterations = 0;
+  int rescans = 0;
+  double fitness = 0.0;
+  int cropped_points = 0;
+  bool ok = false;
+  RegCloud::Ptr source{new RegCloud};
+  RegCloud::Ptr target{new RegCloud};
+
+  /// Ranks solutions of one problem: more inliers, then a lower cost.
+  double score() const { return fit.inliers - 1000.0 * fit.truncated_cost; }
+};
+
+std::string fmt(const char* format, double a, double b = 0.0)
+{
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), format, a, b);
+  return buf;
+}
+}  // namespace
+
+struct Calibrator::Impl
+{
+  Impl(const RobotModel& model, const CameraIntrinsics& intrinsics, const VirtualSensorSettings& vs)
+    : sensor(model, intrinsics, vs), intrinsics(intrinsics)
+  {
+  }
+  VirtualSensor sensor;
+  CameraIntrinsics intrinsics;
+  std::vector<PosedRobot> posed;
+  VirtualScan scan;
+};
+
+Calibrator::Calibrator(std::shared_ptr<const RobotModel> model, const CalibrationSettings& settings,
+                       const CameraIntrinsics& intrinsics)
+  : model_(std::move(model)), settings_(settings)
+{
+  if (!model_)
+    throw std::invalid_argument("Calibrator: no robot model");
+  if (model_->geometry().empty())
+    throw InputError("robot model '" + model_->name() + "' has no geometry to register against");
+  impl_.reset(new Impl(*model_, intrinsics, settings.virtual_sensor));
+}
+
+Calibrator::~Calibrator() = default;
+
+namespace
+{
+// One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving.
+Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan,
+                   const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
+                   const CalibrationSettings& s, const Eigen::Isometry3d& T_start, double first_margin_m,
+                   const std::vector<double>& first_schedule, int max_rescans, bool evaluate_start,
+                   StageTimings& ms, CalibrationDebug* debug)
+{
+  (void)model;
+  Solution sol;
+  sol.T = T_start;
+  const auto& r = s.registration;
+  const double gate_m = std::max(s.quality.inlier_distance_m, 2.0 * s.preprocess.voxel_leaf_m);
+  RegTree::Ptr tree;
+  for (int pass = 0; pass <= max_rescans; ++pass)
+  {
+    const double margin = pass == 0 ? first_margin_m : s.preprocess.crop_margin_m;
+    sol.target->clear();
+    sol.source->clear();
+    sol.cropped_points = 0;
+    RegCloud part;
+    for (std::size_t f = 0; f < frames.size(); ++f)
+    {
+      auto t0 = Clock::now();
+      sensor.scan(posed[f], sol.T, scan);
+      ms.virtual_scan += msSince(t0);
+      t0 = Clock::now();
+      preprocessVirtual(scan, s.preprocess, posed[f].bounds_base, margin, static_cast<float>(f), part);
+      *sol.target += part;
+      if (debug && f == 0)
+        debug->virtual_cloud_base = scan.points;
+      sol.cropped_points += preprocessReal(frames[f].cloud, s.preprocess, posed[f].bounds_base, margin, sol.T,
+                                           static_cast<float>(f), part, debug && f == 0 ? &debug->cropped_camera : nullptr);
+      *sol.source += part;
+      ms.preprocess += msSince(t0);
+    }
+    auto t0 = Clock::now();
+    if (sol.target->size() < 10 || sol.source->size() < 10)
+    {
+      ms.registration += msSince(t0);
+      return sol;
+    }
+    tree = makeLabelledTree(sol.target);
+    if (pass == 0 && evaluate_start)
+      sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
+    const std::vector<double> fine{r.correspondence_schedule_m.back()};
+    const AlignOutcome out = alignIcp(sol.source, sol.target, tree, sol.T, r, pass == 0 ? first_schedule : fine);
+    ms.registration += msSince(t0);
+    if (!out.ok)
+      return sol;
+    sol.iterations += out.iterations;
+    sol.fitness = out.fitness;
+    const Eigen::Isometry3d delta = sol.T.inverse() * out.T_base_camera;
+    sol.T = out.T_base_camera;
+    sol.rescans = pass;
+    if (delta.translation().norm() < r.rescan_translation_tolerance_m &&
+        Eigen::AngleAxisd(delta.linear()).angle() < r.rescan_rotation_tolerance_rad)
+      break;
+  }
+  auto t0 = Clock::now();
+  sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
+  ms.registration += msSince(t0);
+  sol.ok = true;
+  return sol;
+}
+
+// The quality gate: why a solution is not to be trusted, or empty.
+std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::size_t frames)
+{
+  const auto& q = s.quality;
+  if (!sol.ok)
+    return "registration failed: too few points of the robot in view (is the camera looking at the robot, and is the "
+           "initial guess within about 25 cm / 25 deg?)";
+  if (sol.cropped_points < q.min_points * static_cast<int>(frames))
+    return fmt("only %.0f real points near the robot (need %.0f): the camera does not see the robot where the estimate "
+               "puts it",
+               sol.cropped_points, q.min_points * static_cast<double>(frames));
+  const double ratio = sol.fit.points > 0 ? static_cast<double>(sol.fit.inliers) / sol.fit.points : 0.0;
+  if (ratio < q.min_inlier_ratio)
+    return fmt("inlier ratio %.2f is below min_inlier_ratio %.2f: the real cloud does not match the robot model", ratio,
+               q.min_inlier_ratio);
+  if (sol.fit.rmse_m > q.max_rmse_m)
+    return fmt("inlier RMSE %.2f mm is above max_rmse_m %.2f mm", sol.fit.rmse_m * 1e3, q.max_rmse_m * 1e3);
+  if (sol.fit.coverage < 0.2)
+    return fmt("only %.0f %% of the visible robot surface is matched by real points: the robot is not where the "
+               "estimate puts it",
+               sol.fit.coverage * 100.0);
+  return "";
+}
+
+// Copies a solution's figures into the result; the gate decides `converged`.
+void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t frames, CalibrationResult& result)
+{
+  result.T_base_camera = sol.T;
+  result.iterations = sol.iterations;
+  result.rescans = sol.rescans;
+  result.fitness = sol.fitness;
+  result.rmse_m = sol.fit.rmse_m;
+  result.inlier_ratio = sol.fit.points > 0 ? static_cast<double>(sol.fit.inliers) / sol.fit.points : 0.0;
+  result.source_points = static_cast<int>(sol.source->size());
+  result.target_points = static_cast<int>(sol.target->size());
+  result.observability = analyseObservability(sol.fit.information, s.quality.weak_observability_ratio);
+  result.reason = gateReason(sol, s, frames);
+  result.converged = result.reason.empty();
+}
+}  // namespace
+
+CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& frames,
+                                        const Eigen::Isometry3d& T_base_camera_guess, CalibrationDebug* debug)
+{
+  const auto start = Clock::now();
+  CalibrationResult result;
+  result.T_base_camera_initial = T_base_camera_guess;
+  result.T_base_camera = T_base_camera_guess;
+  result.frame_count = static_cast<int>(frames.size());
+  if (frames.empty())
+    throw InputError("no frames to calibrate");
+  auto t0 = Clock::now();
+  impl_->posed.resize(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f)
+  {
+    if (!frames[f].cloud || frames[f].cloud->empty())
+      throw InputError("frame " + std::to_string(f) + ": the cloud is empty");
+    try
+    {
+      model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
+    }
+    catch (const InputError& e)
+    {
+      throw InputError("frame " + std::to_string(f) + ": " + e.what());
+    }
+  }
+  result.ms.forward_kinematics = msSince(t0);
+
+  const auto& r = settings_.registration;
+  Solution best = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_base_camera_guess,
+                            settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
+                            result.ms, debug);
+  const FitStatistics initial = best.initial_fit;
+  if (!gateReason(best, settings_, frames.size()).empty() && r.coarse_init)
+  {
+    // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
+    t0 = Clock::now();
+    const auto hypotheses =
+        coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 3);
+    result.ms.registration += msSince(t0);
+    std::vector<double> wide = r.correspondence_schedule_m;
+    wide.insert(wide.begin(), 0.15);
+    for (const auto& T_h : hypotheses)
+    {
+      ++result.hypotheses;
+      Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_h,
+                                     r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
+      const bool candidate_good = gateReason(candidate, settings_, frames.size()).empty();
+      const bool best_good = gateReason(best, settings_, frames.size()).empty();
+      if (candidate.ok && ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
+        best = std::move(candidate);
+      if (gateReason(best, settings_, frames.size()).empty() && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m)
+        break;
+    }
+    if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
+      solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, best.T,
+                settings_.preprocess.crop_margin_m, {r.correspondence_schedule_m.back()}, 0, false, result.ms, debug);
+  }
+
+  fillResult(best, settings_, frames.size(), result);
+  result.initial_rmse_m = initial.rmse_m;
+  result.initial_inlier_ratio = initial.points > 0 ? static_cast<double>(initial.inliers) / initial.points : 0.0;
+  if (result.reason.empty() && initial.points > 0 && best.fit.truncated_cost > initial.truncated_cost + 1e-12)
+    result.reason = fmt("the residual got worse than at the initial guess (%.2f mm vs %.2f mm truncated RMS)",
+                        std::sqrt(best.fit.truncated_cost) * 1e3, std::sqrt(initial.truncated_cost) * 1e3);
+  result.converged = result.reason.empty();
+  if (result.converged && result.observability.weak)
+    result.warnings.push_back("weakly observable pose: " + result.observability.weak_direction +
+                              " is poorly constrained; add frames with the robot in other poses (multi-frame) or "
+                              "choose a pose that does not look like a cylinder from the camera");
+  result.ms.total = msSince(start);
+  return result;
+}
+
+CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
+                                    CalibrationDebug* debug)
+{
+  const auto start = Clock::now();
+  CalibrationResult result;
+  result.T_base_camera_initial = T_base_camera_last;
+  result.frame_count = 1;
+  const std::vector<CalibrationFrame> frames{frame};
+  if (!frame.cloud || frame.cloud->empty())
+    throw InputError("tracking frame: the cloud is empty");
+  auto t0 = Clock::now();
+  impl_->posed.resize(1);
+  model_->forwardKinematics(frame.joints, impl_->posed[0]);
+  result.ms.forward_kinematics = msSince(t0);
+  const auto& sched = settings_.registration.correspondence_schedule_m;
+  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+                                 T_base_camera_last, settings_.preprocess.crop_margin_m, {sched.back()}, 0, true,
+                                 result.ms, debug);
+  fillResult(sol, settings_, 1, result);
+  result.initial_rmse_m = sol.initial_fit.rmse_m;
+  result.initial_inlier_ratio =
+      sol.initial_fit.points > 0 ? static_cast<double>(sol.initial_fit.inliers) / sol.initial_fit.points : 0.0;
+  result.ms.total = msSince(start);
+  return result;
+}
+
+CalibrationResult Calibrator::evaluate(const std::vector<CalibrationFrame>& frames, const Eigen::Isometry3d& T_base_camera)
+{
+  const auto start = Clock::now();
+  CalibrationResult result;
+  result.T_base_camera = result.T_base_camera_initial = T_base_camera;
+  result.frame_count = static_cast<int>(frames.size());
+  impl_->posed.resize(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f)
+    model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
+  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_base_camera,
+                                 settings_.preprocess.crop_margin_m, {}, 0, false, result.ms, nullptr);
+  fillResult(sol, settings_, frames.size(), result);
+  result.ms.total = msSince(start);
+  return result;
+}
+
+std::vector<int> robotPointIndices(const RobotModel& model, const JointPositions& joints,
+                                   const pcl::PointCloud<pcl::PointXYZ>& cloud_camera,
+                                   const Eigen::Isometry3d& T_base_camera, double distance_m,
+                                   const CameraIntrinsics& intrinsics)
+{
+  const PosedRobot posed = model.forwardKinematics(joints);
+  TriangleScene scene;
+  scene.addRobot(model, posed);
+  DepthImage depth;
+  renderDepth(scene, intrinsics, T_base_camera, true, depth);
+  std::vector<int> indices;
+  for (std::size_t i = 0; i < cloud_camera.size(); ++i)
+  {
+    const auto& p = cloud_camera[i];
+    if (!(p.z > 0.0f) || !std::isfinite(p.x) || !std::isfinite(p.y))
+      continue;
+    const int u = static_cast<int>(std::lround(intrinsics.fx * p.x / p.z + intrinsics.cx));
+    const int v = static_cast<int>(std::lround(intrinsics.fy * p.y / p.z + intrinsics.cy));
+    if (u < 0 || v < 0 || u >= intrinsics.width || v >= intrinsics.height)
+      continue;
+    const float zv = depth.depth_m[static_cast<std::size_t>(v) * intrinsics.width + u];
+    if (std::isfinite(zv) && std::abs(zv - p.z) < distance_m)
+      indices.push_back(static_cast<int>(i));
+  }
+  return indices;
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,108 @@
+#include "virtual_sensor_calibration/common.h"
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <mutex>
+#include <sstream>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+std::mutex& sinkMutex()
+{
+  static std::mutex mutex;
+  return mutex;
+}
+LogSink& sinkRef()
+{
+  static LogSink sink = [](LogLevel level, const std::string& message) {
+    if (level == LogLevel::Warn)
+      std::cerr << "[warn] " << message << "\n";
+    else if (level == LogLevel::Error)
+      std::cerr << "[error] " << message << "\n";
+  };
+  return sink;
+}
+}  // namespace
+
+void setLogSink(LogSink sink)
+{
+  std::lock_guard<std::mutex> lock(sinkMutex());
+  sinkRef() = std::move(sink);
+}
+
+void logMessage(LogLevel level, const std::string& message)
+{
+  std::lock_guard<std::mutex> lock(sinkMutex());
+  if (sinkRef())
+    sinkRef()(level, message);
+}
+
+Eigen::Isometry3d poseFromXyzRpy(const Eigen::Vector3d& xyz_m, const Eigen::Vector3d& rpy_rad)
+{
+  const Eigen::Quaterniond q = Eigen::AngleAxisd(rpy_rad.z(), Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(rpy_rad.y(), Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(rpy_rad.x(), Eigen::Vector3d::UnitX());
+  return poseFromXyzQuat(xyz_m, q);
+}
+
+Eigen::Isometry3d poseFromXyzQuat(const Eigen::Vector3d& xyz_m, const Eigen::Quaterniond& q)
+{
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = q.normalized().toRotationMatrix();
+  T.translation() = xyz_m;
+  return T;
+}
+
+Eigen::Vector3d rpyFromRotation(const Eigen::Matrix3d& R)
+{
+  // R = Rz(yaw) Ry(pitch) Rx(roll)
+  const double sp = -R(2, 0);
+  double roll, pitch, yaw;
+  if (std::abs(sp) >= 1.0 - 1e-12)
+  {
+    pitch = std::copysign(M_PI / 2.0, sp);
+    roll = 0.0;
+    yaw = std::atan2(-R(0, 1), R(1, 1));
+  }
+  else
+  {
+    pitch = std::asin(sp);
+    roll = std::atan2(R(2, 1), R(2, 2));
+    yaw = std::atan2(R(1, 0), R(0, 0));
+  }
+  return {roll, pitch, yaw};
+}
+
+Eigen::Isometry3d parseXyzRpy(const std::string& text, const std::string& what)
+{
+  std::istringstream in(text);
+  double v[6];
+  for (int i = 0; i < 6; ++i)
+  {
+    if (!(in >> v[i]) || !std::isfinite(v[i]))
+      throw InputError(what + ": expected 6 numbers \"x y z roll pitch yaw\" (metres, radians), got \"" + text + "\"");
+  }
+  std::string rest;
+  if (in >> rest)
+    throw InputError(what + ": expected 6 numbers \"x y z roll pitch yaw\", got extra text \"" + rest + "\"");
+  return poseFromXyzRpy({v[0], v[1], v[2]}, {v[3], v[4], v[5]});
+}
+
+double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b)
+{
+  return Eigen::AngleAxisd(R_a.transpose() * R_b).angle();
+}
+
+std::string describePoseError(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true)
+{
+  const double t_mm = (T_est.translation() - T_true.translation()).norm() * 1000.0;
+  const double r_deg = rotationAngleRad(T_est.linear(), T_true.linear()) * kRadToDeg;
+  char buf[96];
+  std::snprintf(buf, sizeof(buf), "%.2f mm, %.3f deg", t_mm, r_deg);
+  return buf;
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,127 @@
+#include "virtual_sensor_calibration/frame_io.h"
+
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <sys/stat.h>
+
+namespace virtual_sensor_calibration
+{
+pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
+{
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
+    throw InputError("cloud '" + path + "': file not found");
+  if (st.st_size == 0)
+    throw InputError("cloud '" + path + "': file is empty");
+  pcl::PCLPointCloud2 blob;
+  pcl::PCDReader reader;
+  if (reader.read(path, blob) < 0)
+    throw InputError("cloud '" + path + "': not a readable PCD file");
+  bool has[3] = {false, false, false};
+  for (const auto& f : blob.fields)
+  {
+    const int i = f.name == "x" ? 0 : f.name == "y" ? 1 : f.name == "z" ? 2 : -1;
+    if (i >= 0)
+    {
+      if (f.datatype != pcl::PCLPointField::FLOAT32)
+        throw InputError("cloud '" + path + "': field " + f.name + " is not float");
+      has[i] = true;
+    }
+  }
+  if (!has[0] || !has[1] || !has[2])
+    throw InputError("cloud '" + path + "': has no float x y z fields");
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  pcl::fromPCLPointCloud2(blob, *cloud);
+  if (cloud->empty())
+    throw InputError("cloud '" + path + "': holds no points");
+  std::size_t finite = 0;
+  for (const auto& p : *cloud)
+    finite += std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+  if (finite == 0)
+    throw InputError("cloud '" + path + "': has no finite point (all NaN)");
+  return cloud;
+}
+
+JointPositions loadJointsYaml(const std::string& path)
+{
+  std::ifstream in(path);
+  if (!in)
+    throw InputError("joints file '" + path + "': cannot be opened");
+  // `rostopic echo -n 1` ends a message with a line "---"; take the first document only.
+  std::stringstream text;
+  std::string line;
+  while (std::getline(in, line))
+  {
+    if (line.rfind("---", 0) == 0)
+      break;
+    text << line << "\n";
+  }
+  YAML::Node root;
+  try
+  {
+    root = YAML::Load(text.str());
+  }
+  catch (const std::exception& e)
+  {
+    throw InputError("joints file '" + path + "': invalid YAML (" + e.what() + ")");
+  }
+  if (!root.IsMap() || !root["name"] || !root["position"])
+    throw InputError("joints file '" + path + "': needs `name: [...]` and `position: [...]`");
+  std::vector<std::string> names;
+  std::vector<double> positions;
+  try
+  {
+    names = root["name"].as<std::vector<std::string>>();
+    positions = root["position"].as<std::vector<double>>();
+  }
+  catch (const std::exception&)
+  {
+    throw InputError("joints file '" + path + "': `name` must be a list of strings and `position` a list of numbers");
+  }
+  if (names.size() != positions.size())
+    throw InputError("joints file '" + path + "': " + std::to_string(names.size()) + " names but " +
+                     std::to_string(positions.size()) + " positions");
+  JointPositions joints;
+  for (std::size_t i = 0; i < names.size(); ++i)
+  {
+    if (!std::isfinite(positions[i]))
+      throw InputError("joints file '" + path + "': joint '" + names[i] + "' has a non-finite position");
+    if (!joints.emplace(names[i], positions[i]).second)
+      throw InputError("joints file '" + path + "': joint '" + names[i] + "' is listed twice");
+  }
+  return joints;
+}
+
+std::string jointsYaml(const std::vector<std::string>& names, const std::vector<double>& positions)
+{
+  std::ostringstream out;
+  out.precision(10);
+  out << "header:\n  seq: 0\n  stamp:\n    secs: 0\n    nsecs: 0\n  frame_id: ''\nname: [";
+  for (std::size_t i = 0; i < names.size(); ++i)
+    out << (i ? ", " : "") << names[i];
+  out << "]\nposition: [";
+  for (std::size_t i = 0; i < positions.size(); ++i)
+    out << (i ? ", " : "") << positions[i];
+  out << "]\nvelocity: []\neffort: []\n---\n";
+  return out.str();
+}
+
+void checkJointNames(const JointPositions& joints, const std::vector<std::string>& known_joints, const std::string& what)
+{
+  const std::set<std::string> known(known_joints.begin(), known_joints.end());
+  std::string unknown;
+  for (const auto& kv : joints)
+    if (!known.count(kv.first))
+      unknown += (unknown.empty() ? "" : ", ") + kv.first;
+  if (!unknown.empty())
+    throw InputError(what + ": joints not in the URDF: " + unknown);
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,116 @@
+#include "virtual_sensor_calibration/mesh.h"
+
+#include <cmath>
+
+namespace virtual_sensor_calibration
+{
+void TriangleMesh::append(const TriangleMesh& other, const Eigen::Isometry3f& T_this_other)
+{
+  const auto offset = static_cast<std::uint32_t>(vertices.size());
+  vertices.reserve(vertices.size() + other.vertices.size());
+  for (const auto& v : other.vertices)
+    vertices.push_back(T_this_other * v);
+  triangles.reserve(triangles.size() + other.triangles.size());
+  for (const auto& t : other.triangles)
+    triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+}
+
+void TriangleMesh::scale(const Eigen::Vector3f& factors)
+{
+  for (auto& v : vertices)
+    v = v.cwiseProduct(factors);
+  // A mirroring scale flips the winding; keep normals pointing outwards.
+  if (factors.x() * factors.y() * factors.z() < 0.0f)
+    for (auto& t : triangles)
+      std::swap(t[1], t[2]);
+}
+
+double TriangleMesh::surfaceArea() const
+{
+  double area = 0.0;
+  for (const auto& t : triangles)
+    area += 0.5 * (vertices[t[1]] - vertices[t[0]]).cross(vertices[t[2]] - vertices[t[0]]).cast<double>().norm();
+  return area;
+}
+
+Eigen::AlignedBox3f TriangleMesh::bounds() const
+{
+  Eigen::AlignedBox3f box;
+  for (const auto& v : vertices)
+    box.extend(v);
+  return box;
+}
+
+TriangleMesh makeBox(const Eigen::Vector3d& size_m)
+{
+  TriangleMesh m;
+  const Eigen::Vector3f h = (0.5 * size_m).cast<float>();
+  for (int i = 0; i < 8; ++i)
+    m.vertices.emplace_back((i & 1) ? h.x() : -h.x(), (i & 2) ? h.y() : -h.y(), (i & 4) ? h.z() : -h.z());
+  // Faces as quads (counter-clockwise seen from outside).
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& q : quads)
+  {
+    m.triangles.push_back({std::uint32_t(q[0]), std::uint32_t(q[1]), std::uint32_t(q[2])});
+    m.triangles.push_back({std::uint32_t(q[0]), std::uint32_t(q[2]), std::uint32_t(q[3])});
+  }
+  return m;
+}
+
+TriangleMesh makeCylinder(double radius_m, double length_m, int segments)
+{
+  TriangleMesh m;
+  segments = std::max(segments, 3);
+  const float r = static_cast<float>(radius_m), hz = static_cast<float>(0.5 * length_m);
+  for (int i = 0; i < segments; ++i)
+  {
+    const double a = 2.0 * M_PI * i / segments;
+    const float x = r * static_cast<float>(std::cos(a)), y = r * static_cast<float>(std::sin(a));
+    m.vertices.emplace_back(x, y, -hz);
+    m.vertices.emplace_back(x, y, hz);
+  }
+  const auto bottom = static_cast<std::uint32_t>(m.vertices.size());
+  m.vertices.emplace_back(0.f, 0.f, -hz);
+  m.vertices.emplace_back(0.f, 0.f, hz);
+  const std::uint32_t top = bottom + 1;
+  for (int i = 0; i < segments; ++i)
+  {
+    const std::uint32_t a0 = 2 * i, a1 = 2 * i + 1, b0 = 2 * ((i + 1) % segments), b1 = b0 + 1;
+    m.triangles.push_back({a0, b0, b1});
+    m.triangles.push_back({a0, b1, a1});
+    m.triangles.push_back({bottom, b0, a0});
+    m.triangles.push_back({top, a1, b1});
+  }
+  return m;
+}
+
+TriangleMesh makeSphere(double radius_m, int rings, int segments)
+{
+  TriangleMesh m;
+  rings = std::max(rings, 2);
+  segments = std::max(segments, 3);
+  const float r = static_cast<float>(radius_m);
+  for (int i = 0; i <= rings; ++i)
+  {
+    const double phi = M_PI * i / rings;
+    for (int j = 0; j < segments; ++j)
+    {
+      const double theta = 2.0 * M_PI * j / segments;
+      m.vertices.emplace_back(r * static_cast<float>(std::sin(phi) * std::cos(theta)),
+                              r * static_cast<float>(std::sin(phi) * std::sin(theta)), r * static_cast<float>(std::cos(phi)));
+    }
+  }
+  for (int i = 0; i < rings; ++i)
+    for (int j = 0; j < segments; ++j)
+    {
+      const std::uint32_t a = i * segments + j, b = i * segments + (j + 1) % segments;
+      const std::uint32_t c = a + segments, d = b + segments;
+      if (i > 0)
+        m.triangles.push_back({a, c, b});
+      if (i < rings - 1)
+        m.triangles.push_back({b, c, d});
+    }
+  return m;
+}
+
+}  // namespace virtual_sensor_calibration

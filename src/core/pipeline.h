@@ -1,0 +1,69 @@
+// Internal building blocks of the calibrator (not installed): preprocessing, the ICP engine, and the
+// coarse search over start hypotheses. Registration clouds are pcl::PointXYZINormal whose `intensity`
+// holds the frame index, so several frames share one ICP problem without mixing correspondences.
+#pragma once
+
+#include "virtual_sensor_calibration/calibrator.h"
+
+#include <pcl/search/kdtree.h>
+
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+using RegPoint = pcl::PointXYZINormal;
+using RegCloud = pcl::PointCloud<RegPoint>;
+using RegTree = pcl::search::KdTree<RegPoint>;
+
+/// The real cloud of one frame, cropped around the robot seen through T_base_camera (box in the base frame
+/// grown by margin_m), downsampled, table removed, with normals; camera frame, `intensity` = label.
+/// Returns the number of points that passed the crop (before downsampling).
+int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const PreprocessSettings& settings,
+                   const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
+                   float label, RegCloud& out, pcl::PointCloud<pcl::PointXYZ>* cropped = nullptr);
+
+/// The virtual scan given the same crop and downsampling, base frame, `intensity` = label.
+void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settings, const Eigen::AlignedBox3d& robot_box_base,
+                       double margin_m, float label, RegCloud& out);
+
+/// A search tree over a labelled target: points of different labels are never neighbours.
+RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target);
+
+struct AlignOutcome
+{
+  Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
+  int iterations = 0;
+  double fitness = 0.0;
+  bool ok = false;
+};
+
+/// pcl::IterativeClosestPoint over the coarse-to-fine schedule, from T_init; the target tree is built once
+/// by the caller and reused by every stage.
+AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::ConstPtr& target_base,
+                      const RegTree::Ptr& target_tree, const Eigen::Isometry3d& T_init,
+                      const RegistrationSettings& settings, const std::vector<double>& schedule_m);
+
+struct FitStatistics
+{
+  int points = 0;   ///< source points evaluated
+  int inliers = 0;  ///< within inlier_distance_m of the virtual surface
+  double rmse_m = 0.0;  ///< point-to-plane residual of the inliers
+  double truncated_cost = 0.0;  ///< mean of min(residual, inlier_distance)^2 over all points
+  double coverage = 0.0;  ///< fraction of virtual points with a real point near them
+  Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
+};
+
+FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPtr& target_base,
+                          const RegTree::Ptr& target_tree, const Eigen::Isometry3d& T_base_camera,
+                          const QualitySettings& quality, double gate_m);
+
+Observability analyseObservability(const Eigen::Matrix<double, 6, 6>& information, double weak_ratio);
+
+/// Start hypotheses for a large initial error, best first: rotations about the camera centre and shifts
+/// along its axis, scored by how well a low-resolution render of the robot matches the real depth images.
+std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                                const std::vector<CalibrationFrame>& frames,
+                                                const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
+                                                const RegistrationSettings& settings, int count);
+
+}  // namespace virtual_sensor_calibration

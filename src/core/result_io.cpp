@@ -1,0 +1,173 @@
+#include "virtual_sensor_calibration/result_io.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+#include <sys/stat.h>
+#include <unistd.h>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+std::string withSuffix(const std::string& yaml_path, const std::string& suffix)
+{
+  const std::string ext = ".yaml";
+  if (yaml_path.size() > ext.size() && yaml_path.compare(yaml_path.size() - ext.size(), ext.size(), ext) == 0)
+    return yaml_path.substr(0, yaml_path.size() - ext.size()) + suffix;
+  return yaml_path + suffix;
+}
+
+std::string nowIso8601()
+{
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string num(double v)
+{
+  std::ostringstream out;
+  out << std::setprecision(9) << v;
+  return out.str();
+}
+}  // namespace
+
+ResultRecord makeRecord(const CalibrationResult& result, const std::string& parent_frame, const std::string& child_frame,
+                        const Eigen::Isometry3d& T_camera_child)
+{
+  ResultRecord r;
+  r.parent_frame = parent_frame;
+  r.child_frame = child_frame;
+  r.T_parent_child = result.T_base_camera * T_camera_child;
+  r.converged = result.converged;
+  r.rmse_m = result.rmse_m;
+  r.inlier_ratio = result.inlier_ratio;
+  r.frame_count = result.frame_count;
+  r.stamp = nowIso8601();
+  return r;
+}
+
+std::string resultYaml(const ResultRecord& r)
+{
+  const Eigen::Vector3d t = r.T_parent_child.translation();
+  const Eigen::Quaterniond q(r.T_parent_child.linear());
+  const Eigen::Vector3d rpy = rpyFromRotation(r.T_parent_child.linear());
+  std::ostringstream out;
+  out << "# virtual_sensor_calibration result: the pose of child_frame in parent_frame (metres, radians)\n"
+      << "parent_frame: " << r.parent_frame << "\n"
+      << "child_frame: " << r.child_frame << "\n"
+      << "translation: [" << num(t.x()) << ", " << num(t.y()) << ", " << num(t.z()) << "]\n"
+      << "rotation_xyzw: [" << num(q.x()) << ", " << num(q.y()) << ", " << num(q.z()) << ", " << num(q.w()) << "]\n"
+      << "rpy: [" << num(rpy.x()) << ", " << num(rpy.y()) << ", " << num(rpy.z()) << "]\n"
+      << "converged: " << (r.converged ? "true" : "false") << "\n"
+      << "rmse_m: " << num(r.rmse_m) << "\n"
+      << "inlier_ratio: " << num(r.inlier_ratio) << "\n"
+      << "frame_count: " << r.frame_count << "\n"
+      << "stamp: \"" << r.stamp << "\"\n";
+  return out.str();
+}
+
+std::string resultLaunchSnippet(const ResultRecord& r)
+{
+  const Eigen::Vector3d t = r.T_parent_child.translation();
+  const Eigen::Quaterniond q(r.T_parent_child.linear());
+  std::ostringstream out;
+  out << "<launch>\n  <!-- virtual_sensor_calibration result of " << r.stamp << " (RMSE " << num(r.rmse_m * 1e3)
+      << " mm) -->\n"
+      << "  <node pkg=\"tf2_ros\" type=\"static_transform_publisher\" name=\"" << r.child_frame << "_calibration\"\n"
+      << "        args=\"" << num(t.x()) << " " << num(t.y()) << " " << num(t.z()) << " " << num(q.x()) << " " << num(q.y())
+      << " " << num(q.z()) << " " << num(q.w()) << " " << r.parent_frame << " " << r.child_frame << "\"/>\n</launch>\n";
+  return out.str();
+}
+
+std::string resultUrdfSnippet(const ResultRecord& r)
+{
+  const Eigen::Vector3d t = r.T_parent_child.translation();
+  const Eigen::Vector3d rpy = rpyFromRotation(r.T_parent_child.linear());
+  std::ostringstream out;
+  out << "<!-- virtual_sensor_calibration result of " << r.stamp << ": paste into the robot's URDF -->\n"
+      << "<joint name=\"" << r.child_frame << "_mount_joint\" type=\"fixed\">\n"
+      << "  <parent link=\"" << r.parent_frame << "\"/>\n  <child link=\"" << r.child_frame << "\"/>\n"
+      << "  <origin xyz=\"" << num(t.x()) << " " << num(t.y()) << " " << num(t.z()) << "\" rpy=\"" << num(rpy.x()) << " "
+      << num(rpy.y()) << " " << num(rpy.z()) << "\"/>\n</joint>\n";
+  return out.str();
+}
+
+void writeFileAtomic(const std::string& path, const std::string& content)
+{
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    if (!out)
+      throw InputError("result file '" + path + "': cannot write " + tmp);
+    out << content;
+    out.flush();
+    if (!out)
+      throw InputError("result file '" + path + "': write to " + tmp + " failed");
+  }
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && std::rename(path.c_str(), (path + ".bak").c_str()) != 0)
+  {
+    std::remove(tmp.c_str());
+    throw InputError("result file '" + path + "': cannot keep the previous file as " + path + ".bak");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0)
+  {
+    std::remove(tmp.c_str());
+    throw InputError("result file '" + path + "': cannot rename " + tmp + " into place");
+  }
+}
+
+void writeResultFiles(const ResultRecord& record, const std::string& path)
+{
+  writeFileAtomic(path, resultYaml(record));
+  writeFileAtomic(withSuffix(path, ".launch"), resultLaunchSnippet(record));
+  writeFileAtomic(withSuffix(path, ".urdf"), resultUrdfSnippet(record));
+}
+
+ResultRecord readResultYaml(const std::string& path)
+{
+  YAML::Node root;
+  try
+  {
+    root = YAML::LoadFile(path);
+  }
+  catch (const std::exception& e)
+  {
+    throw InputError("result file '" + path + "': " + e.what());
+  }
+  ResultRecord r;
+  try
+  {
+    for (const char* key : {"parent_frame", "child_frame", "translation", "rotation_xyzw"})
+      if (!root[key])
+        throw InputError(std::string("result file '") + path + "': missing key '" + key + "'");
+    r.parent_frame = root["parent_frame"].as<std::string>();
+    r.child_frame = root["child_frame"].as<std::string>();
+    const auto t = root["translation"].as<std::vector<double>>();
+    const auto q = root["rotation_xyzw"].as<std::vector<double>>();
+    if (t.size() != 3 || q.size() != 4)
+      throw InputError("result file '" + path + "': translation needs 3 and rotation_xyzw 4 numbers");
+    r.T_parent_child = poseFromXyzQuat({t[0], t[1], t[2]}, Eigen::Quaterniond(q[3], q[0], q[1], q[2]));
+    r.converged = root["converged"] ? root["converged"].as<bool>() : false;
+    r.rmse_m = root["rmse_m"] ? root["rmse_m"].as<double>() : 0.0;
+    r.inlier_ratio = root["inlier_ratio"] ? root["inlier_ratio"].as<double>() : 0.0;
+    r.frame_count = root["frame_count"] ? root["frame_count"].as<int>() : 0;
+    r.stamp = root["stamp"] ? root["stamp"].as<std::string>() : "";
+  }
+  catch (const YAML::Exception& e)
+  {
+    throw InputError("result file '" + path + "': " + e.what());
+  }
+  return r;
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,429 @@
+#include "virtual_sensor_calibration/robot_model.h"
+
+#include <urdf_parser/urdf_parser.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <functional>
+#include <set>
+#include <sstream>
+#include <sys/stat.h>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+bool isFile(const std::string& path)
+{
+  struct stat st;
+  return stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+bool isDir(const std::string& path)
+{
+  struct stat st;
+  return stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+std::string dirName(const std::string& path)
+{
+  const auto slash = path.find_last_of('/');
+  if (slash == std::string::npos)
+    return ".";
+  return slash == 0 ? "/" : path.substr(0, slash);
+}
+
+// A package directory found on ROS_PACKAGE_PATH: a directory named like the package, or one whose
+// package.xml declares that name, searched to a small depth.
+std::string findOnRosPackagePath(const std::string& package)
+{
+  const char* env = std::getenv("ROS_PACKAGE_PATH");
+  if (!env)
+    return "";
+  std::function<std::string(const std::string&, int)> search = [&](const std::string& dir, int depth) -> std::string {
+    if (isFile(dir + "/package.xml"))
+    {
+      std::ifstream in(dir + "/package.xml");
+      std::stringstream ss;
+      ss << in.rdbuf();
+      if (ss.str().find("<name>" + package + "</name>") != std::string::npos)
+        return dir;
+      return "";  // a package does not nest packages
+    }
+    if (depth <= 0)
+      return "";
+    if (isDir(dir + "/" + package) && isFile(dir + "/" + package + "/package.xml"))
+      return dir + "/" + package;
+    return "";
+  };
+  std::stringstream paths(env);
+  std::string root;
+  while (std::getline(paths, root, ':'))
+  {
+    if (root.empty())
+      continue;
+    std::string found = search(root, 2);
+    if (!found.empty())
+      return found;
+    if (isDir(root + "/src/" + package))
+      return root + "/src/" + package;
+  }
+  return "";
+}
+
+Eigen::Isometry3d toIsometry(const urdf::Pose& p)
+{
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(p.position.x, p.position.y, p.position.z);
+  T.linear() = Eigen::Quaterniond(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z).normalized().toRotationMatrix();
+  return T;
+}
+
+}  // namespace
+
+std::string RobotModel::resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options)
+{
+  const std::string pkg_prefix = "package://";
+  const std::string file_prefix = "file://";
+  if (uri.compare(0, pkg_prefix.size(), pkg_prefix) == 0)
+  {
+    const std::string rest = uri.substr(pkg_prefix.size());
+    const auto slash = rest.find('/');
+    const std::string package = rest.substr(0, slash);
+    const std::string relative = slash == std::string::npos ? "" : rest.substr(slash);
+    std::string dir;
+    const auto mapped = options.package_dirs.find(package);
+    if (mapped != options.package_dirs.end())
+      dir = mapped->second;
+    if (dir.empty() && options.package_resolver)
+      dir = options.package_resolver(package);
+    if (dir.empty())
+      dir = findOnRosPackagePath(package);
+    if (dir.empty())
+      return "";
+    return isFile(dir + relative) ? dir + relative : "";
+  }
+  if (uri.compare(0, file_prefix.size(), file_prefix) == 0)
+  {
+    const std::string path = uri.substr(file_prefix.size());
+    return isFile(path) ? path : "";
+  }
+  if (!uri.empty() && uri[0] == '/')
+    return isFile(uri) ? uri : "";
+  if (uri.find("://") != std::string::npos)
+    return "";  // an unsupported scheme
+  const std::string path = (urdf_dir.empty() ? std::string(".") : urdf_dir) + "/" + uri;
+  return isFile(path) ? path : "";
+}
+
+std::shared_ptr<RobotModel> RobotModel::fromUrdfFile(const std::string& path, const RobotModelOptions& options)
+{
+  std::ifstream in(path);
+  if (!in)
+    throw InputError("URDF file '" + path + "': cannot be opened");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  if (ss.str().empty())
+    throw InputError("URDF file '" + path + "': is empty");
+  try
+  {
+    return fromUrdfString(ss.str(), options, dirName(path));
+  }
+  catch (const InputError& e)
+  {
+    throw InputError("URDF file '" + path + "': " + e.what());
+  }
+}
+
+std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_xml, const RobotModelOptions& options,
+                                                       const std::string& urdf_dir)
+{
+  const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(urdf_xml);
+  if (!urdf)
+    throw InputError("invalid URDF (urdfdom could not parse it)");
+  const urdf::LinkConstSharedPtr root = urdf->getRoot();
+  if (!root)
+    throw InputError("invalid URDF: no root link");
+
+  std::shared_ptr<RobotModel> model(new RobotModel());
+  model->name_ = urdf->getName();
+  model->root_link_ = root->name;
+
+  // Breadth-first over the tree, so every joint comes after its parent link's joint.
+  std::map<std::string, int> link_index;
+  std::vector<urdf::LinkConstSharedPtr> order{root};
+  for (std::size_t i = 0; i < order.size(); ++i)
+  {
+    link_index[order[i]->name] = static_cast<int>(i);
+    model->link_names_.push_back(order[i]->name);
+    for (const auto& child : order[i]->child_links)
+      order.push_back(child);
+  }
+  for (std::size_t i = 1; i < order.size(); ++i)
+  {
+    const urdf::JointConstSharedPtr& uj = order[i]->parent_joint;
+    Joint j;
+    j.name = uj->name;
+    j.parent_link = link_index.at(uj->parent_link_name);
+    j.child_link = static_cast<int>(i);
+    j.T_parent_joint = toIsometry(uj->parent_to_joint_origin_transform);
+    j.axis = Eigen::Vector3d(uj->axis.x, uj->axis.y, uj->axis.z);
+    switch (uj->type)
+    {
+      case urdf::Joint::REVOLUTE:
+      case urdf::Joint::CONTINUOUS:
+        j.type = JointType::Revolute;
+        break;
+      case urdf::Joint::PRISMATIC:
+        j.type = JointType::Prismatic;
+        break;
+      case urdf::Joint::FLOATING:
+      case urdf::Joint::PLANAR:
+        logMessage(LogLevel::Warn, "joint '" + j.name + "' is floating or planar; it is held fixed at its origin");
+        j.type = JointType::Fixed;
+        break;
+      default:
+        j.type = JointType::Fixed;
+    }
+    if (j.type != JointType::Fixed)
+    {
+      if (j.axis.norm() < 1e-9)
+        throw InputError("joint '" + j.name + "' has a zero axis");
+      j.axis.normalize();
+    }
+    if (uj->limits && uj->type != urdf::Joint::CONTINUOUS && uj->limits->upper > uj->limits->lower)
+    {
+      j.has_limits = true;
+      j.lower = uj->limits->lower;
+      j.upper = uj->limits->upper;
+    }
+    if (uj->mimic && j.type != JointType::Fixed)
+    {
+      j.mimic_of = uj->mimic->joint_name;
+      j.multiplier = uj->mimic->multiplier;
+      j.offset = uj->mimic->offset;
+    }
+    model->joints_.push_back(j);
+  }
+  std::set<std::string> joint_names;
+  for (const auto& j : model->joints_)
+    joint_names.insert(j.name);
+  for (const auto& j : model->joints_)
+  {
+    if (!j.mimic_of.empty() && !joint_names.count(j.mimic_of))
+      throw InputError("joint '" + j.name + "' mimics unknown joint '" + j.mimic_of + "'");
+    if (j.type != JointType::Fixed && j.mimic_of.empty())
+      model->active_joints_.push_back(j.name);
+  }
+  // Mimic chains must end at an active joint.
+  for (const auto& j : model->joints_)
+  {
+    std::string at = j.mimic_of;
+    for (int hops = 0; !at.empty(); ++hops)
+    {
+      if (hops > static_cast<int>(model->joints_.size()))
+        throw InputError("joint '" + j.name + "': mimic chain forms a cycle");
+      const auto it = std::find_if(model->joints_.begin(), model->joints_.end(),
+                                   [&](const Joint& other) { return other.name == at; });
+      if (it->type == JointType::Fixed)
+        throw InputError("joint '" + j.name + "' mimics fixed joint '" + at + "'");
+      at = it->mimic_of;
+    }
+  }
+
+  model->base_frame_ = options.base_frame.empty() ? model->root_link_ : options.base_frame;
+  if (!link_index.count(model->base_frame_))
+    throw InputError("base frame '" + model->base_frame_ + "' is not a link of the URDF");
+  model->base_link_index_ = link_index.at(model->base_frame_);
+
+  for (std::size_t li = 0; li < order.size(); ++li)
+  {
+    const auto& link = order[li];
+    LinkGeometry lg;
+    lg.link = link->name;
+    lg.link_index = static_cast<int>(li);
+    struct Item
+    {
+      urdf::GeometrySharedPtr geometry;
+      urdf::Pose origin;
+    };
+    std::vector<Item> items;
+    if (options.use_collision)
+    {
+      for (const auto& c : link->collision_array)
+        if (c && c->geometry)
+          items.push_back({c->geometry, c->origin});
+      if (items.empty() && link->collision && link->collision->geometry)
+        items.push_back({link->collision->geometry, link->collision->origin});
+    }
+    else
+    {
+      for (const auto& v : link->visual_array)
+        if (v && v->geometry)
+          items.push_back({v->geometry, v->origin});
+      if (items.empty() && link->visual && link->visual->geometry)
+        items.push_back({link->visual->geometry, link->visual->origin});
+    }
+    for (const auto& item : items)
+    {
+      TriangleMesh part;
+      const urdf::Geometry& g = *item.geometry;
+      switch (g.type)
+      {
+        case urdf::Geometry::BOX:
+        {
+          const auto& b = static_cast<const urdf::Box&>(g);
+          part = makeBox({b.dim.x, b.dim.y, b.dim.z});
+          break;
+        }
+        case urdf::Geometry::CYLINDER:
+        {
+          const auto& c = static_cast<const urdf::Cylinder&>(g);
+          part = makeCylinder(c.radius, c.length, options.cylinder_segments);
+          break;
+        }
+        case urdf::Geometry::SPHERE:
+          part = makeSphere(static_cast<const urdf::Sphere&>(g).radius);
+          break;
+        case urdf::Geometry::MESH:
+        {
+          const auto& m = static_cast<const urdf::Mesh&>(g);
+          const std::string path = resolveUri(m.filename, urdf_dir, options);
+          try
+          {
+            if (path.empty())
+              throw InputError("cannot resolve mesh URI '" + m.filename + "'");
+            part = loadMeshFile(path);
+          }
+          catch (const InputError& e)
+          {
+            const std::string message = "link '" + link->name + "', mesh '" + m.filename + "': " + e.what();
+            if (!options.skip_missing_meshes)
+              throw InputError(message);
+            logMessage(LogLevel::Warn, message + " (link skipped)");
+            continue;
+          }
+          part.scale(Eigen::Vector3f(static_cast<float>(m.scale.x), static_cast<float>(m.scale.y),
+                                     static_cast<float>(m.scale.z)));
+          break;
+        }
+        default:
+          continue;
+      }
+      lg.mesh.append(part, toIsometry(item.origin).cast<float>());
+    }
+    if (!lg.mesh.empty())
+      model->geometry_.push_back(std::move(lg));
+  }
+  return model;
+}
+
+int RobotModel::linkIndex(const std::string& link) const
+{
+  const auto it = std::find(link_names_.begin(), link_names_.end(), link);
+  return it == link_names_.end() ? -1 : static_cast<int>(it - link_names_.begin());
+}
+
+bool RobotModel::hasJoint(const std::string& joint) const
+{
+  return std::any_of(joints_.begin(), joints_.end(), [&](const Joint& j) { return j.name == joint; });
+}
+
+std::vector<std::string> RobotModel::jointNames() const
+{
+  std::vector<std::string> names;
+  for (const auto& j : joints_)
+    names.push_back(j.name);
+  return names;
+}
+
+std::size_t RobotModel::triangleCount() const
+{
+  std::size_t n = 0;
+  for (const auto& g : geometry_)
+    n += g.mesh.triangles.size();
+  return n;
+}
+
+PosedRobot RobotModel::forwardKinematics(const JointPositions& positions) const
+{
+  PosedRobot out;
+  forwardKinematics(positions, out);
+  return out;
+}
+
+void RobotModel::forwardKinematics(const JointPositions& positions, PosedRobot& out) const
+{
+  std::string missing;
+  for (const auto& name : active_joints_)
+  {
+    const auto it = positions.find(name);
+    if (it == positions.end())
+      missing += (missing.empty() ? "" : ", ") + name;
+    else if (!std::isfinite(it->second))
+      throw InputError("joint '" + name + "' has a non-finite position");
+  }
+  if (!missing.empty())
+    throw InputError("joint positions lack: " + missing);
+
+  std::function<double(const Joint&)> position = [&](const Joint& j) -> double {
+    if (j.mimic_of.empty())
+      return positions.at(j.name);
+    const auto it = std::find_if(joints_.begin(), joints_.end(), [&](const Joint& o) { return o.name == j.mimic_of; });
+    return j.multiplier * position(*it) + j.offset;
+  };
+
+  std::vector<Eigen::Isometry3d> T_root_link(link_names_.size(), Eigen::Isometry3d::Identity());
+  for (const auto& j : joints_)
+  {
+    Eigen::Isometry3d T_joint = Eigen::Isometry3d::Identity();
+    if (j.type != JointType::Fixed)
+    {
+      const double q = position(j);
+      if (j.has_limits && (q < j.lower - 1e-9 || q > j.upper + 1e-9))
+      {
+        std::lock_guard<std::mutex> lock(warn_mutex_);
+        if (!warned_limits_[j.name])
+        {
+          warned_limits_[j.name] = true;
+          std::ostringstream msg;
+          msg << "joint '" << j.name << "' position " << q << " is outside its limits [" << j.lower << ", " << j.upper
+              << "] (warned once)";
+          logMessage(LogLevel::Warn, msg.str());
+        }
+      }
+      if (j.type == JointType::Revolute)
+        T_joint.linear() = Eigen::AngleAxisd(q, j.axis).toRotationMatrix();
+      else
+        T_joint.translation() = q * j.axis;
+    }
+    T_root_link[j.child_link] = T_root_link[j.parent_link] * j.T_parent_joint * T_joint;
+  }
+  const Eigen::Isometry3d T_base_root = T_root_link[base_link_index_].inverse();
+  out.T_base_link.resize(link_names_.size());
+  for (std::size_t i = 0; i < link_names_.size(); ++i)
+    out.T_base_link[i] = T_base_root * T_root_link[i];
+
+  out.T_base_geometry.resize(geometry_.size());
+  out.bounds_base.setEmpty();
+  for (std::size_t g = 0; g < geometry_.size(); ++g)
+  {
+    out.T_base_geometry[g] = out.T_base_link[geometry_[g].link_index].cast<float>();
+    Eigen::AlignedBox3f box;
+    for (const auto& v : geometry_[g].mesh.vertices)
+      box.extend(out.T_base_geometry[g] * v);
+    out.bounds_base.extend(box.cast<double>());
+  }
+}
+
+TriangleMesh PosedRobot::mergedMesh(const std::vector<LinkGeometry>& geometry) const
+{
+  TriangleMesh merged;
+  for (std::size_t g = 0; g < geometry.size() && g < T_base_geometry.size(); ++g)
+    merged.append(geometry[g].mesh, T_base_geometry[g]);
+  return merged;
+}
+
+}  // namespace virtual_sensor_calibration

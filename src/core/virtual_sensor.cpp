@@ -1,0 +1,281 @@
+#include "virtual_sensor_calibration/virtual_sensor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+constexpr float kNearPlaneM = 0.05f;
+}
+
+CameraIntrinsics CameraIntrinsics::scaled(double fraction) const
+{
+  CameraIntrinsics c = *this;
+  fraction = std::min(1.0, std::max(fraction, 1e-3));
+  c.width = std::max(1, static_cast<int>(std::lround(width * fraction)));
+  c.height = std::max(1, static_cast<int>(std::lround(height * fraction)));
+  const double sx = static_cast<double>(c.width) / width, sy = static_cast<double>(c.height) / height;
+  c.fx = fx * sx;
+  c.fy = fy * sy;
+  c.cx = (cx + 0.5) * sx - 0.5;
+  c.cy = (cy + 0.5) * sy - 0.5;
+  return c;
+}
+
+void TriangleScene::clear()
+{
+  v0.clear();
+  v1.clear();
+  v2.clear();
+  normal.clear();
+  tag.clear();
+}
+
+void TriangleScene::add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int triangle_tag)
+{
+  const std::size_t n = size() + mesh.triangles.size();
+  v0.reserve(n);
+  v1.reserve(n);
+  v2.reserve(n);
+  normal.reserve(n);
+  tag.reserve(n);
+  for (const auto& t : mesh.triangles)
+  {
+    const Eigen::Vector3f a = T_base_mesh * mesh.vertices[t[0]];
+    const Eigen::Vector3f b = T_base_mesh * mesh.vertices[t[1]];
+    const Eigen::Vector3f c = T_base_mesh * mesh.vertices[t[2]];
+    const Eigen::Vector3f n_raw = (b - a).cross(c - a);
+    const float len = n_raw.norm();
+    if (!(len > 1e-12f))
+      continue;  // degenerate
+    v0.push_back(a);
+    v1.push_back(b);
+    v2.push_back(c);
+    normal.push_back(n_raw / len);
+    tag.push_back(triangle_tag);
+  }
+}
+
+void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed)
+{
+  const auto& geometry = model.geometry();
+  for (std::size_t g = 0; g < geometry.size(); ++g)
+    add(geometry[g].mesh, posed.T_base_geometry[g], geometry[g].link_index);
+}
+
+void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Eigen::Isometry3d& T_base_camera,
+                 bool cull_back_faces, DepthImage& out)
+{
+  const int W = K.width, H = K.height;
+  out.width = W;
+  out.height = H;
+  out.depth_m.assign(static_cast<std::size_t>(W) * H, std::numeric_limits<float>::quiet_NaN());
+  out.triangle.assign(static_cast<std::size_t>(W) * H, -1);
+  std::vector<float> inv_depth(static_cast<std::size_t>(W) * H, 0.0f);
+
+  const Eigen::Isometry3f T_camera_base = T_base_camera.inverse().cast<float>();
+  const Eigen::Matrix3f R = T_camera_base.linear();
+  const Eigen::Vector3f t = T_camera_base.translation();
+  const float fx = static_cast<float>(K.fx), fy = static_cast<float>(K.fy);
+  const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
+
+  for (std::size_t i = 0; i < scene.size(); ++i)
+  {
+    const Eigen::Vector3f p[3] = {R * scene.v0[i] + t, R * scene.v1[i] + t, R * scene.v2[i] + t};
+    const Eigen::Vector3f n = R * scene.normal[i];
+    const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
+    if (cull_back_faces && plane_c >= 0.0f)
+      continue;  // facing away from the camera (or seen edge-on)
+    if (std::abs(plane_c) < 1e-9f)
+      continue;
+    // Screen box of the part in front of the near plane (clip the polygon against z = near).
+    float umin = std::numeric_limits<float>::max(), umax = -umin, vmin = umin, vmax = -umin;
+    int in_front = 0;
+    auto extend = [&](const Eigen::Vector3f& q) {
+      const float u = fx * q.x() / q.z() + cx, v = fy * q.y() / q.z() + cy;
+      umin = std::min(umin, u);
+      umax = std::max(umax, u);
+      vmin = std::min(vmin, v);
+      vmax = std::max(vmax, v);
+    };
+    for (int k = 0; k < 3; ++k)
+    {
+      const Eigen::Vector3f& a = p[k];
+      const Eigen::Vector3f& b = p[(k + 1) % 3];
+      if (a.z() >= kNearPlaneM)
+      {
+        extend(a);
+        ++in_front;
+      }
+      if ((a.z() >= kNearPlaneM) != (b.z() >= kNearPlaneM))
+      {
+        const float s = (kNearPlaneM - a.z()) / (b.z() - a.z());
+        extend(a + s * (b - a));
+      }
+    }
+    if (in_front == 0 && umin > umax)
+      continue;
+    const int u0 = std::max(0, static_cast<int>(std::ceil(umin))), u1 = std::min(W - 1, static_cast<int>(std::floor(umax)));
+    const int w0 = std::max(0, static_cast<int>(std::ceil(vmin))), w1 = std::min(H - 1, static_cast<int>(std::floor(vmax)));
+    if (u0 > u1 || w0 > w1)
+      continue;
+
+    // Edge functions e_k(d) = d . (p_k x p_k+1) for the pixel ray d = (x, y, 1): linear in x and y.
+    Eigen::Vector3f e[3];
+    for (int k = 0; k < 3; ++k)
+      e[k] = p[k].cross(p[(k + 1) % 3]);
+    // Inside when all three share the sign of det(p0, p1, p2) = n . p0, the triangle's orientation seen from the origin.
+    const float orient = plane_c < 0.0f ? -1.0f : 1.0f;
+    const float inv_c = 1.0f / plane_c;
+    for (int v = w0; v <= w1; ++v)
+    {
+      const float y = (static_cast<float>(v) - cy) / fy;
+      float* row_inv = &inv_depth[static_cast<std::size_t>(v) * W];
+      for (int u = u0; u <= u1; ++u)
+      {
+        const float x = (static_cast<float>(u) - cx) / fx;
+        const float s0 = orient * (e[0].x() * x + e[0].y() * y + e[0].z());
+        const float s1 = orient * (e[1].x() * x + e[1].y() * y + e[1].z());
+        const float s2 = orient * (e[2].x() * x + e[2].y() * y + e[2].z());
+        if (s0 < 0.0f || s1 < 0.0f || s2 < 0.0f)
+          continue;
+        const float iz = (n.x() * x + n.y() * y + n.z()) * inv_c;  // 1 / depth
+        if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
+          continue;
+        row_inv[u] = iz;
+        out.triangle[static_cast<std::size_t>(v) * W + u] = static_cast<std::int32_t>(i);
+      }
+    }
+  }
+  for (std::size_t k = 0; k < inv_depth.size(); ++k)
+    if (out.triangle[k] >= 0)
+      out.depth_m[k] = 1.0f / inv_depth[k];
+}
+
+VirtualSensor::VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics,
+                             const VirtualSensorSettings& settings)
+  : model_(model)
+  , intrinsics_(intrinsics)
+  , render_intrinsics_(intrinsics.scaled(settings.resolution_fraction))
+  , settings_(settings)
+{
+  const auto& geometry = model.geometry();
+  double total = 0.0;
+  for (std::size_t g = 0; g < geometry.size(); ++g)
+  {
+    const auto& mesh = geometry[g].mesh;
+    for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+    {
+      const auto& tri = mesh.triangles[t];
+      const double area = 0.5 * (mesh.vertices[tri[1]] - mesh.vertices[tri[0]])
+                                    .cross(mesh.vertices[tri[2]] - mesh.vertices[tri[0]])
+                                    .cast<double>()
+                                    .norm();
+      if (area <= 0.0)
+        continue;
+      total += area;
+      cumulative_area_.push_back(total);
+      triangle_ref_.emplace_back(static_cast<int>(g), static_cast<int>(t));
+    }
+  }
+}
+
+void VirtualSensor::scan(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out)
+{
+  if (settings_.mode == VirtualScanMode::Visible)
+    scanVisible(posed, T_base_camera, out);
+  else
+    scanSurface(posed, out);
+}
+
+void VirtualSensor::scanVisible(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out)
+{
+  scene_.clear();
+  scene_.addRobot(model_, posed);
+  renderDepth(scene_, render_intrinsics_, T_base_camera, true, depth_);
+  out.points.clear();
+  out.link_index.clear();
+  const Eigen::Isometry3f T = T_base_camera.cast<float>();
+  const Eigen::Vector3f camera_base = T.translation();
+  const auto& K = render_intrinsics_;
+  for (int v = 0; v < depth_.height; ++v)
+    for (int u = 0; u < depth_.width; ++u)
+    {
+      const std::size_t k = static_cast<std::size_t>(v) * depth_.width + u;
+      const int tri = depth_.triangle[k];
+      if (tri < 0)
+        continue;
+      const float z = depth_.depth_m[k];
+      const Eigen::Vector3f p_camera(static_cast<float>((u - K.cx) / K.fx) * z, static_cast<float>((v - K.cy) / K.fy) * z, z);
+      const Eigen::Vector3f p = T * p_camera;
+      Eigen::Vector3f n = scene_.normal[tri];
+      if (n.dot(camera_base - p) < 0.0f)
+        n = -n;
+      pcl::PointNormal pt;
+      pt.x = p.x();
+      pt.y = p.y();
+      pt.z = p.z();
+      pt.normal_x = n.x();
+      pt.normal_y = n.y();
+      pt.normal_z = n.z();
+      pt.curvature = 0.0f;
+      out.points.push_back(pt);
+      out.link_index.push_back(scene_.tag[tri]);
+    }
+  out.points.width = static_cast<std::uint32_t>(out.points.size());
+  out.points.height = 1;
+  out.points.is_dense = true;
+}
+
+void VirtualSensor::scanSurface(const PosedRobot& posed, VirtualScan& out) const
+{
+  out.points.clear();
+  out.link_index.clear();
+  if (cumulative_area_.empty())
+    return;
+  const double total = cumulative_area_.back();
+  const std::size_t count = settings_.surface_density_per_m2 > 0.0
+                                ? static_cast<std::size_t>(std::lround(settings_.surface_density_per_m2 * total))
+                                : static_cast<std::size_t>(std::max(0, settings_.surface_points));
+  std::mt19937 rng(settings_.surface_seed);
+  std::uniform_real_distribution<double> area_draw(0.0, total);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  out.points.reserve(count);
+  out.link_index.reserve(count);
+  const auto& geometry = model_.geometry();
+  for (std::size_t i = 0; i < count; ++i)
+  {
+    const auto it = std::upper_bound(cumulative_area_.begin(), cumulative_area_.end(), area_draw(rng));
+    const std::size_t ti = std::min(static_cast<std::size_t>(it - cumulative_area_.begin()), triangle_ref_.size() - 1);
+    const int g = triangle_ref_[ti].first;
+    const auto& mesh = geometry[g].mesh;
+    const auto& tri = mesh.triangles[triangle_ref_[ti].second];
+    const Eigen::Vector3f& a = mesh.vertices[tri[0]];
+    const Eigen::Vector3f& b = mesh.vertices[tri[1]];
+    const Eigen::Vector3f& c = mesh.vertices[tri[2]];
+    const float r1 = std::sqrt(unit(rng)), r2 = unit(rng);
+    const Eigen::Vector3f p_link = (1.0f - r1) * a + r1 * (1.0f - r2) * b + r1 * r2 * c;
+    const Eigen::Isometry3f& T = posed.T_base_geometry[g];
+    const Eigen::Vector3f p = T * p_link;
+    const Eigen::Vector3f n = (T.linear() * (b - a).cross(c - a)).normalized();
+    pcl::PointNormal pt;
+    pt.x = p.x();
+    pt.y = p.y();
+    pt.z = p.z();
+    pt.normal_x = n.x();
+    pt.normal_y = n.y();
+    pt.normal_z = n.z();
+    pt.curvature = 0.0f;
+    out.points.push_back(pt);
+    out.link_index.push_back(geometry[g].link_index);
+  }
+  out.points.width = static_cast<std::uint32_t>(out.points.size());
+  out.points.height = 1;
+  out.points.is_dense = true;
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,437 @@
+#include "virtual_sensor_calibration/ros/ros_conversions.h"
+
+#include <pcl_conversions/pcl_conversions.h>
+#include <ros/console.h>
+#include <XmlRpcValue.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <sstream>
+
+namespace virtual_sensor_calibration
+{
+namespace
+{
+const char* kCoreLogger = "core";
+
+const sensor_msgs::PointField* findField(const sensor_msgs::PointCloud2& msg, const std::string& name)
+{
+  for (const auto& f : msg.fields)
+    if (f.name == name)
+      return &f;
+  return nullptr;
+}
+
+std::string number(double v)
+{
+  std::ostringstream out;
+  out << v;
+  return out.str();
+}
+
+std::string withUnit(const std::string& value, const std::string& unit)
+{
+  return unit.empty() ? value : value + " " + unit;
+}
+
+std::string qualified(const ros::NodeHandle& nh, const std::string& name)
+{
+  return nh.resolveName(name);
+}
+
+bool isNumber(const XmlRpc::XmlRpcValue& v)
+{
+  return v.getType() == XmlRpc::XmlRpcValue::TypeDouble || v.getType() == XmlRpc::XmlRpcValue::TypeInt;
+}
+
+double toNumber(XmlRpc::XmlRpcValue& v)
+{
+  return v.getType() == XmlRpc::XmlRpcValue::TypeInt ? static_cast<double>(static_cast<int>(v))
+                                                     : static_cast<double>(v);
+}
+
+std::string typeName(const XmlRpc::XmlRpcValue& v)
+{
+  switch (v.getType())
+  {
+    case XmlRpc::XmlRpcValue::TypeBoolean:
+      return "a bool";
+    case XmlRpc::XmlRpcValue::TypeInt:
+      return "an int";
+    case XmlRpc::XmlRpcValue::TypeDouble:
+      return "a double";
+    case XmlRpc::XmlRpcValue::TypeString:
+      return "a string";
+    case XmlRpc::XmlRpcValue::TypeArray:
+      return "a list";
+    case XmlRpc::XmlRpcValue::TypeStruct:
+      return "a map";
+    default:
+      return "of an unsupported type";
+  }
+}
+}  // namespace
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg)
+{
+  const sensor_msgs::PointField* fx = findField(msg, "x");
+  const sensor_msgs::PointField* fy = findField(msg, "y");
+  const sensor_msgs::PointField* fz = findField(msg, "z");
+  if (!fx || !fy || !fz)
+    throw InputError("cloud has no x, y and z fields");
+  for (const auto* f : {fx, fy, fz})
+  {
+    if (f->datatype != sensor_msgs::PointField::FLOAT32)
+      throw InputError("cloud field '" + f->name + "' is not float32");
+    if (f->offset + 4 > msg.point_step)
+      throw InputError("cloud field '" + f->name + "' lies outside point_step");
+  }
+  if (msg.is_bigendian)
+    throw InputError("big-endian clouds are not supported");
+  const std::size_t points = static_cast<std::size_t>(msg.width) * msg.height;
+  if (points > 0 && (msg.point_step == 0 || msg.row_step < static_cast<std::size_t>(msg.width) * msg.point_step ||
+                     msg.data.size() < static_cast<std::size_t>(msg.row_step) * msg.height))
+    throw InputError("cloud data (" + std::to_string(msg.data.size()) + " bytes) does not match width " +
+                     std::to_string(msg.width) + ", height " + std::to_string(msg.height) + ", point_step " +
+                     std::to_string(msg.point_step) + ", row_step " + std::to_string(msg.row_step));
+
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  cloud->width = msg.width;
+  cloud->height = msg.height;
+  cloud->is_dense = false;
+  cloud->points.resize(points);
+  for (std::uint32_t r = 0; r < msg.height; ++r)
+  {
+    const std::uint8_t* row = msg.data.data() + static_cast<std::size_t>(r) * msg.row_step;
+    for (std::uint32_t c = 0; c < msg.width; ++c)
+    {
+      const std::uint8_t* p = row + static_cast<std::size_t>(c) * msg.point_step;
+      pcl::PointXYZ& q = cloud->points[static_cast<std::size_t>(r) * msg.width + c];
+      std::memcpy(&q.x, p + fx->offset, 4);
+      std::memcpy(&q.y, p + fy->offset, 4);
+      std::memcpy(&q.z, p + fz->offset, 4);
+    }
+  }
+  return cloud;
+}
+
+std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  return static_cast<std::size_t>(std::count_if(cloud.points.begin(), cloud.points.end(), [](const pcl::PointXYZ& p) {
+    return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+  }));
+}
+
+template <typename PointT>
+sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<PointT>& cloud, const std::string& frame_id,
+                                    const ros::Time& stamp)
+{
+  sensor_msgs::PointCloud2 msg;
+  pcl::toROSMsg(cloud, msg);
+  msg.header.frame_id = frame_id;
+  msg.header.stamp = stamp;
+  return msg;
+}
+template sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<pcl::PointXYZ>&, const std::string&,
+                                             const ros::Time&);
+template sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<pcl::PointNormal>&, const std::string&,
+                                             const ros::Time&);
+
+geometry_msgs::Transform transformFromEigen(const Eigen::Isometry3d& T)
+{
+  geometry_msgs::Transform t;
+  const Eigen::Quaterniond q(T.linear());
+  t.translation.x = T.translation().x();
+  t.translation.y = T.translation().y();
+  t.translation.z = T.translation().z();
+  t.rotation.x = q.x();
+  t.rotation.y = q.y();
+  t.rotation.z = q.z();
+  t.rotation.w = q.w();
+  return t;
+}
+
+Eigen::Isometry3d eigenFromTransform(const geometry_msgs::Transform& t)
+{
+  Eigen::Quaterniond q(t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z);
+  if (q.norm() < 1e-9)
+    q = Eigen::Quaterniond::Identity();
+  return poseFromXyzQuat(Eigen::Vector3d(t.translation.x, t.translation.y, t.translation.z), q.normalized());
+}
+
+geometry_msgs::Pose poseFromEigen(const Eigen::Isometry3d& T)
+{
+  const geometry_msgs::Transform t = transformFromEigen(T);
+  geometry_msgs::Pose p;
+  p.position.x = t.translation.x;
+  p.position.y = t.translation.y;
+  p.position.z = t.translation.z;
+  p.orientation = t.rotation;
+  return p;
+}
+
+Eigen::Isometry3d eigenFromPose(const geometry_msgs::Pose& p)
+{
+  const Eigen::Vector3d xyz(p.position.x, p.position.y, p.position.z);
+  const Eigen::Quaterniond q(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z);
+  if (!xyz.allFinite() || !q.coeffs().allFinite())
+    throw InputError("pose is not finite");
+  if (std::abs(q.norm() - 1.0) > 0.01)
+    throw InputError("pose quaternion has length " + number(q.norm()) + ", not 1");
+  return poseFromXyzQuat(xyz, q.normalized());
+}
+
+geometry_msgs::TransformStamped stampedTransform(const Eigen::Isometry3d& T_parent_child, const std::string& parent,
+                                                 const std::string& child, const ros::Time& stamp)
+{
+  geometry_msgs::TransformStamped t;
+  t.header.stamp = stamp;
+  t.header.frame_id = parent;
+  t.child_frame_id = child;
+  t.transform = transformFromEigen(T_parent_child);
+  return t;
+}
+
+std::string describePose(const Eigen::Isometry3d& T)
+{
+  const Eigen::Vector3d rpy = rpyFromRotation(T.linear());
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), "xyz (%.4f, %.4f, %.4f) m, rpy (%.4f, %.4f, %.4f) rad", T.translation().x(),
+                T.translation().y(), T.translation().z(), rpy.x(), rpy.y(), rpy.z());
+  return buf;
+}
+
+void readCoreParameters(const ros::NodeHandle& nh, CalibrationSettings& settings, const std::string& logger)
+{
+  using Type = ParameterInfo::Type;
+  for (const ParameterInfo& info : parameterTable())
+  {
+    XmlRpc::XmlRpcValue v;
+    const bool set = nh.getParam(info.name, v);
+    if (set)
+    {
+      const std::string where = "parameter " + qualified(nh, info.name);
+      try
+      {
+        switch (info.type)
+        {
+          case Type::String:
+            if (v.getType() != XmlRpc::XmlRpcValue::TypeString)
+              throw InputError("must be a string, not " + typeName(v));
+            setParameter(settings, info.name, static_cast<std::string>(v));
+            break;
+          case Type::Bool:
+            if (v.getType() == XmlRpc::XmlRpcValue::TypeBoolean)
+              setParameter(settings, info.name, static_cast<bool>(v) ? 1.0 : 0.0);
+            else if (isNumber(v))
+              setParameter(settings, info.name, toNumber(v));
+            else
+              throw InputError("must be true or false, not " + typeName(v));
+            break;
+          case Type::DoubleList:
+          {
+            std::vector<double> list;
+            if (isNumber(v))
+              list.push_back(toNumber(v));
+            else if (v.getType() == XmlRpc::XmlRpcValue::TypeArray)
+            {
+              for (int i = 0; i < v.size(); ++i)
+              {
+                if (!isNumber(v[i]))
+                  throw InputError("must be a list of numbers");
+                list.push_back(toNumber(v[i]));
+              }
+            }
+            else
+              throw InputError("must be a list of numbers, not " + typeName(v));
+            setParameter(settings, info.name, list);
+            break;
+          }
+          default:
+            if (!isNumber(v))
+              throw InputError("must be a number, not " + typeName(v));
+            setParameter(settings, info.name, toNumber(v));
+        }
+      }
+      catch (const InputError& e)
+      {
+        throw InputError(where + ": " + e.what());
+      }
+      catch (const XmlRpc::XmlRpcException& e)
+      {
+        throw InputError(where + ": " + e.getMessage());
+      }
+    }
+    ROS_INFO_NAMED(logger, "%s = %s%s", info.name.c_str(), parameterValueText(settings, info.name).c_str(),
+                   set ? "" : " (default)");
+  }
+}
+
+double readDoubleParam(const ros::NodeHandle& nh, const std::string& name, double default_value, double min_value,
+                       double max_value, const std::string& unit, const std::string& logger)
+{
+  double value = default_value;
+  XmlRpc::XmlRpcValue v;
+  const bool set = nh.getParam(name, v);
+  if (set)
+  {
+    if (!isNumber(v))
+      throw InputError("parameter " + qualified(nh, name) + " must be a number, not " + typeName(v));
+    value = toNumber(v);
+  }
+  if (!std::isfinite(value) || value < min_value || value > max_value)
+    throw InputError("parameter " + qualified(nh, name) + " = " + number(value) + " is outside [" + number(min_value) +
+                     ", " + number(max_value) + "]" + (unit.empty() ? "" : " " + unit));
+  ROS_INFO_NAMED(logger, "%s = %s%s", name.c_str(), withUnit(number(value), unit).c_str(), set ? "" : " (default)");
+  return value;
+}
+
+int readIntParam(const ros::NodeHandle& nh, const std::string& name, int default_value, int min_value, int max_value,
+                 const std::string& unit, const std::string& logger)
+{
+  int value = default_value;
+  XmlRpc::XmlRpcValue v;
+  const bool set = nh.getParam(name, v);
+  if (set)
+  {
+    if (v.getType() != XmlRpc::XmlRpcValue::TypeInt)
+      throw InputError("parameter " + qualified(nh, name) + " must be an integer, not " + typeName(v));
+    value = static_cast<int>(v);
+  }
+  if (value < min_value || value > max_value)
+    throw InputError("parameter " + qualified(nh, name) + " = " + std::to_string(value) + " is outside [" +
+                     std::to_string(min_value) + ", " + std::to_string(max_value) + "]" +
+                     (unit.empty() ? "" : " " + unit));
+  ROS_INFO_NAMED(logger, "%s = %s%s", name.c_str(), withUnit(std::to_string(value), unit).c_str(),
+                 set ? "" : " (default)");
+  return value;
+}
+
+bool readBoolParam(const ros::NodeHandle& nh, const std::string& name, bool default_value, const std::string& logger)
+{
+  bool value = default_value;
+  XmlRpc::XmlRpcValue v;
+  const bool set = nh.getParam(name, v);
+  if (set)
+  {
+    if (v.getType() == XmlRpc::XmlRpcValue::TypeBoolean)
+      value = static_cast<bool>(v);
+    else if (v.getType() == XmlRpc::XmlRpcValue::TypeInt && (static_cast<int>(v) == 0 || static_cast<int>(v) == 1))
+      value = static_cast<int>(v) == 1;
+    else
+      throw InputError("parameter " + qualified(nh, name) + " must be true or false, not " + typeName(v));
+  }
+  ROS_INFO_NAMED(logger, "%s = %s%s", name.c_str(), value ? "true" : "false", set ? "" : " (default)");
+  return value;
+}
+
+std::string readStringParam(const ros::NodeHandle& nh, const std::string& name, const std::string& default_value,
+                            const std::string& logger, const std::vector<std::string>& choices)
+{
+  std::string value = default_value;
+  XmlRpc::XmlRpcValue v;
+  const bool set = nh.getParam(name, v);
+  if (set)
+  {
+    if (v.getType() != XmlRpc::XmlRpcValue::TypeString)
+      throw InputError("parameter " + qualified(nh, name) + " must be a string, not " + typeName(v));
+    value = static_cast<std::string>(v);
+  }
+  if (!choices.empty() && std::find(choices.begin(), choices.end(), value) == choices.end())
+  {
+    std::string list;
+    for (const auto& c : choices)
+      list += (list.empty() ? "" : ", ") + c;
+    throw InputError("parameter " + qualified(nh, name) + " = \"" + value + "\" is not one of: " + list);
+  }
+  ROS_INFO_NAMED(logger, "%s = \"%s\"%s", name.c_str(), value.c_str(), set ? "" : " (default)");
+  return value;
+}
+
+bool readDoubleListParam(const ros::NodeHandle& nh, const std::string& name, std::vector<double>& out)
+{
+  XmlRpc::XmlRpcValue v;
+  if (!nh.getParam(name, v))
+    return false;
+  if (v.getType() != XmlRpc::XmlRpcValue::TypeArray)
+    throw InputError("parameter " + qualified(nh, name) + " must be a list of numbers, not " + typeName(v));
+  out.clear();
+  for (int i = 0; i < v.size(); ++i)
+  {
+    if (!isNumber(v[i]))
+      throw InputError("parameter " + qualified(nh, name) + ": element " + std::to_string(i) + " is not a number");
+    out.push_back(toNumber(v[i]));
+  }
+  return true;
+}
+
+bool readPoseParam(const ros::NodeHandle& nh, const std::string& name, Eigen::Isometry3d& pose)
+{
+  XmlRpc::XmlRpcValue v;
+  if (!nh.getParam(name, v))
+    return false;
+  const std::string what = "parameter " + qualified(nh, name);
+  if (v.getType() == XmlRpc::XmlRpcValue::TypeString)
+  {
+    pose = parseXyzRpy(static_cast<std::string>(v), what);
+    return true;
+  }
+  std::vector<double> values;
+  if (v.getType() == XmlRpc::XmlRpcValue::TypeArray)
+    for (int i = 0; i < v.size(); ++i)
+      if (isNumber(v[i]))
+        values.push_back(toNumber(v[i]));
+  if (v.getType() != XmlRpc::XmlRpcValue::TypeArray || values.size() != 6 || static_cast<int>(values.size()) != v.size())
+    throw InputError(what + " must be \"x y z roll pitch yaw\" (m, rad) or a list of 6 numbers");
+  for (double x : values)
+    if (!std::isfinite(x))
+      throw InputError(what + " has a value that is not finite");
+  pose = poseFromXyzRpy(Eigen::Vector3d(values[0], values[1], values[2]),
+                        Eigen::Vector3d(values[3], values[4], values[5]));
+  return true;
+}
+
+void warnUnknownParams(const ros::NodeHandle& nh, const std::vector<std::string>& known, const std::string& logger)
+{
+  std::vector<std::string> names;
+  if (!nh.getParamNames(names))
+    return;
+  const std::string prefix = nh.getNamespace() + "/";
+  for (const auto& full : names)
+  {
+    if (full.compare(0, prefix.size(), prefix) != 0)
+      continue;
+    std::string name = full.substr(prefix.size());
+    name = name.substr(0, name.find('/'));
+    bool ok = std::find(known.begin(), known.end(), name) != known.end();
+    for (const auto& p : parameterTable())
+      ok = ok || p.name == name;
+    if (!ok)
+      ROS_WARN_NAMED(logger, "parameter %s is not used (a typo?)", full.c_str());
+  }
+}
+
+void installRosLogSink()
+{
+  setLogSink([](LogLevel level, const std::string& message) {
+    switch (level)
+    {
+      case LogLevel::Debug:
+        ROS_DEBUG_NAMED(kCoreLogger, "%s", message.c_str());
+        break;
+      case LogLevel::Info:
+        ROS_INFO_NAMED(kCoreLogger, "%s", message.c_str());
+        break;
+      case LogLevel::Warn:
+        ROS_WARN_NAMED(kCoreLogger, "%s", message.c_str());
+        break;
+      case LogLevel::Error:
+        ROS_ERROR_NAMED(kCoreLogger, "%s", message.c_str());
+        break;
+    }
+  });
+}
+
+}  // namespace virtual_sensor_calibration

@@ -1,0 +1,238 @@
+// Offline calibration on PCD files: the pose of the clouds' frame in the robot's base frame.
+// Exit codes: 0 converged, 3 not converged (the JSON carries a "reason"), 2 bad input.
+#include "tool_common.h"
+#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/image_report.h"
+#include "virtual_sensor_calibration/result_io.h"
+
+#include <sys/stat.h>
+
+#include <iostream>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+void usage(std::ostream& out)
+{
+  out << "usage: calibrate --urdf ROBOT.urdf --frame JOINTS.yaml CLOUD.pcd [--frame JOINTS2.yaml CLOUD2.pcd ...]\n"
+         "                 --initial \"x y z roll pitch yaw\" [--base-frame LINK] [--params P.yaml]\n"
+         "                 [--output RESULT.yaml] [--report DIR] [--json]\n"
+         "  --initial   guessed pose of the clouds' frame in the base frame (m, rad, URDF roll-pitch-yaw)\n"
+         "  --frame     a joint-state YAML and the cloud taken at that state; several frames are views of one\n"
+         "              fixed camera with the robot in different poses, solved together\n"
+         "  --params    YAML of tunables (see README); unknown keys are an error\n"
+         "  --output    result YAML, plus .launch and .urdf snippets beside it\n"
+         "  --report    directory for before/after residual images (PNG)\n"
+         "  --json      print one JSON object on stdout\n"
+         "exit: 0 converged, 3 not converged, 2 bad input\n";
+}
+
+struct Args
+{
+  std::string urdf, base_frame, params, output, report;
+  std::vector<std::pair<std::string, std::string>> frames;
+  std::string initial;
+  bool json = false;
+};
+
+Args parse(int argc, char** argv)
+{
+  Args a;
+  bool have_initial = false;
+  for (int i = 1; i < argc; ++i)
+  {
+    const std::string arg = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc)
+        throw vsc::InputError(arg + " needs a value");
+      return argv[++i];
+    };
+    if (arg == "--urdf")
+      a.urdf = next();
+    else if (arg == "--frame")
+    {
+      const std::string joints = next();
+      a.frames.emplace_back(joints, next());
+    }
+    else if (arg == "--initial")
+      a.initial = next(), have_initial = true;
+    else if (arg == "--base-frame")
+      a.base_frame = next();
+    else if (arg == "--params")
+      a.params = next();
+    else if (arg == "--output")
+      a.output = next();
+    else if (arg == "--report")
+      a.report = next();
+    else if (arg == "--json")
+      a.json = true;
+    else
+      throw vsc::InputError("unknown argument '" + arg + "' (see --help)");
+  }
+  if (a.urdf.empty())
+    throw vsc::InputError("--urdf is required");
+  if (a.frames.empty())
+    throw vsc::InputError("at least one --frame JOINTS.yaml CLOUD.pcd is required");
+  if (!have_initial)
+    throw vsc::InputError("--initial \"x y z roll pitch yaw\" is required");
+  return a;
+}
+
+vsc::tools::Json resultJson(const vsc::CalibrationResult& r)
+{
+  using vsc::tools::Json;
+  const Eigen::Isometry3d& T = r.T_base_camera;
+  Json ms;
+  ms.add("total", r.ms.total)
+      .add("forward_kinematics", r.ms.forward_kinematics)
+      .add("virtual_scan", r.ms.virtual_scan)
+      .add("preprocess", r.ms.preprocess)
+      .add("registration", r.ms.registration);
+  Json obs;
+  obs.add("eigenvalues", std::vector<double>(r.observability.eigenvalues.begin(), r.observability.eigenvalues.end()))
+      .add("ratio", r.observability.ratio)
+      .add("weak", r.observability.weak)
+      .add("weakest_direction", r.observability.weak_direction);
+  Json j;
+  j.add("converged", r.converged)
+      .add("frame_count", r.frame_count)
+      .add("translation", vsc::tools::toVector(T.translation()))
+      .add("rotation_xyzw", vsc::tools::quaternionXyzw(T.linear()))
+      .add("rpy", vsc::tools::toVector(vsc::rpyFromRotation(T.linear())))
+      .add("rmse_m", r.rmse_m)
+      .add("inlier_ratio", r.inlier_ratio)
+      .add("time_ms", ms);
+  if (!r.converged)
+    j.add("reason", r.reason);
+  j.add("fitness", r.fitness)
+      .add("iterations", r.iterations)
+      .add("rescans", r.rescans)
+      .add("hypotheses", r.hypotheses)
+      .add("initial_rmse_m", r.initial_rmse_m)
+      .add("initial_inlier_ratio", r.initial_inlier_ratio)
+      .add("source_points", r.source_points)
+      .add("target_points", r.target_points)
+      .add("observability", obs);
+  std::string warnings = "[";
+  for (std::size_t i = 0; i < r.warnings.size(); ++i)
+    warnings += (i ? ", " : "") + Json::quote(r.warnings[i]);
+  j.raw("warnings", warnings + "]");
+  return j;
+}
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  for (int i = 1; i < argc; ++i)
+    if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h")
+    {
+      usage(std::cout);
+      return 0;
+    }
+  Args args;
+  std::shared_ptr<vsc::RobotModel> model;
+  vsc::CalibrationSettings settings;
+  std::vector<vsc::CalibrationFrame> frames;
+  Eigen::Isometry3d T_initial;
+  try
+  {
+    args = parse(argc, argv);
+    T_initial = vsc::parseXyzRpy(args.initial, "--initial");
+    if (!args.params.empty())
+      vsc::loadParametersYaml(args.params, settings);
+    vsc::RobotModelOptions options;
+    options.base_frame = args.base_frame;
+    model = vsc::RobotModel::fromUrdfFile(args.urdf, options);
+    const auto known = model->jointNames();
+    for (const auto& f : args.frames)
+    {
+      vsc::CalibrationFrame frame;
+      frame.joints = vsc::loadJointsYaml(f.first);
+      vsc::checkJointNames(frame.joints, known, "joints file '" + f.first + "'");
+      frame.cloud = vsc::loadCloudPcd(f.second);
+      frames.push_back(frame);
+    }
+    if (!args.report.empty())
+    {
+      mkdir(args.report.c_str(), 0755);
+      struct stat st;
+      if (stat(args.report.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
+        throw vsc::InputError("--report '" + args.report + "': cannot create the directory");
+    }
+  }
+  catch (const vsc::InputError& e)
+  {
+    std::cerr << "calibrate: " << e.what() << "\n";
+    return 2;
+  }
+
+  vsc::CalibrationResult result;
+  try
+  {
+    std::cerr << "calibrate: " << frames.size() << " frame(s), initial guess " << vsc::tools::poseText(T_initial) << "\n";
+    vsc::Calibrator calibrator(model, settings);
+    result = calibrator.calibrate(frames, T_initial);
+  }
+  catch (const vsc::InputError& e)
+  {
+    std::cerr << "calibrate: " << e.what() << "\n";
+    return 2;
+  }
+
+  const Eigen::Isometry3d delta = T_initial.inverse() * result.T_base_camera;
+  std::fprintf(stderr,
+               "calibrate: %s\n  pose  %s\n  moved %.1f mm, %.2f deg from the guess\n  RMSE  %.2f mm (at the guess "
+               "%.2f mm), inliers %.0f %%, %d ICP iterations, %d re-scans, %d hypotheses\n  time  %.1f ms (kinematics "
+               "%.1f, virtual scan %.1f, preprocess %.1f, registration %.1f)\n",
+               result.converged ? "converged" : ("NOT converged: " + result.reason).c_str(),
+               vsc::tools::poseText(result.T_base_camera).c_str(), delta.translation().norm() * 1e3,
+               Eigen::AngleAxisd(delta.linear()).angle() * vsc::kRadToDeg, result.rmse_m * 1e3,
+               result.initial_rmse_m * 1e3, result.inlier_ratio * 100.0, result.iterations, result.rescans,
+               result.hypotheses, result.ms.total, result.ms.forward_kinematics, result.ms.virtual_scan,
+               result.ms.preprocess, result.ms.registration);
+  for (const auto& w : result.warnings)
+    std::cerr << "  warning: " << w << "\n";
+
+  try
+  {
+    if (!args.output.empty())
+    {
+      if (!result.converged)
+        std::cerr << "calibrate: not converged, " << args.output << " is left as it was\n";
+      else
+      {
+        vsc::writeResultFiles(vsc::makeRecord(result, model->baseFrame(), "camera_optical"), args.output);
+        std::cerr << "calibrate: wrote " << args.output << " (+ .launch, .urdf)\n";
+      }
+    }
+    if (!args.report.empty())
+    {
+      for (std::size_t f = 0; f < frames.size(); ++f)
+      {
+        const vsc::PosedRobot posed = model->forwardKinematics(frames[f].joints);
+        vsc::ResidualImageStats before, after;
+        const std::string stem = args.report + "/frame" + std::to_string(f);
+        vsc::writePng(stem + "_before.png", vsc::residualImage(*model, posed, *frames[f].cloud, T_initial, {},
+                                                               "BEFORE", &before));
+        vsc::writePng(stem + "_after.png", vsc::residualImage(*model, posed, *frames[f].cloud, result.T_base_camera,
+                                                              {}, "AFTER", &after));
+        std::fprintf(stderr, "calibrate: report %s_{before,after}.png, median distance %.1f mm -> %.1f mm\n",
+                     stem.c_str(), before.median_mm, after.median_mm);
+      }
+    }
+  }
+  catch (const vsc::InputError& e)
+  {
+    std::cerr << "calibrate: " << e.what() << "\n";
+    return 2;
+  }
+
+  if (args.json)
+    std::cout << resultJson(result).str() << std::endl;
+  else
+    std::cout << "translation: [" << result.T_base_camera.translation().transpose() << "]\nrpy: ["
+              << vsc::rpyFromRotation(result.T_base_camera.linear()).transpose() << "]\n";
+  return result.converged ? 0 : 3;
+}

@@ -1,0 +1,62 @@
+// Loads a URDF, poses it at a few joint configurations and prints the link poses and mesh statistics.
+#include "tool_common.h"
+#include "virtual_sensor_calibration/robot_model.h"
+
+#include <chrono>
+#include <iostream>
+
+namespace vsc = virtual_sensor_calibration;
+
+int main(int argc, char** argv)
+{
+  if (argc < 2 || std::string(argv[1]) == "--help")
+  {
+    std::cerr << "usage: model_info ROBOT.urdf [--collision]\n";
+    return argc < 2 ? 2 : 0;
+  }
+  vsc::RobotModelOptions options;
+  options.use_collision = argc > 2 && std::string(argv[2]) == "--collision";
+  std::shared_ptr<vsc::RobotModel> model;
+  try
+  {
+    model = vsc::RobotModel::fromUrdfFile(argv[1], options);
+  }
+  catch (const vsc::InputError& e)
+  {
+    std::cerr << "model_info: " << e.what() << "\n";
+    return 2;
+  }
+  std::cout << "robot '" << model->name() << "', base frame '" << model->baseFrame() << "', " << model->linkNames().size()
+            << " links, " << model->activeJointNames().size() << " active joints\n";
+  std::size_t vertices = 0;
+  for (const auto& g : model->geometry())
+  {
+    vertices += g.mesh.vertices.size();
+    std::printf("  mesh %-12s %6zu triangles %6zu vertices  area %.4f m^2\n", g.link.c_str(), g.mesh.triangles.size(),
+                g.mesh.vertices.size(), g.mesh.surfaceArea());
+  }
+  std::printf("  total %zu triangles, %zu vertices\n", model->triangleCount(), vertices);
+
+  const std::vector<std::pair<std::string, std::vector<double>>> configs = {
+      {"zero", {0, 0, 0, 0, 0, 0, 0}},
+      {"reach forward", {0.0, 0.6, 0.0, -0.4, 0.0, 0.5, 0.0}},
+      {"turned and bent", {0.8, -0.4, 0.5, 1.0, 0.6, -0.8, 1.2}},
+  };
+  for (const auto& config : configs)
+  {
+    vsc::JointPositions joints;
+    const auto& names = model->activeJointNames();
+    for (std::size_t i = 0; i < names.size(); ++i)
+      joints[names[i]] = i < config.second.size() ? config.second[i] : 0.0;
+    const auto t0 = std::chrono::steady_clock::now();
+    const vsc::PosedRobot posed = model->forwardKinematics(joints);
+    const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    std::cout << "\nconfiguration '" << config.first << "' (forward kinematics and posing " << us << " us):\n";
+    for (std::size_t i = 0; i < model->linkNames().size(); ++i)
+      std::printf("  %-14s %s\n", model->linkNames()[i].c_str(), vsc::tools::poseText(posed.T_base_link[i]).c_str());
+    const auto& b = posed.bounds_base;
+    std::printf("  bounds min (%.3f, %.3f, %.3f) max (%.3f, %.3f, %.3f) m\n", b.min().x(), b.min().y(), b.min().z(),
+                b.max().x(), b.max().y(), b.max().z());
+  }
+  return 0;
+}

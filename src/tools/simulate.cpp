@@ -1,0 +1,133 @@
+// Writes simulated Kinect V2 frames of the robot cell: organized binary PCD clouds (camera optical frame),
+// joint states in the `rostopic echo` format, and the ground-truth camera pose.
+#include "tool_common.h"
+#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/kinect_simulator.h"
+
+#include <pcl/io/pcd_io.h>
+
+#include <iostream>
+#include <sstream>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+void usage()
+{
+  std::cerr << "usage: simulate --urdf ROBOT.urdf --out-dir DIR --name NAME\n"
+               "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\")\n"
+               "                --joints \"q1 q2 ...\" [--joints ...] [--seed N] [--no-noise] [--clutter N]\n"
+               "  --camera       pose of the cloud's optical frame in the URDF root frame (m, rad)\n"
+               "  --camera-link  pose of the camera body (x forward, z up), e.g. kinect2_link; the optical\n"
+               "                 frame is rpy (-pi/2, 0, -pi/2) from it\n"
+               "  --joints       positions of the URDF's active joints in order; one frame per --joints\n"
+               "Writes DIR/NAME_K.pcd, DIR/NAME_K.yaml (joints) and DIR/NAME_truth.yaml.\n";
+}
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  std::string urdf, out_dir, name;
+  Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
+  bool have_camera = false, noise = true;
+  std::vector<std::vector<double>> configs;
+  unsigned seed = 1;
+  int clutter = 4;
+  try
+  {
+    for (int i = 1; i < argc; ++i)
+    {
+      const std::string a = argv[i];
+      auto next = [&]() -> std::string {
+        if (i + 1 >= argc)
+          throw vsc::InputError(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "--urdf")
+        urdf = next();
+      else if (a == "--out-dir")
+        out_dir = next();
+      else if (a == "--name")
+        name = next();
+      else if (a == "--camera")
+        T_base_camera = vsc::parseXyzRpy(next(), "--camera"), have_camera = true;
+      else if (a == "--camera-link")
+        T_base_camera = vsc::parseXyzRpy(next(), "--camera-link") * vsc::tools::T_body_optical(), have_camera = true;
+      else if (a == "--joints")
+      {
+        std::istringstream in(next());
+        std::vector<double> q;
+        double v;
+        while (in >> v)
+          q.push_back(v);
+        configs.push_back(q);
+      }
+      else if (a == "--seed")
+        seed = static_cast<unsigned>(std::stoul(next()));
+      else if (a == "--no-noise")
+        noise = false;
+      else if (a == "--clutter")
+        clutter = std::stoi(next());
+      else if (a == "--help")
+      {
+        usage();
+        return 0;
+      }
+      else
+        throw vsc::InputError("unknown argument '" + a + "'");
+    }
+    if (urdf.empty() || out_dir.empty() || name.empty() || !have_camera || configs.empty())
+    {
+      usage();
+      return 2;
+    }
+    const auto model = vsc::RobotModel::fromUrdfFile(urdf);
+    vsc::CellSettings cell;
+    cell.clutter_boxes = clutter;
+    vsc::KinectNoiseSettings noise_settings;
+    noise_settings.enabled = noise;
+    vsc::KinectSimulator sim(*model, cell, noise_settings);
+    const auto& names = model->activeJointNames();
+    for (std::size_t k = 0; k < configs.size(); ++k)
+    {
+      if (configs[k].size() != names.size())
+        throw vsc::InputError("--joints #" + std::to_string(k + 1) + ": " + std::to_string(configs[k].size()) +
+                              " values for " + std::to_string(names.size()) + " joints");
+      vsc::JointPositions joints;
+      for (std::size_t j = 0; j < names.size(); ++j)
+        joints[names[j]] = configs[k][j];
+      const vsc::SimulatedFrame frame = sim.render(joints, T_base_camera, seed + static_cast<unsigned>(k));
+      const std::string stem = out_dir + "/" + name + "_" + std::to_string(k);
+      if (pcl::io::savePCDFileBinary(stem + ".pcd", *frame.cloud) != 0)
+        throw vsc::InputError("cannot write " + stem + ".pcd");
+      vsc::tools::writeText(stem + ".yaml", vsc::jointsYaml(names, configs[k]));
+      std::size_t robot = 0, valid = 0;
+      for (std::size_t p = 0; p < frame.cloud->size(); ++p)
+      {
+        robot += frame.robot_mask[p];
+        valid += std::isfinite((*frame.cloud)[p].z);
+      }
+      std::cerr << "simulate: " << stem << ".pcd  " << valid << " returns, " << robot << " on the robot\n";
+    }
+    const Eigen::Vector3d t = T_base_camera.translation();
+    const Eigen::Quaterniond q(T_base_camera.linear());
+    const Eigen::Vector3d rpy = vsc::rpyFromRotation(T_base_camera.linear());
+    std::ostringstream truth;
+    truth.precision(10);
+    truth << "# ground truth: pose of the cloud's optical frame in " << model->baseFrame() << " (m, rad)\n"
+          << "parent_frame: " << model->baseFrame() << "\nchild_frame: camera_optical\n"
+          << "translation: [" << t.x() << ", " << t.y() << ", " << t.z() << "]\n"
+          << "rotation_xyzw: [" << q.x() << ", " << q.y() << ", " << q.z() << ", " << q.w() << "]\n"
+          << "rpy: [" << rpy.x() << ", " << rpy.y() << ", " << rpy.z() << "]\n"
+          << "xyz_rpy: \"" << t.x() << " " << t.y() << " " << t.z() << " " << rpy.x() << " " << rpy.y() << " " << rpy.z()
+          << "\"\nseed: " << seed << "\nnoise: " << (noise ? "true" : "false") << "\n";
+    vsc::tools::writeText(out_dir + "/" + name + "_truth.yaml", truth.str());
+  }
+  catch (const std::exception& e)
+  {
+    std::cerr << "simulate: " << e.what() << "\n";
+    return 2;
+  }
+  return 0;
+}

@@ -1,0 +1,129 @@
+// Small helpers shared by the command-line tools: argument parsing, JSON text and pose printing.
+#pragma once
+
+#include "virtual_sensor_calibration/common.h"
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace virtual_sensor_calibration
+{
+namespace tools
+{
+/// Minimal JSON object writer; keys keep insertion order.
+class Json
+{
+public:
+  Json& add(const std::string& key, double v)
+  {
+    std::ostringstream o;
+    if (std::isfinite(v))
+    {
+      o.precision(10);
+      o << v;
+    }
+    else
+      o << "null";
+    return raw(key, o.str());
+  }
+  Json& add(const std::string& key, int v) { return raw(key, std::to_string(v)); }
+  Json& add(const std::string& key, bool v) { return raw(key, v ? "true" : "false"); }
+  Json& add(const std::string& key, const std::string& v) { return raw(key, quote(v)); }
+  Json& add(const std::string& key, const char* v) { return raw(key, quote(v)); }
+  Json& add(const std::string& key, const std::vector<double>& v)
+  {
+    std::ostringstream o;
+    o.precision(10);
+    o << "[";
+    for (std::size_t i = 0; i < v.size(); ++i)
+      o << (i ? ", " : "") << v[i];
+    o << "]";
+    return raw(key, o.str());
+  }
+  Json& add(const std::string& key, const Json& v) { return raw(key, v.str()); }
+  Json& raw(const std::string& key, const std::string& value)
+  {
+    body_ += (body_.empty() ? "" : ", ") + quote(key) + ": " + value;
+    return *this;
+  }
+  std::string str() const { return "{" + body_ + "}"; }
+
+  static std::string quote(const std::string& s)
+  {
+    std::string out = "\"";
+    for (char c : s)
+    {
+      if (c == '"' || c == '\\')
+        out += '\\', out += c;
+      else if (c == '\n')
+        out += "\\n";
+      else if (static_cast<unsigned char>(c) < 0x20)
+        out += ' ';
+      else
+        out += c;
+    }
+    return out + "\"";
+  }
+
+private:
+  std::string body_;
+};
+
+inline std::vector<double> toVector(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+inline std::vector<double> quaternionXyzw(const Eigen::Matrix3d& R)
+{
+  const Eigen::Quaterniond q(R);
+  return {q.x(), q.y(), q.z(), q.w()};
+}
+
+inline std::string poseText(const Eigen::Isometry3d& T)
+{
+  const Eigen::Vector3d t = T.translation();
+  const Eigen::Vector3d rpy = rpyFromRotation(T.linear());
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), "xyz (%.4f, %.4f, %.4f) m, rpy (%.4f, %.4f, %.4f) rad", t.x(), t.y(), t.z(), rpy.x(),
+                rpy.y(), rpy.z());
+  return buf;
+}
+
+/// Optical frame (z forward, x right, y down) in a camera body frame (x forward, y left, z up).
+inline Eigen::Isometry3d T_body_optical() { return poseFromXyzRpy({0, 0, 0}, {-M_PI / 2, 0, -M_PI / 2}); }
+
+/// A camera optical frame at `eye` looking at `target`, image x axis horizontal (base z up).
+inline Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target)
+{
+  const Eigen::Vector3d z = (target - eye).normalized();
+  Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
+  if (x.norm() < 1e-6)
+    x = Eigen::Vector3d::UnitX();
+  x.normalize();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear().col(0) = x;
+  T.linear().col(1) = y;
+  T.linear().col(2) = z;
+  T.translation() = eye;
+  return T;
+}
+
+}  // namespace tools
+}  // namespace virtual_sensor_calibration
+
+#include <fstream>
+
+namespace virtual_sensor_calibration
+{
+namespace tools
+{
+inline void writeText(const std::string& path, const std::string& content)
+{
+  std::ofstream out(path, std::ios::trunc);
+  out << content;
+  if (!out)
+    throw InputError("cannot write '" + path + "'");
+}
+}  // namespace tools
+}  // namespace virtual_sensor_calibration
