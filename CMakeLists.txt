@@ -74,6 +74,8 @@ add_library(${PROJECT_NAME}_core
   src/core/frame_io.cpp
   src/core/image_report.cpp
 )
+# GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.
+set_source_files_properties(src/core/registration.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 target_include_directories(${PROJECT_NAME}_core PUBLIC include)
 target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
   ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})
@@ -133,13 +135,15 @@ install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   set(VSC_TEST_DEFS VSC_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VSC_TOOL_DIR="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
-  foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools)
+  foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools
+            test_joint_state_buffer)
     catkin_add_gtest(${t} test/${t}.cpp)
     target_compile_definitions(${t} PRIVATE ${VSC_TEST_DEFS})
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
     target_link_libraries(${t} ${PROJECT_NAME}_core)
   endforeach()
   add_dependencies(test_tools calibrate simulate)
+  target_sources(test_joint_state_buffer PRIVATE ${PROJECT_SOURCE_DIR}/src/ros/joint_state_buffer.cpp)
 
   if(NOT VSC_CORE_ONLY)
   add_rostest_gtest(test_nodelet_ros test/nodelet.test test/test_nodelet_ros.cpp)

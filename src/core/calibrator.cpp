@@ -2,7 +2,10 @@
 
 #include "pipeline.h"
 
+#include <pcl/io/pcd_io.h>
+
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <cmath>
 #include <sstream>
@@ -70,28 +73,45 @@ Calibrator::~Calibrator() = default;
 namespace
 {
 // One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving.
-Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan,
-                   const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
-                   const CalibrationSettings& s, const Eigen::Isometry3d& T_start, double first_margin_m,
+Solution solveFrom(VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
+                   const std::vector<CalibrationFrame>& frames, const CalibrationSettings& s,
+                   const CameraIntrinsics& K, const Eigen::Isometry3d& T_start, double first_margin_m,
                    const std::vector<double>& first_schedule, int max_rescans, bool evaluate_start,
                    StageTimings& ms, CalibrationDebug* debug)
 {
-  (void)model;
   Solution sol;
   sol.T = T_start;
   const auto& r = s.registration;
   const double gate_m = std::max(s.quality.inlier_distance_m, 2.0 * s.preprocess.voxel_leaf_m);
   RegTree::Ptr tree;
+  Eigen::Isometry3d T_cropped = T_start;
+  RegCloud part;
   for (int pass = 0; pass <= max_rescans; ++pass)
   {
+    // The real cloud is cropped again only when the estimate has moved enough to change what the crop keeps.
+    const Eigen::Isometry3d moved = T_cropped.inverse() * sol.T;
+    const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
+                        Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
     const double margin = pass == 0 ? first_margin_m : s.preprocess.crop_margin_m;
+    auto t0 = Clock::now();
+    if (recrop)
+    {
+      sol.source->clear();
+      sol.cropped_points = 0;
+      T_cropped = sol.T;
+      for (std::size_t f = 0; f < frames.size(); ++f)
+      {
+        sol.cropped_points += preprocessReal(frames[f].cloud, s.preprocess, K, posed[f].bounds_base, margin, sol.T,
+                                             static_cast<float>(f), part,
+                                             debug && f == 0 ? &debug->cropped_camera : nullptr);
+        *sol.source += part;
+      }
+      ms.preprocess += msSince(t0);
+    }
     sol.target->clear();
-    sol.source->clear();
-    sol.cropped_points = 0;
-    RegCloud part;
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
-      auto t0 = Clock::now();
+      t0 = Clock::now();
       sensor.scan(posed[f], sol.T, scan);
       ms.virtual_scan += msSince(t0);
       t0 = Clock::now();
@@ -99,18 +119,20 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       *sol.target += part;
       if (debug && f == 0)
         debug->virtual_cloud_base = scan.points;
-      sol.cropped_points += preprocessReal(frames[f].cloud, s.preprocess, posed[f].bounds_base, margin, sol.T,
-                                           static_cast<float>(f), part, debug && f == 0 ? &debug->cropped_camera : nullptr);
-      *sol.source += part;
       ms.preprocess += msSince(t0);
     }
-    auto t0 = Clock::now();
+    t0 = Clock::now();
     if (sol.target->size() < 10 || sol.source->size() < 10)
     {
       ms.registration += msSince(t0);
       return sol;
     }
     tree = makeLabelledTree(sol.target);
+    if (const char* dump = std::getenv("VSC_DUMP_DIR"))
+    {
+      pcl::io::savePCDFileASCII(std::string(dump) + "/source_" + std::to_string(pass) + ".pcd", *sol.source);
+      pcl::io::savePCDFileASCII(std::string(dump) + "/target_" + std::to_string(pass) + ".pcd", *sol.target);
+    }
     if (pass == 0 && evaluate_start)
       sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
     const std::vector<double> fine{r.correspondence_schedule_m.back()};
@@ -203,7 +225,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   result.ms.forward_kinematics = msSince(t0);
 
   const auto& r = settings_.registration;
-  Solution best = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_base_camera_guess,
+  Solution best = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera_guess,
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
@@ -219,7 +241,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
     for (const auto& T_h : hypotheses)
     {
       ++result.hypotheses;
-      Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_h,
+      Solution candidate = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
                                      r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
       const bool candidate_good = gateReason(candidate, settings_, frames.size()).empty();
       const bool best_good = gateReason(best, settings_, frames.size()).empty();
@@ -229,7 +251,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
         break;
     }
     if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
-      solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, best.T,
+      solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, best.T,
                 settings_.preprocess.crop_margin_m, {r.correspondence_schedule_m.back()}, 0, false, result.ms, debug);
   }
 
@@ -263,7 +285,7 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   model_->forwardKinematics(frame.joints, impl_->posed[0]);
   result.ms.forward_kinematics = msSince(t0);
   const auto& sched = settings_.registration.correspondence_schedule_m;
-  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+  const Solution sol = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics,
                                  T_base_camera_last, settings_.preprocess.crop_margin_m, {sched.back()}, 0, true,
                                  result.ms, debug);
   fillResult(sol, settings_, 1, result);
@@ -283,7 +305,7 @@ CalibrationResult Calibrator::evaluate(const std::vector<CalibrationFrame>& fram
   impl_->posed.resize(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f)
     model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
-  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, T_base_camera,
+  const Solution sol = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera,
                                  settings_.preprocess.crop_margin_m, {}, 0, false, result.ms, nullptr);
   fillResult(sol, settings_, frames.size(), result);
   result.ms.total = msSince(start);

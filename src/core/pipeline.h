@@ -19,7 +19,7 @@ using RegTree = pcl::search::KdTree<RegPoint>;
 /// grown by margin_m), downsampled, table removed, with normals; camera frame, `intensity` = label.
 /// Returns the number of points that passed the crop (before downsampling).
 int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const PreprocessSettings& settings,
-                   const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
+                   const CameraIntrinsics& intrinsics, const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
                    float label, RegCloud& out, pcl::PointCloud<pcl::PointXYZ>* cropped = nullptr);
 
 /// The virtual scan given the same crop and downsampling, base frame, `intensity` = label.

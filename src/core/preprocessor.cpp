@@ -11,7 +11,12 @@
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/sac_segmentation.h>
 
+#include <chrono>
 #include <cmath>
+#include <limits>
+#include <cstdio>
+#include <cstdlib>
+#include <cstdlib>
 
 namespace virtual_sensor_calibration
 {
@@ -51,7 +56,8 @@ Eigen::Vector4f homogeneous(const Eigen::Vector3d& v)
   return Eigen::Vector4f(static_cast<float>(v.x()), static_cast<float>(v.y()), static_cast<float>(v.z()), 1.0f);
 }
 
-// Removes the dominant plane roughly perpendicular to the base z axis lying at or below the robot's base.
+// Removes the dominant plane roughly perpendicular to the base z axis that lies at or below the robot's base
+// (the table), together with everything under it.
 void removeTablePlane(pcl::PointCloud<pcl::PointXYZ>& cloud, const PreprocessSettings& s,
                       const Eigen::Isometry3d& T_base_camera)
 {
@@ -59,64 +65,160 @@ void removeTablePlane(pcl::PointCloud<pcl::PointXYZ>& cloud, const PreprocessSet
     return;
   const Eigen::Vector3f up_camera = (T_base_camera.linear().transpose() * Eigen::Vector3d::UnitZ()).cast<float>();
   pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setOptimizeCoefficients(false);
+  seg.setOptimizeCoefficients(true);
   seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
   seg.setMethodType(pcl::SAC_RANSAC);
   seg.setAxis(up_camera);
   seg.setEpsAngle(0.5);  // the estimate may be off by up to about 25 degrees
   seg.setDistanceThreshold(s.plane_distance_m);
-  seg.setMaxIterations(60);
-  seg.setInputCloud(cloud.makeShared());
+  seg.setMaxIterations(100);
+  const pcl::PointCloud<pcl::PointXYZ>::ConstPtr input(&cloud, [](const pcl::PointCloud<pcl::PointXYZ>*) {});
+  seg.setInputCloud(input);
   pcl::PointIndices inliers;
   pcl::ModelCoefficients coefficients;
   seg.segment(inliers, coefficients);
-  if (inliers.indices.size() < std::max<std::size_t>(30, cloud.size() / 10))
+  if (inliers.indices.size() < std::max<std::size_t>(30, cloud.size() / 10) || coefficients.values.size() != 4)
     return;
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (int i : inliers.indices)
-    centroid += cloud[i].getVector3fMap().cast<double>();
-  centroid /= static_cast<double>(inliers.indices.size());
-  if ((T_base_camera * centroid).z() > 0.05)
-    return;  // a plane above the base is part of the robot or of the clutter, not the table
-  pcl::PointIndices::Ptr remove(new pcl::PointIndices(inliers));
-  pcl::ExtractIndices<pcl::PointXYZ> extract;
-  extract.setInputCloud(cloud.makeShared());
-  extract.setIndices(remove);
-  extract.setNegative(true);
+  Eigen::Vector3f n(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
+  float d = coefficients.values[3];
+  const float len = n.norm();
+  if (!(len > 1e-6f))
+    return;
+  n /= len;
+  d /= len;
+  if (n.dot(up_camera) < 0.0f)
+    n = -n, d = -d;
+  // The table is the lowest large structure: a plane with much of the cloud below it cuts through the robot
+  // or the clutter instead.
+  std::size_t below = 0;
+  for (const auto& p : cloud)
+    below += n.dot(p.getVector3fMap()) + d < -3.0f * static_cast<float>(s.plane_distance_m);
+  if (below > cloud.size() / 10)
+    return;
   pcl::PointCloud<pcl::PointXYZ> kept;
-  extract.filter(kept);
+  kept.reserve(cloud.size());
+  const float keep_above = static_cast<float>(s.plane_distance_m);
+  for (const auto& p : cloud)
+    if (n.dot(p.getVector3fMap()) + d > keep_above)
+      kept.push_back(p);
   cloud.swap(kept);
+}
+
+// Normals of points of an organized cloud from its image neighbours: the point is projected to its pixel and
+// the cross product of the horizontal and vertical differences `step` pixels apart gives the normal, turned
+// towards the camera. NaN where the neighbourhood has holes or a depth jump.
+void imageNormals(const pcl::PointCloud<pcl::PointXYZ>& organized, const CameraIntrinsics& K,
+                  const pcl::PointCloud<pcl::PointXYZ>& points, pcl::PointCloud<pcl::Normal>& normals)
+{
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  normals.resize(points.size());
+  const int W = static_cast<int>(organized.width), H = static_cast<int>(organized.height);
+  auto at = [&](int u, int v) -> const pcl::PointXYZ* {
+    if (u < 0 || v < 0 || u >= W || v >= H)
+      return nullptr;
+    const pcl::PointXYZ& p = organized[static_cast<std::size_t>(v) * W + u];
+    return std::isfinite(p.z) ? &p : nullptr;
+  };
+  for (std::size_t i = 0; i < points.size(); ++i)
+  {
+    pcl::Normal& n = normals[i];
+    n.normal_x = n.normal_y = n.normal_z = n.curvature = nan;
+    const auto& p = points[i];
+    if (!(p.z > 0.0f))
+      continue;
+    const int u = static_cast<int>(std::lround(K.fx * p.x / p.z + K.cx));
+    const int v = static_cast<int>(std::lround(K.fy * p.y / p.z + K.cy));
+    // A step that spans about 1.5 cm on the surface, at least 2 pixels.
+    const int step = std::max(2, static_cast<int>(std::lround(0.0075 * K.fx / p.z)));
+    const pcl::PointXYZ *l = at(u - step, v), *r = at(u + step, v), *t = at(u, v - step), *b = at(u, v + step);
+    if (!l || !r || !t || !b)
+      continue;
+    const float jump = 0.03f + 0.02f * p.z;
+    if (std::abs(l->z - r->z) > jump || std::abs(t->z - b->z) > jump || std::abs(l->z - p.z) > jump ||
+        std::abs(t->z - p.z) > jump)
+      continue;
+    Eigen::Vector3f normal = (r->getVector3fMap() - l->getVector3fMap()).cross(b->getVector3fMap() - t->getVector3fMap());
+    const float len = normal.norm();
+    if (!(len > 1e-12f))
+      continue;
+    normal /= len;
+    if (normal.dot(p.getVector3fMap()) > 0.0f)
+      normal = -normal;
+    n.normal_x = normal.x();
+    n.normal_y = normal.y();
+    n.normal_z = normal.z();
+    n.curvature = 0.0f;
+  }
 }
 }  // namespace
 
 int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const PreprocessSettings& s,
-                   const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
-                   float label, RegCloud& out, pcl::PointCloud<pcl::PointXYZ>* cropped)
+                   const CameraIntrinsics& K, const Eigen::AlignedBox3d& robot_box_base, double margin_m,
+                   const Eigen::Isometry3d& T_base_camera, float label, RegCloud& out,
+                   pcl::PointCloud<pcl::PointXYZ>* cropped)
 {
   out.clear();
-  // Finite and in range: a pass over the organized cloud that makes indices, not a copy.
+  if (robot_box_base.isEmpty())
+    return 0;
+  const Eigen::AlignedBox3d box(robot_box_base.min() - Eigen::Vector3d::Constant(margin_m),
+                                robot_box_base.max() + Eigen::Vector3d::Constant(margin_m));
+  // An organized cloud of the camera's size is an image: only the pixels inside the projection of the crop
+  // box need a look, and neighbouring pixels give each point's normal.
+  const bool image = cloud->isOrganized() && static_cast<int>(cloud->width) == K.width &&
+                     static_cast<int>(cloud->height) == K.height;
+  int u0 = 0, v0 = 0, u1 = static_cast<int>(cloud->width) - 1, v1 = static_cast<int>(cloud->height) - 1;
+  if (image)
+  {
+    const Eigen::Isometry3d T_camera_base = T_base_camera.inverse();
+    double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
+    bool all_in_front = true;
+    for (int c = 0; c < 8; ++c)
+    {
+      const Eigen::Vector3d p = T_camera_base * box.corner(static_cast<Eigen::AlignedBox3d::CornerType>(c));
+      if (p.z() < 0.05)
+      {
+        all_in_front = false;
+        break;
+      }
+      const double u = K.fx * p.x() / p.z() + K.cx, v = K.fy * p.y() / p.z() + K.cy;
+      umin = std::min(umin, u), umax = std::max(umax, u), vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+    }
+    if (all_in_front)
+    {
+      u0 = std::max(u0, static_cast<int>(std::floor(umin)));
+      u1 = std::min(u1, static_cast<int>(std::ceil(umax)));
+      v0 = std::max(v0, static_cast<int>(std::floor(vmin)));
+      v1 = std::min(v1, static_cast<int>(std::ceil(vmax)));
+    }
+  }
+  // Finite and in range: indices into the cloud, not a copy.
   pcl::IndicesPtr valid(new pcl::Indices);
-  valid->reserve(cloud->size() / 2);
   const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
   const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
-  for (std::size_t i = 0; i < cloud->size(); ++i)
-  {
+  auto consider = [&](std::size_t i) {
     const auto& p = (*cloud)[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
-      continue;
+      return;
     const float r2 = p.x * p.x + p.y * p.y + p.z * p.z;
     if (r2 >= min_sq && r2 <= max_sq)
       valid->push_back(static_cast<int>(i));
+  };
+  if (image)
+  {
+    for (int v = v0; v <= v1; ++v)
+      for (int u = u0; u <= u1; ++u)
+        consider(static_cast<std::size_t>(v) * cloud->width + u);
   }
-  if (robot_box_base.isEmpty())
-    return 0;
+  else
+    for (std::size_t i = 0; i < cloud->size(); ++i)
+      consider(i);
 
   pcl::IndicesPtr inside(new pcl::Indices);
   pcl::CropBox<pcl::PointXYZ> crop;
   crop.setInputCloud(cloud);
   crop.setIndices(valid);
-  crop.setMin(homogeneous(robot_box_base.min() - Eigen::Vector3d::Constant(margin_m)));
-  crop.setMax(homogeneous(robot_box_base.max() + Eigen::Vector3d::Constant(margin_m)));
+  crop.setMin(homogeneous(box.min()));
+  crop.setMax(homogeneous(box.max()));
   crop.setTransform(Eigen::Affine3f(T_base_camera.cast<float>().matrix()));
   crop.filter(*inside);
   if (cropped)
@@ -139,16 +241,33 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     sor.filter(*kept);
     reduced = kept;
   }
+  // A fixed-stride subsample keeps the ICP cost bounded whatever the distance to the camera.
+  if (s.max_points > 0 && reduced->size() > static_cast<std::size_t>(s.max_points))
+  {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr kept(new pcl::PointCloud<pcl::PointXYZ>);
+    const double step = static_cast<double>(reduced->size()) / s.max_points;
+    for (int i = 0; i < s.max_points; ++i)
+      kept->push_back((*reduced)[static_cast<std::size_t>(i * step)]);
+    reduced = kept;
+  }
   if (reduced->size() < 3)
     return cropped_count;
+  if (std::getenv("VSC_DEBUG"))
+    std::fprintf(stderr, "[prep] valid %zu cropped %d reduced %zu window %d..%d x %d..%d\n", valid->size(), cropped_count,
+                 reduced->size(), u0, u1, v0, v1);
 
   pcl::PointCloud<pcl::Normal> normals;
-  pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
-  ne.setInputCloud(reduced);
-  ne.setSearchMethod(pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>(false)));
-  ne.setKSearch(10);
-  ne.setViewPoint(0.0f, 0.0f, 0.0f);  // the camera
-  ne.compute(normals);
+  if (image)
+    imageNormals(*cloud, K, *reduced, normals);
+  else
+  {
+    pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+    ne.setInputCloud(reduced);
+    ne.setSearchMethod(pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>(false)));
+    ne.setKSearch(10);
+    ne.setViewPoint(0.0f, 0.0f, 0.0f);  // the camera
+    ne.compute(normals);
+  }
 
   out.reserve(reduced->size());
   for (std::size_t i = 0; i < reduced->size(); ++i)
@@ -164,7 +283,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     p.normal_x = n.normal_x;
     p.normal_y = n.normal_y;
     p.normal_z = n.normal_z;
-    p.curvature = n.curvature;
+    p.curvature = 0.0f;
     out.push_back(p);
   }
   return cropped_count;

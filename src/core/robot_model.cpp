@@ -9,6 +9,7 @@
 #include <functional>
 #include <set>
 #include <sstream>
+#include <dirent.h>
 #include <sys/stat.h>
 
 namespace virtual_sensor_calibration
@@ -35,8 +36,27 @@ std::string dirName(const std::string& path)
   return slash == 0 ? "/" : path.substr(0, slash);
 }
 
-// A package directory found on ROS_PACKAGE_PATH: a directory named like the package, or one whose
-// package.xml declares that name, searched to a small depth.
+// The name a package.xml declares (its first <name> element), or "" if `dir` holds none.
+std::string declaredPackageName(const std::string& dir)
+{
+  if (!isFile(dir + "/package.xml"))
+    return "";
+  std::ifstream in(dir + "/package.xml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string xml = ss.str();
+  const auto open = xml.find("<name>");
+  const auto close = open == std::string::npos ? open : xml.find("</name>", open);
+  if (close == std::string::npos)
+    return "";
+  const std::string name = xml.substr(open + 6, close - open - 6);
+  const auto first = name.find_first_not_of(" \t\r\n");
+  return first == std::string::npos ? "" : name.substr(first, name.find_last_not_of(" \t\r\n") - first + 1);
+}
+
+// A package directory found on ROS_PACKAGE_PATH, as rospack finds it: a directory whose package.xml declares
+// that name (its directory may be named otherwise), searched to a small depth. A package does not nest
+// packages, and hidden or CATKIN_IGNORE'd directories are not searched.
 std::string findOnRosPackagePath(const std::string& package)
 {
   const char* env = std::getenv("ROS_PACKAGE_PATH");
@@ -44,32 +64,52 @@ std::string findOnRosPackagePath(const std::string& package)
     return "";
   std::function<std::string(const std::string&, int)> search = [&](const std::string& dir, int depth) -> std::string {
     if (isFile(dir + "/package.xml"))
-    {
-      std::ifstream in(dir + "/package.xml");
-      std::stringstream ss;
-      ss << in.rdbuf();
-      if (ss.str().find("<name>" + package + "</name>") != std::string::npos)
-        return dir;
-      return "";  // a package does not nest packages
-    }
-    if (depth <= 0)
+      return declaredPackageName(dir) == package ? dir : "";
+    if (depth <= 0 || isFile(dir + "/CATKIN_IGNORE"))
       return "";
-    if (isDir(dir + "/" + package) && isFile(dir + "/" + package + "/package.xml"))
-      return dir + "/" + package;
+    std::vector<std::string> children;
+    if (DIR* d = opendir(dir.c_str()))
+    {
+      while (const dirent* entry = readdir(d))
+      {
+        const std::string child = entry->d_name;
+        if (!child.empty() && child[0] != '.' && isDir(dir + "/" + child))
+          children.push_back(child);
+      }
+      closedir(d);
+    }
+    std::sort(children.begin(), children.end());
+    for (const auto& child : children)
+    {
+      std::string found = search(dir + "/" + child, depth - 1);
+      if (!found.empty())
+        return found;
+    }
     return "";
   };
+  std::vector<std::string> roots;
   std::stringstream paths(env);
   std::string root;
   while (std::getline(paths, root, ':'))
+    if (!root.empty())
+      roots.push_back(root);
+  // The common layout first: the package in a directory of its own name.
+  for (const auto& r : roots)
   {
-    if (root.empty())
-      continue;
-    std::string found = search(root, 2);
+    if (declaredPackageName(r) == package)
+      return r;
+    if (declaredPackageName(r + "/" + package) == package)
+      return r + "/" + package;
+  }
+  for (const auto& r : roots)
+  {
+    std::string found = search(r, 2);
     if (!found.empty())
       return found;
-    if (isDir(root + "/src/" + package))
-      return root + "/src/" + package;
   }
+  for (const auto& r : roots)
+    if (isDir(r + "/src/" + package))
+      return r + "/src/" + package;
   return "";
 }
 

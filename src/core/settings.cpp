@@ -77,6 +77,7 @@ std::vector<Entry> buildTable()
     t.push_back(e);
   }
   t.push_back(VSC_NUM("voxel_leaf_m", T::Double, "m", 0.001, 0.2, "leaf size of the voxel grid / uniform sampling", preprocess.voxel_leaf_m));
+  t.push_back(VSC_NUM("max_points", T::Int, "points", 0, 1e7, "real points per frame after downsampling, subsampled evenly (0 = all)", preprocess.max_points));
   t.push_back(VSC_NUM("outlier_removal", T::Bool, "", 0, 1, "statistical outlier removal on the real cloud", preprocess.outlier_removal));
   t.push_back(VSC_NUM("outlier_mean_k", T::Int, "points", 2, 200, "neighbours for the outlier statistics", preprocess.outlier_mean_k));
   t.push_back(VSC_NUM("outlier_stddev", T::Double, "sigma", 0.1, 10.0, "outlier threshold in standard deviations", preprocess.outlier_stddev));
@@ -157,6 +158,7 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.trim_ratio = 1.0;
   s.registration.max_rescans = 0;
   s.registration.coarse_init = false;
+  s.preprocess.max_points = 0;
   return s;
 }
 

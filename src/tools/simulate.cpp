@@ -16,11 +16,15 @@ namespace
 void usage()
 {
   std::cerr << "usage: simulate --urdf ROBOT.urdf --out-dir DIR --name NAME\n"
-               "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\")\n"
+               "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\" |\n"
+               "                 --look-at \"eye_x eye_y eye_z target_x target_y target_z\")\n"
                "                --joints \"q1 q2 ...\" [--joints ...] [--seed N] [--no-noise] [--clutter N]\n"
+               "                [--compressed]\n"
                "  --camera       pose of the cloud's optical frame in the URDF root frame (m, rad)\n"
                "  --camera-link  pose of the camera body (x forward, z up), e.g. kinect2_link; the optical\n"
                "                 frame is rpy (-pi/2, 0, -pi/2) from it\n"
+               "  --look-at      the optical frame at eye, looking at target, image rows horizontal\n"
+               "  --compressed   write binary_compressed PCD instead of binary\n"
                "  --joints       positions of the URDF's active joints in order; one frame per --joints\n"
                "Writes DIR/NAME_K.pcd, DIR/NAME_K.yaml (joints) and DIR/NAME_truth.yaml.\n";
 }
@@ -30,7 +34,7 @@ int main(int argc, char** argv)
 {
   std::string urdf, out_dir, name;
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
-  bool have_camera = false, noise = true;
+  bool have_camera = false, noise = true, compressed = false;
   std::vector<std::vector<double>> configs;
   unsigned seed = 1;
   int clutter = 4;
@@ -54,6 +58,16 @@ int main(int argc, char** argv)
         T_base_camera = vsc::parseXyzRpy(next(), "--camera"), have_camera = true;
       else if (a == "--camera-link")
         T_base_camera = vsc::parseXyzRpy(next(), "--camera-link") * vsc::tools::T_body_optical(), have_camera = true;
+      else if (a == "--look-at")
+      {
+        std::istringstream in(next());
+        Eigen::Vector3d eye, target;
+        if (!(in >> eye.x() >> eye.y() >> eye.z() >> target.x() >> target.y() >> target.z()))
+          throw vsc::InputError("--look-at needs 6 numbers \"eye_x eye_y eye_z target_x target_y target_z\"");
+        T_base_camera = vsc::tools::lookAt(eye, target), have_camera = true;
+      }
+      else if (a == "--compressed")
+        compressed = true;
       else if (a == "--joints")
       {
         std::istringstream in(next());
@@ -99,7 +113,9 @@ int main(int argc, char** argv)
         joints[names[j]] = configs[k][j];
       const vsc::SimulatedFrame frame = sim.render(joints, T_base_camera, seed + static_cast<unsigned>(k));
       const std::string stem = out_dir + "/" + name + "_" + std::to_string(k);
-      if (pcl::io::savePCDFileBinary(stem + ".pcd", *frame.cloud) != 0)
+      const int written = compressed ? pcl::io::savePCDFileBinaryCompressed(stem + ".pcd", *frame.cloud)
+                                     : pcl::io::savePCDFileBinary(stem + ".pcd", *frame.cloud);
+      if (written != 0)
         throw vsc::InputError("cannot write " + stem + ".pcd");
       vsc::tools::writeText(stem + ".yaml", vsc::jointsYaml(names, configs[k]));
       std::size_t robot = 0, valid = 0;
