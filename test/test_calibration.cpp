@@ -1,2 +1,175 @@
+// The calibration on the stored fixtures in test/data (written by the package's `simulate` tool with
+// Kinect V2 noise; see test/data/README.md).
+#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/tracker.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+#include <yaml-cpp/yaml.h>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+const std::string kData = std::string(VSC_SOURCE_DIR) + "/test/data/";
+
+std::shared_ptr<vsc::RobotModel> sia5()
+{
+  static auto model = vsc::RobotModel::fromUrdfFile(std::string(VSC_SOURCE_DIR) + "/urdf/sia5.urdf");
+  return model;
+}
+
+vsc::CalibrationFrame frame(const std::string& stem)
+{
+  return {vsc::loadCloudPcd(kData + stem + ".pcd"), vsc::loadJointsYaml(kData + stem + ".yaml")};
+}
+
+Eigen::Isometry3d truth(const std::string& set)
+{
+  const YAML::Node n = YAML::LoadFile(kData + set + "_truth.yaml");
+  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), set + "_truth.yaml");
+}
+
+// The guess: the camera centre moved by `distance_m` along `direction`, turned by `angle_rad` about `axis`.
+Eigen::Isometry3d offset(const Eigen::Isometry3d& T, const Eigen::Vector3d& direction, double distance_m,
+                         const Eigen::Vector3d& axis, double angle_rad)
+{
+  Eigen::Isometry3d out = T;
+  out.translation() += distance_m * direction.normalized();
+  out.linear() = Eigen::AngleAxisd(angle_rad, axis.normalized()).toRotationMatrix() * T.linear();
+  return out;
+}
+
+double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return (a.translation() - b.translation()).norm() * 1e3;
+}
+double errorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
+}
+}  // namespace
+
+TEST(Calibration, SingleFrameFromFiveCentimetresAndFiveDegrees)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> cases = {
+      {{1, -1, 0.5}, {0.2, 1, 0.3}}, {{-0.3, 0.8, -1}, {1, 0, -0.4}}, {{0.5, 0.5, 1}, {-0.6, 0.4, 1}}};
+  for (const auto& c : cases)
+  {
+    const Eigen::Isometry3d guess = offset(T_true, c.first, 0.05, c.second, 5.0 * vsc::kDegToRad);
+    ASSERT_NEAR(errorMm(guess, T_true), 50.0, 1e-6);
+    const vsc::CalibrationResult r = calibrator.calibrate({frame("multi_0")}, guess);
+    EXPECT_TRUE(r.converged) << r.reason;
+    EXPECT_LT(errorMm(r.T_base_camera, T_true), 3.0);
+    EXPECT_LT(errorDeg(r.T_base_camera, T_true), 0.2);
+    EXPECT_LT(r.rmse_m, r.initial_rmse_m);
+    EXPECT_GT(r.inlier_ratio, r.initial_inlier_ratio);
+    EXPECT_GT(r.ms.total, 0.0);
+    EXPECT_EQ(r.frame_count, 1);
+  }
+}
+
+TEST(Calibration, MultiFrameIsMoreAccurateThanOneFrame)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  const Eigen::Isometry3d guess = offset(T_true, {1, 0.5, -0.5}, 0.04, {0.3, -1, 0.2}, 4.0 * vsc::kDegToRad);
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  double single_mm = 0.0, single_deg = 0.0;
+  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
+  {
+    const vsc::CalibrationResult r = calibrator.calibrate({frame(stem)}, guess);
+    ASSERT_TRUE(r.converged) << stem << ": " << r.reason;
+    single_mm += errorMm(r.T_base_camera, T_true) / 3.0;
+    single_deg += errorDeg(r.T_base_camera, T_true) / 3.0;
+  }
+  const vsc::CalibrationResult multi =
+      calibrator.calibrate({frame("multi_0"), frame("multi_1"), frame("multi_2")}, guess);
+  ASSERT_TRUE(multi.converged) << multi.reason;
+  EXPECT_EQ(multi.frame_count, 3);
+  const double multi_mm = errorMm(multi.T_base_camera, T_true), multi_deg = errorDeg(multi.T_base_camera, T_true);
+  // The joint solution beats the single frames on average, in position and in orientation.
+  EXPECT_LT(multi_mm, single_mm);
+  EXPECT_LT(multi_deg, single_deg);
+  EXPECT_LT(multi_mm, 2.0);
+  EXPECT_LT(multi_deg, 0.15);
+}
+
+TEST(Calibration, PaperPipelineConvergesOnAnEasyCase)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  const Eigen::Isometry3d guess = offset(T_true, {0, 1, 0}, 0.02, {0, 0, 1}, 2.0 * vsc::kDegToRad);
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings::paperPipeline());
+  const vsc::CalibrationResult r = calibrator.calibrate({frame("multi_1")}, guess);
+  EXPECT_TRUE(r.converged) << r.reason;
+  EXPECT_LT(errorMm(r.T_base_camera, T_true), 15.0);
+  EXPECT_LT(errorDeg(r.T_base_camera, T_true), 0.026 * vsc::kRadToDeg);
+  EXPECT_LT(errorMm(r.T_base_camera, T_true), errorMm(guess, T_true));
+}
+
+TEST(Calibration, CloudWithoutTheRobotIsNotConverged)
+{
+  // The camera looked away from the robot; the guess says it looks at the robot.
+  const Eigen::Isometry3d T_true = truth("norobot");
+  const Eigen::Isometry3d T_multi = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  for (const Eigen::Isometry3d& guess : {T_true, T_multi})
+  {
+    const vsc::CalibrationResult r = calibrator.calibrate({frame("norobot_0")}, guess);
+    EXPECT_FALSE(r.converged);
+    EXPECT_FALSE(r.reason.empty());
+  }
+}
+
+TEST(Calibration, MissingJointsAreAnInputError)
+{
+  vsc::CalibrationFrame f = frame("multi_0");
+  f.joints.erase("joint_e");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  try
+  {
+    calibrator.calibrate({f}, truth("multi"));
+    FAIL() << "no error for a missing joint";
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("joint_e"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Calibration, ObservabilityIsReported)
+{
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const vsc::CalibrationResult r = calibrator.calibrate({frame("multi_0")}, truth("multi"));
+  ASSERT_TRUE(r.converged) << r.reason;
+  const auto& ev = r.observability.eigenvalues;
+  for (int i = 1; i < 6; ++i)
+    EXPECT_LE(ev[i - 1], ev[i]);
+  EXPECT_GT(ev[0], 0.0);
+  EXPECT_NEAR(r.observability.ratio, ev[0] / ev[5], 1e-12);
+  EXPECT_FALSE(r.observability.weak_direction.empty());
+}
+
+TEST(Calibration, TrackingHoldsAnUnmovedCamera)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  vsc::Tracker tracker(calibrator, offset(T_true, {1, 1, 0}, 0.03, {0, 1, 0}, 3.0 * vsc::kDegToRad));
+  const vsc::CalibrationFrame f = frame("multi_1");
+  tracker.update(f);
+  EXPECT_EQ(tracker.state(), vsc::Tracker::State::Tracking) << tracker.stateChange();
+  for (int i = 0; i < 3; ++i)
+  {
+    const vsc::CalibrationResult r = tracker.update(f);
+    EXPECT_TRUE(tracker.accepted()) << r.reason;
+  }
+  EXPECT_LT(errorMm(tracker.estimate(), T_true), 3.0);
+  EXPECT_LT(errorDeg(tracker.estimate(), T_true), 0.2);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

@@ -1,2 +1,143 @@
+// Result files: YAML, roslaunch and URDF snippets, atomic writes with a .bak of the previous file.
+#include "virtual_sensor_calibration/result_io.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+#include <yaml-cpp/yaml.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <sys/stat.h>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+std::string tempDir()
+{
+  char tmpl[] = "/tmp/vsc_result_XXXXXX";
+  return mkdtemp(tmpl);
+}
+std::string slurp(const std::string& path)
+{
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+bool exists(const std::string& path)
+{
+  struct stat st;
+  return stat(path.c_str(), &st) == 0;
+}
+
+vsc::CalibrationResult sampleResult()
+{
+  vsc::CalibrationResult r;
+  r.T_base_camera = vsc::poseFromXyzRpy({1.02, 0.30, 0.36}, {-1.745, 0.01, 1.5708});
+  r.converged = true;
+  r.rmse_m = 0.0012;
+  r.inlier_ratio = 0.71;
+  r.frame_count = 3;
+  return r;
+}
+}  // namespace
+
+TEST(ResultIo, YamlRoundTrip)
+{
+  const std::string dir = tempDir();
+  const vsc::ResultRecord record = vsc::makeRecord(sampleResult(), "base_link", "kinect2_ir_optical_frame");
+  vsc::writeResultFiles(record, dir + "/camera.yaml");
+  const vsc::ResultRecord back = vsc::readResultYaml(dir + "/camera.yaml");
+  EXPECT_EQ(back.parent_frame, "base_link");
+  EXPECT_EQ(back.child_frame, "kinect2_ir_optical_frame");
+  EXPECT_TRUE(back.T_parent_child.isApprox(record.T_parent_child, 1e-8));
+  EXPECT_TRUE(back.converged);
+  EXPECT_DOUBLE_EQ(back.rmse_m, 0.0012);
+  EXPECT_DOUBLE_EQ(back.inlier_ratio, 0.71);
+  EXPECT_EQ(back.frame_count, 3);
+  EXPECT_EQ(back.stamp, record.stamp);
+  EXPECT_EQ(back.stamp.size(), 20u);  // 2026-12-13T19:30:00Z
+  // rpy in the file matches the quaternion.
+  const YAML::Node n = YAML::LoadFile(dir + "/camera.yaml");
+  const auto rpy = n["rpy"].as<std::vector<double>>();
+  EXPECT_TRUE(vsc::poseFromXyzRpy({0, 0, 0}, {rpy[0], rpy[1], rpy[2]}).linear().isApprox(record.T_parent_child.linear(), 1e-7));
+}
+
+TEST(ResultIo, ChildFrameThroughCameraTransforms)
+{
+  // The published transform moves the estimate of the optical frame to the camera's root frame.
+  const vsc::CalibrationResult r = sampleResult();
+  const Eigen::Isometry3d T_optical_link = vsc::poseFromXyzRpy({0, 0, 0}, {-M_PI / 2, 0, -M_PI / 2}).inverse();
+  const vsc::ResultRecord record = vsc::makeRecord(r, "base_link", "kinect2_link", T_optical_link);
+  EXPECT_TRUE((record.T_parent_child * T_optical_link.inverse()).isApprox(r.T_base_camera, 1e-9));
+}
+
+TEST(ResultIo, SnippetsCarryThePose)
+{
+  const std::string dir = tempDir();
+  const vsc::ResultRecord record = vsc::makeRecord(sampleResult(), "base_link", "kinect2_link");
+  vsc::writeResultFiles(record, dir + "/cal.yaml");
+  const std::string launch = slurp(dir + "/cal.launch");
+  EXPECT_NE(launch.find("static_transform_publisher"), std::string::npos);
+  EXPECT_NE(launch.find("base_link kinect2_link"), std::string::npos);
+  // args: x y z qx qy qz qw parent child
+  const auto args_at = launch.find("args=\"") + 6;
+  std::istringstream args(launch.substr(args_at));
+  double v[7];
+  for (double& x : v)
+    ASSERT_TRUE(args >> x);
+  const Eigen::Isometry3d T = vsc::poseFromXyzQuat({v[0], v[1], v[2]}, Eigen::Quaterniond(v[6], v[3], v[4], v[5]));
+  EXPECT_TRUE(T.isApprox(record.T_parent_child, 1e-7));
+
+  const std::string urdf = slurp(dir + "/cal.urdf");
+  EXPECT_NE(urdf.find("<joint name=\"kinect2_link_mount_joint\" type=\"fixed\">"), std::string::npos);
+  EXPECT_NE(urdf.find("<parent link=\"base_link\"/>"), std::string::npos);
+  const auto rpy_at = urdf.find("rpy=\"") + 5;
+  std::istringstream rpy(urdf.substr(rpy_at));
+  double r, p, y;
+  ASSERT_TRUE(rpy >> r >> p >> y);
+  EXPECT_TRUE(vsc::poseFromXyzRpy({0, 0, 0}, {r, p, y}).linear().isApprox(record.T_parent_child.linear(), 1e-7));
+}
+
+TEST(ResultIo, PreviousFileIsKeptAsBak)
+{
+  const std::string dir = tempDir();
+  vsc::ResultRecord first = vsc::makeRecord(sampleResult(), "base_link", "kinect2_link");
+  vsc::writeResultFiles(first, dir + "/cal.yaml");
+  EXPECT_FALSE(exists(dir + "/cal.yaml.bak"));
+  vsc::ResultRecord second = first;
+  second.T_parent_child.translation().x() += 0.01;
+  vsc::writeResultFiles(second, dir + "/cal.yaml");
+  EXPECT_TRUE(exists(dir + "/cal.yaml.bak"));
+  EXPECT_TRUE(exists(dir + "/cal.launch.bak"));
+  EXPECT_TRUE(vsc::readResultYaml(dir + "/cal.yaml.bak").T_parent_child.isApprox(first.T_parent_child, 1e-9));
+  EXPECT_TRUE(vsc::readResultYaml(dir + "/cal.yaml").T_parent_child.isApprox(second.T_parent_child, 1e-9));
+  // No temporary file is left behind.
+  EXPECT_EQ(std::system(("ls " + dir + " | grep -q tmp").c_str()) == 0, false);
+}
+
+TEST(ResultIo, BadFilesNameThemselves)
+{
+  const std::string dir = tempDir();
+  EXPECT_THROW(vsc::readResultYaml(dir + "/missing.yaml"), vsc::InputError);
+  std::ofstream(dir + "/partial.yaml") << "parent_frame: base_link\nchild_frame: cam\n";
+  try
+  {
+    vsc::readResultYaml(dir + "/partial.yaml");
+    FAIL();
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("translation"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("partial.yaml"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(vsc::writeResultFiles(vsc::makeRecord(sampleResult(), "a", "b"), "/nonexistent_dir/x.yaml"),
+               vsc::InputError);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

@@ -59,6 +59,10 @@ struct CalibrationResult
   double inlier_ratio = 0.0;  ///< inliers / cropped real points, at the result
   double initial_inlier_ratio = 0.0;
   double fitness = 0.0;  ///< ICP fitness score of the last stage, m^2
+  /// Independent check in the depth image: of the pixels where the robot should be seen from the result, the
+  /// fraction whose real depth agrees, and the fraction where the camera sees through the virtual robot.
+  double depth_match_ratio = 0.0;
+  double see_through_ratio = 0.0;
   int iterations = 0;  ///< ICP iterations over all stages and rescans
   int rescans = 0;
   int hypotheses = 1;

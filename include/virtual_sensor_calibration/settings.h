@@ -41,7 +41,8 @@ struct RegistrationSettings
 {
   IcpMethod method = IcpMethod::PointToPlane;
   /// Coarse-to-fine maximum correspondence distances, metres, one ICP stage each.
-  std::vector<double> correspondence_schedule_m{0.06, 0.025, 0.012};
+  std::vector<double> correspondence_schedule_m{0.15, 0.06, 0.025, 0.012};
+  double point_to_plane_below_m = 0.07;  ///< stages with a wider correspondence distance use point-to-point
   int max_iterations_per_stage = 12;
   double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
   double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
@@ -49,6 +50,7 @@ struct RegistrationSettings
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   double rescan_translation_tolerance_m = 0.0003;
   double rescan_rotation_tolerance_rad = 0.0005;
+  bool start_search = true;  ///< refine the guess by a depth-image search before ICP
   bool coarse_init = true;  ///< try start hypotheses when the first solution scores badly
   double coarse_rotation_step_rad = 0.25;
   double coarse_translation_step_m = 0.12;
@@ -58,9 +60,13 @@ struct RegistrationSettings
 struct QualitySettings
 {
   double inlier_distance_m = 0.01;  ///< a real point within this of the virtual surface is an inlier
-  double max_rmse_m = 0.008;  ///< of the inliers
+  double max_rmse_m = 0.006;  ///< of the inliers
   double min_inlier_ratio = 0.45;  ///< of the cropped real points
   int min_points = 150;  ///< cropped real points needed per frame
+  double min_virtual_coverage = 0.2;  ///< fraction of the virtual scan matched by real points
+  double depth_tolerance_m = 0.02;  ///< depth difference that still agrees, for the two figures below
+  double min_depth_match = 0.5;  ///< fraction of the robot's pixels whose real depth agrees
+  double max_see_through = 0.05;  ///< fraction of the robot's pixels where the camera sees through the model
   double weak_observability_ratio = 0.01;  ///< smallest / largest information eigenvalue below this warns
 };
 

@@ -25,6 +25,8 @@ struct Solution
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   FitStatistics fit;
   FitStatistics initial_fit;
+  RegTree::Ptr tree;
+  DepthAgreement agreement;
   int iterations = 0;
   int rescans = 0;
   double fitness = 0.0;
@@ -73,7 +75,7 @@ Calibrator::~Calibrator() = default;
 namespace
 {
 // One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving.
-Solution solveFrom(VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
+Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
                    const std::vector<CalibrationFrame>& frames, const CalibrationSettings& s,
                    const CameraIntrinsics& K, const Eigen::Isometry3d& T_start, double first_margin_m,
                    const std::vector<double>& first_schedule, int max_rescans, bool evaluate_start,
@@ -151,6 +153,8 @@ Solution solveFrom(VirtualSensor& sensor, VirtualScan& scan, const std::vector<P
   }
   auto t0 = Clock::now();
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
+  sol.tree = tree;
+  sol.agreement = depthAgreement(model, posed, frames, K, sol.T, s.quality.depth_tolerance_m);
   ms.registration += msSince(t0);
   sol.ok = true;
   return sol;
@@ -173,10 +177,17 @@ std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::s
                q.min_inlier_ratio);
   if (sol.fit.rmse_m > q.max_rmse_m)
     return fmt("inlier RMSE %.2f mm is above max_rmse_m %.2f mm", sol.fit.rmse_m * 1e3, q.max_rmse_m * 1e3);
-  if (sol.fit.coverage < 0.2)
+  // Coverage means something only for a visible scan; a whole-surface scan also holds the far side.
+  if (s.virtual_sensor.mode == VirtualScanMode::Visible && sol.fit.coverage < q.min_virtual_coverage)
     return fmt("only %.0f %% of the visible robot surface is matched by real points: the robot is not where the "
                "estimate puts it",
                sol.fit.coverage * 100.0);
+  if (sol.agreement.match_ratio < q.min_depth_match)
+    return fmt("only %.0f %% of the pixels where the robot should be seen have a matching depth (need %.0f %%)",
+               sol.agreement.match_ratio * 100.0, q.min_depth_match * 100.0);
+  if (sol.agreement.see_through_ratio > q.max_see_through)
+    return fmt("the camera sees through the model at %.0f %% of the robot's pixels (at most %.0f %%): the pose is off",
+               sol.agreement.see_through_ratio * 100.0, q.max_see_through * 100.0);
   return "";
 }
 
@@ -192,6 +203,8 @@ void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t f
   result.source_points = static_cast<int>(sol.source->size());
   result.target_points = static_cast<int>(sol.target->size());
   result.observability = analyseObservability(sol.fit.information, s.quality.weak_observability_ratio);
+  result.depth_match_ratio = sol.agreement.match_ratio;
+  result.see_through_ratio = sol.agreement.see_through_ratio;
   result.reason = gateReason(sol, s, frames);
   result.converged = result.reason.empty();
 }
@@ -225,7 +238,14 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   result.ms.forward_kinematics = msSince(t0);
 
   const auto& r = settings_.registration;
-  Solution best = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera_guess,
+  Eigen::Isometry3d T_start = T_base_camera_guess;
+  if (r.start_search)
+  {
+    t0 = Clock::now();
+    T_start = refineStartPose(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess);
+    result.ms.registration += msSince(t0);
+  }
+  Solution best = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_start,
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
@@ -241,7 +261,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
     for (const auto& T_h : hypotheses)
     {
       ++result.hypotheses;
-      Solution candidate = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
+      Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
                                      r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
       const bool candidate_good = gateReason(candidate, settings_, frames.size()).empty();
       const bool best_good = gateReason(best, settings_, frames.size()).empty();
@@ -251,16 +271,23 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
         break;
     }
     if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
-      solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, best.T,
+      solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, best.T,
                 settings_.preprocess.crop_margin_m, {r.correspondence_schedule_m.back()}, 0, false, result.ms, debug);
   }
 
   fillResult(best, settings_, frames.size(), result);
   result.initial_rmse_m = initial.rmse_m;
   result.initial_inlier_ratio = initial.points > 0 ? static_cast<double>(initial.inliers) / initial.points : 0.0;
-  if (result.reason.empty() && initial.points > 0 && best.fit.truncated_cost > initial.truncated_cost + 1e-12)
-    result.reason = fmt("the residual got worse than at the initial guess (%.2f mm vs %.2f mm truncated RMS)",
-                        std::sqrt(best.fit.truncated_cost) * 1e3, std::sqrt(initial.truncated_cost) * 1e3);
+  // Both costs on the same clouds, the final solution's: at the result and at the guess.
+  if (result.reason.empty())
+  {
+    const double gate_m = std::max(settings_.quality.inlier_distance_m, 2.0 * settings_.preprocess.voxel_leaf_m);
+    const double at_guess =
+        evaluateFit(*best.source, best.target, best.tree, T_base_camera_guess, settings_.quality, gate_m).truncated_cost;
+    if (best.fit.truncated_cost > at_guess * 1.05 + 1e-9)
+      result.reason = fmt("the residual got worse than at the initial guess (%.2f mm vs %.2f mm truncated RMS)",
+                          std::sqrt(best.fit.truncated_cost) * 1e3, std::sqrt(at_guess) * 1e3);
+  }
   result.converged = result.reason.empty();
   if (result.converged && result.observability.weak)
     result.warnings.push_back("weakly observable pose: " + result.observability.weak_direction +
@@ -285,7 +312,7 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   model_->forwardKinematics(frame.joints, impl_->posed[0]);
   result.ms.forward_kinematics = msSince(t0);
   const auto& sched = settings_.registration.correspondence_schedule_m;
-  const Solution sol = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics,
+  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics,
                                  T_base_camera_last, settings_.preprocess.crop_margin_m, {sched.back()}, 0, true,
                                  result.ms, debug);
   fillResult(sol, settings_, 1, result);
@@ -305,7 +332,7 @@ CalibrationResult Calibrator::evaluate(const std::vector<CalibrationFrame>& fram
   impl_->posed.resize(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f)
     model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
-  const Solution sol = solveFrom(impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera,
+  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera,
                                  settings_.preprocess.crop_margin_m, {}, 0, false, result.ms, nullptr);
   fillResult(sol, settings_, frames.size(), result);
   result.ms.total = msSince(start);

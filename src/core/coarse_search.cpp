@@ -28,6 +28,103 @@ std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, c
   return depth;
 }
 
+struct Agreement
+{
+  double match = 0.0, see_through = 0.0, no_return = 0.0, robot_pixels = 0.0;
+};
+
+// Compares a render of the robot from T with the real depth image: pixels where the real depth agrees, where the
+// camera sees through the virtual robot (real farther), and where there is no return at all.
+void addAgreement(const TriangleScene& scene, const std::vector<float>& real, const CameraIntrinsics& K,
+                  const Eigen::Isometry3d& T, float tolerance_m, DepthImage& render, Agreement& a)
+{
+  renderDepth(scene, K, T, true, render);
+  for (std::size_t k = 0; k < render.depth_m.size(); ++k)
+  {
+    const float zv = render.depth_m[k];
+    if (!std::isfinite(zv))
+      continue;
+    a.robot_pixels += 1.0;
+    const float zr = real[k];
+    if (!std::isfinite(zr))
+      a.no_return += 1.0;
+    else if (std::abs(zr - zv) < tolerance_m)
+      a.match += 1.0;
+    else if (zr > zv + tolerance_m)
+      a.see_through += 1.0;
+  }
+}
+
+// The depth images and robot scenes of all frames at the search resolution, and the score of a pose.
+class DepthScorer
+{
+public:
+  DepthScorer(const RobotModel& model, const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
+              const CameraIntrinsics& intrinsics)
+    : K_(intrinsics.scaled(0.125)), real_(frames.size()), scenes_(frames.size())
+  {
+    for (std::size_t f = 0; f < frames.size(); ++f)
+    {
+      real_[f] = realDepthImage(*frames[f].cloud, K_);
+      scenes_[f].addRobot(model, posed[f]);
+    }
+  }
+  double score(const Eigen::Isometry3d& T)
+  {
+    Agreement a;
+    for (std::size_t f = 0; f < scenes_.size(); ++f)
+      addAgreement(scenes_[f], real_[f], K_, T, kMatchDepthM, render_, a);
+    return a.match - a.see_through - 0.25 * a.no_return;
+  }
+
+private:
+  CameraIntrinsics K_;
+  std::vector<std::vector<float>> real_;
+  std::vector<TriangleScene> scenes_;
+  DepthImage render_;
+};
+
+Eigen::Isometry3d offsetPose(const Eigen::Isometry3d& T, double pan, double tilt, double roll, double shift)
+{
+  Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+  delta.linear() = (Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(tilt, Eigen::Vector3d::UnitX()) *
+                    Eigen::AngleAxisd(pan, Eigen::Vector3d::UnitY()))
+                       .toRotationMatrix();
+  delta.translation() = Eigen::Vector3d(0.0, 0.0, shift);
+  return T * delta;
+}
+
+// Pattern search: from T, try the neighbours at each step (rotations about the camera centre, a shift along its
+// axis) and move to the best, step after step.
+Eigen::Isometry3d refine(DepthScorer& scorer, Eigen::Isometry3d T, double& best_score, const std::vector<double>& steps_rad,
+                         double shift_m)
+{
+  for (double step : steps_rad)
+  {
+    Eigen::Isometry3d best_T = T;
+    for (int roll = -1; roll <= 1; ++roll)
+      for (int tilt = -1; tilt <= 1; ++tilt)
+        for (int pan = -1; pan <= 1; ++pan)
+          for (int shift = -1; shift <= 1; ++shift)
+          {
+            if (!roll && !tilt && !pan && !shift)
+              continue;
+            if (shift && (roll || tilt || pan))
+              continue;  // shifts alone: the depth is nearly independent of small turns
+            const Eigen::Isometry3d candidate = offsetPose(T, pan * step, tilt * step, roll * step, shift * shift_m);
+            const double score = scorer.score(candidate);
+            if (score > best_score)
+            {
+              best_score = score;
+              best_T = candidate;
+            }
+          }
+    T = best_T;
+    shift_m *= 0.5;
+  }
+  return T;
+}
+
 struct Hypothesis
 {
   Eigen::Isometry3d T;
@@ -36,58 +133,58 @@ struct Hypothesis
 };
 }  // namespace
 
+DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                              const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
+                              const Eigen::Isometry3d& T_base_camera, double tolerance_m)
+{
+  const CameraIntrinsics K = intrinsics.scaled(0.25);
+  Agreement a;
+  DepthImage render;
+  for (std::size_t f = 0; f < frames.size(); ++f)
+  {
+    TriangleScene scene;
+    scene.addRobot(model, posed[f]);
+    addAgreement(scene, realDepthImage(*frames[f].cloud, K), K, T_base_camera, static_cast<float>(tolerance_m), render, a);
+  }
+  DepthAgreement out;
+  if (a.robot_pixels > 0.0)
+  {
+    out.match_ratio = a.match / a.robot_pixels;
+    out.see_through_ratio = a.see_through / a.robot_pixels;
+  }
+  return out;
+}
+
+Eigen::Isometry3d refineStartPose(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                  const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
+                                  const Eigen::Isometry3d& T_guess)
+{
+  DepthScorer scorer(model, posed, frames, intrinsics);
+  double score = scorer.score(T_guess);
+  const double deg = M_PI / 180.0;
+  return refine(scorer, T_guess, score, {6.0 * deg, 3.0 * deg, 1.5 * deg}, 0.06);
+}
+
 std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                                 const std::vector<CalibrationFrame>& frames,
                                                 const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
                                                 const RegistrationSettings& s, int count)
 {
-  const CameraIntrinsics K = intrinsics.scaled(0.125);
-  std::vector<std::vector<float>> real(frames.size());
-  std::vector<TriangleScene> scenes(frames.size());
-  for (std::size_t f = 0; f < frames.size(); ++f)
-  {
-    real[f] = realDepthImage(*frames[f].cloud, K);
-    scenes[f].addRobot(model, posed[f]);
-  }
+  DepthScorer scorer(model, posed, frames, intrinsics);
   const double a = s.coarse_rotation_step_rad, d = s.coarse_translation_step_m;
   std::vector<Hypothesis> all;
-  DepthImage render;
   for (int shift = -1; shift <= 1; ++shift)
     for (int roll = -2; roll <= 2; ++roll)
       for (int tilt = -2; tilt <= 2; ++tilt)
         for (int pan = -2; pan <= 2; ++pan)
         {
-          Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
-          delta.linear() = (Eigen::AngleAxisd(roll * a, Eigen::Vector3d::UnitZ()) *
-                            Eigen::AngleAxisd(tilt * a, Eigen::Vector3d::UnitX()) *
-                            Eigen::AngleAxisd(pan * a, Eigen::Vector3d::UnitY()))
-                               .toRotationMatrix();
-          delta.translation() = Eigen::Vector3d(0.0, 0.0, shift * d);
-          const Eigen::Isometry3d T = T_guess * delta;
-          double score = 0.0;
-          for (std::size_t f = 0; f < frames.size(); ++f)
-          {
-            renderDepth(scenes[f], K, T, true, render);
-            for (std::size_t k = 0; k < render.depth_m.size(); ++k)
-            {
-              const float zv = render.depth_m[k];
-              if (!std::isfinite(zv))
-                continue;
-              const float zr = real[f][k];
-              if (!std::isfinite(zr))
-                score -= 0.25;  // the robot would be seen here, but there is no return
-              else if (std::abs(zr - zv) < kMatchDepthM)
-                score += 1.0;
-              else if (zr > zv + kMatchDepthM)
-                score -= 1.0;  // the camera sees through where the robot would be
-            }
-          }
-          all.push_back({T, score, Eigen::Vector4d(pan, tilt, roll, shift)});
+          const Eigen::Isometry3d T = offsetPose(T_guess, pan * a, tilt * a, roll * a, shift * d);
+          all.push_back({T, scorer.score(T), Eigen::Vector4d(pan, tilt, roll, shift)});
         }
   std::sort(all.begin(), all.end(), [](const Hypothesis& x, const Hypothesis& y) { return x.score > y.score; });
   std::vector<Eigen::Isometry3d> best;
   std::vector<Eigen::Vector4d> taken;
-  for (const auto& h : all)
+  for (auto& h : all)
   {
     if (static_cast<int>(best.size()) >= count)
       break;
@@ -96,8 +193,8 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
     });
     if (near_taken)
       continue;
-    best.push_back(h.T);
     taken.push_back(h.grid);
+    best.push_back(refine(scorer, h.T, h.score, {a / 2.0, a / 4.0, a / 8.0, a / 16.0}, d / 2.0));
   }
   return best;
 }

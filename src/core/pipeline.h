@@ -59,6 +59,24 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
 
 Observability analyseObservability(const Eigen::Matrix<double, 6, 6>& information, double weak_ratio);
 
+/// How well a render of the robot from T_base_camera agrees with the real depth images, independently of ICP:
+/// the fraction of the robot's pixels where the real depth matches (within tolerance_m), and where the camera sees
+/// through the virtual robot (a confident wrong pose shows up here).
+struct DepthAgreement
+{
+  double match_ratio = 0.0;
+  double see_through_ratio = 0.0;
+};
+DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                              const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
+                              const Eigen::Isometry3d& T_base_camera, double tolerance_m);
+
+/// A better start pose near the guess: a pattern search over small turns about the camera centre and shifts
+/// along its axis, scored by depth agreement at low resolution.
+Eigen::Isometry3d refineStartPose(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                  const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
+                                  const Eigen::Isometry3d& T_guess);
+
 /// Start hypotheses for a large initial error, best first: rotations about the camera centre and shifts
 /// along its axis, scored by how well a low-resolution render of the robot matches the real depth images.
 std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,

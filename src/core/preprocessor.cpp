@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <random>
 #include <cstdio>
 #include <cstdlib>
 #include <cstdlib>
@@ -241,14 +242,17 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     sor.filter(*kept);
     reduced = kept;
   }
-  // A fixed-stride subsample keeps the ICP cost bounded whatever the distance to the camera.
+  // A random subsample (fixed seed, so runs repeat) keeps the ICP cost bounded whatever the distance to the
+  // camera; a fixed stride over the voxel order would keep stripes.
   if (s.max_points > 0 && reduced->size() > static_cast<std::size_t>(s.max_points))
   {
-    pcl::PointCloud<pcl::PointXYZ>::Ptr kept(new pcl::PointCloud<pcl::PointXYZ>);
-    const double step = static_cast<double>(reduced->size()) / s.max_points;
+    std::mt19937 rng(12345);
+    auto& pts = reduced->points;
     for (int i = 0; i < s.max_points; ++i)
-      kept->push_back((*reduced)[static_cast<std::size_t>(i * step)]);
-    reduced = kept;
+      std::swap(pts[i], pts[i + std::uniform_int_distribution<std::size_t>(0, pts.size() - 1 - i)(rng)]);
+    pts.resize(static_cast<std::size_t>(s.max_points));
+    reduced->width = static_cast<std::uint32_t>(pts.size());
+    reduced->height = 1;
   }
   if (reduced->size() < 3)
     return cropped_count;

@@ -32,6 +32,52 @@ public:
     out[3] = p.intensity * 1000.0f;
   }
 };
+
+// Delegates to an inner estimator and refuses a non-finite step (a degenerate system), so ICP stops there
+// instead of carrying NaN into its search.
+class GuardedEstimation : public pcl::registration::TransformationEstimation<RegPoint, RegPoint>
+{
+public:
+  using Base = pcl::registration::TransformationEstimation<RegPoint, RegPoint>;
+  explicit GuardedEstimation(Base::Ptr inner) : inner_(std::move(inner)) {}
+
+  void estimateRigidTransformation(const RegCloud& src, const RegCloud& tgt, Matrix4& T) const override
+  {
+    inner_->estimateRigidTransformation(src, tgt, T);
+    guard(T);
+  }
+  void estimateRigidTransformation(const RegCloud& src, const pcl::Indices& is, const RegCloud& tgt,
+                                   Matrix4& T) const override
+  {
+    inner_->estimateRigidTransformation(src, is, tgt, T);
+    guard(T);
+  }
+  void estimateRigidTransformation(const RegCloud& src, const pcl::Indices& is, const RegCloud& tgt,
+                                   const pcl::Indices& it, Matrix4& T) const override
+  {
+    inner_->estimateRigidTransformation(src, is, tgt, it, T);
+    guard(T);
+  }
+  void estimateRigidTransformation(const RegCloud& src, const RegCloud& tgt, const pcl::Correspondences& c,
+                                   Matrix4& T) const override
+  {
+    if (c.size() < 12)
+    {
+      T.setIdentity();
+      return;
+    }
+    inner_->estimateRigidTransformation(src, tgt, c, T);
+    guard(T);
+  }
+
+private:
+  static void guard(Matrix4& T)
+  {
+    if (!T.allFinite())
+      T.setIdentity();
+  }
+  Base::Ptr inner_;
+};
 }  // namespace
 
 RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target)
@@ -55,10 +101,10 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
   icp.setInputSource(source_camera);
   icp.setInputTarget(target_base);
   icp.setSearchMethodTarget(target_tree, true);
-  if (s.method == IcpMethod::PointToPlane)
-    icp.setTransformationEstimation(
-        pcl::registration::TransformationEstimationPointToPlaneLLS<RegPoint, RegPoint>::Ptr(
-            new pcl::registration::TransformationEstimationPointToPlaneLLS<RegPoint, RegPoint>));
+  const GuardedEstimation::Base::Ptr point_to_plane(new GuardedEstimation(
+      GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationPointToPlaneLLS<RegPoint, RegPoint>)));
+  const GuardedEstimation::Base::Ptr point_to_point(new GuardedEstimation(
+      GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationSVD<RegPoint, RegPoint>)));
   if (s.max_normal_angle_rad > 0.0)
   {
     pcl::registration::CorrespondenceRejectorSurfaceNormal::Ptr normals(
@@ -82,6 +128,13 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
   RegCloud aligned;
   for (double distance : schedule_m)
   {
+    // Point-to-plane's small-angle linearisation is trusted only once the correspondences are close; wide
+    // stages use point-to-point.
+    const bool plane = s.method == IcpMethod::PointToPlane && distance <= s.point_to_plane_below_m;
+    if (plane)
+      icp.setTransformationEstimation(point_to_plane);
+    else
+      icp.setTransformationEstimation(point_to_point);
     icp.setMaxCorrespondenceDistance(distance);
     icp.align(aligned, T);
     outcome.iterations += icp.nr_iterations_;

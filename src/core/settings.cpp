@@ -95,6 +95,7 @@ std::vector<Entry> buildTable()
     e.set_list = [](S& s, const std::vector<double>& v) { s.registration.correspondence_schedule_m = v; };
     t.push_back(e);
   }
+  t.push_back(VSC_NUM("point_to_plane_below_m", T::Double, "m", 0, 2, "point-to-plane only in stages whose correspondence distance is at most this (wider stages: point-to-point)", registration.point_to_plane_below_m));
   t.push_back(VSC_NUM("max_iterations_per_stage", T::Int, "iterations", 1, 1000, "ICP iterations per schedule stage", registration.max_iterations_per_stage));
   t.push_back(VSC_NUM("transformation_epsilon", T::Double, "m^2", 0, 1, "squared translation change that ends a stage", registration.transformation_epsilon));
   t.push_back(VSC_NUM("max_normal_angle_rad", T::Double, "rad", 0, 3.1416, "reject correspondences whose normals differ more (0 = off)", registration.max_normal_angle_rad));
@@ -102,6 +103,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
   t.push_back(VSC_NUM("rescan_translation_tolerance_m", T::Double, "m", 0, 1, "outer loop stops when the estimate moves less than this ...", registration.rescan_translation_tolerance_m));
   t.push_back(VSC_NUM("rescan_rotation_tolerance_rad", T::Double, "rad", 0, 1, "... and turns less than this", registration.rescan_rotation_tolerance_rad));
+  t.push_back(VSC_NUM("start_search", T::Bool, "", 0, 1, "refine the guess by a low-resolution depth-image search (turns up to about 10 deg) before ICP", registration.start_search));
   t.push_back(VSC_NUM("coarse_init", T::Bool, "", 0, 1, "try start hypotheses around the guess when the first solution scores badly", registration.coarse_init));
   t.push_back(VSC_NUM("coarse_rotation_step_rad", T::Double, "rad", 0, 1.5, "rotation offset of the start hypotheses", registration.coarse_rotation_step_rad));
   t.push_back(VSC_NUM("coarse_translation_step_m", T::Double, "m", 0, 1, "translation offset of the start hypotheses", registration.coarse_translation_step_m));
@@ -110,6 +112,10 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_rmse_m", T::Double, "m", 0.0001, 0.5, "quality gate: largest accepted inlier RMSE", quality.max_rmse_m));
   t.push_back(VSC_NUM("min_inlier_ratio", T::Double, "", 0, 1, "quality gate: smallest accepted inlier ratio of the cropped real points", quality.min_inlier_ratio));
   t.push_back(VSC_NUM("min_points", T::Int, "points", 10, 1e7, "quality gate: cropped real points needed per frame", quality.min_points));
+  t.push_back(VSC_NUM("min_virtual_coverage", T::Double, "", 0, 1, "quality gate: fraction of the virtual scan matched by real points", quality.min_virtual_coverage));
+  t.push_back(VSC_NUM("depth_tolerance_m", T::Double, "m", 0.001, 0.5, "quality gate: a real depth this close to the rendered model agrees", quality.depth_tolerance_m));
+  t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels whose real depth agrees within 4 cm", quality.min_depth_match));
+  t.push_back(VSC_NUM("max_see_through", T::Double, "", 0, 1, "quality gate: largest fraction of the robot's pixels where the camera sees through the model", quality.max_see_through));
   t.push_back(VSC_NUM("weak_observability_ratio", T::Double, "", 0, 1, "warn when the smallest / largest information eigenvalue is below this", quality.weak_observability_ratio));
   t.push_back(VSC_NUM("tracking_smoothing", T::Double, "", 0.01, 1.0, "weight of a new tracking estimate", tracking.smoothing));
   t.push_back(VSC_NUM("bump_rmse_m", T::Double, "m", 0.0005, 0.5, "tracking residual that counts as a jump (camera knocked)", tracking.bump_rmse_m));
@@ -150,7 +156,6 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.virtual_sensor.mode = VirtualScanMode::Surface;
   s.virtual_sensor.surface_points = 20000;
   s.preprocess.downsample = Downsample::Uniform;
-  s.preprocess.remove_table_plane = false;
   s.registration.method = IcpMethod::PointToPoint;
   s.registration.correspondence_schedule_m = {0.05};
   s.registration.max_iterations_per_stage = 100;
@@ -158,6 +163,7 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.trim_ratio = 1.0;
   s.registration.max_rescans = 0;
   s.registration.coarse_init = false;
+  s.registration.start_search = false;
   s.preprocess.max_points = 0;
   return s;
 }

@@ -107,6 +107,8 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r)
   if (!r.converged)
     j.add("reason", r.reason);
   j.add("fitness", r.fitness)
+      .add("depth_match_ratio", r.depth_match_ratio)
+      .add("see_through_ratio", r.see_through_ratio)
       .add("iterations", r.iterations)
       .add("rescans", r.rescans)
       .add("hypotheses", r.hypotheses)
