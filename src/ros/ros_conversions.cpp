@@ -2,6 +2,7 @@
 
 #include <pcl_conversions/pcl_conversions.h>
 #include <ros/console.h>
+#include <XmlRpcException.h>
 #include <XmlRpcValue.h>
 
 #include <algorithm>

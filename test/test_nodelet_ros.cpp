@@ -1,0 +1,316 @@
+// Rostest of the calibration nodelet against a real master (test/nodelet.test):
+//   /fixture   in a manager, once mode: the stored PCD fixtures played as messages converge to the truth;
+//   /nojoints  standalone: clouds but no joint states; diagnostics say so and the TF stays at the guess;
+//   /robust    in the same manager: malformed and hostile input is survived and reported.
+// Each instance has its own camera frames (fixA_*, nj_*, rob_*), published here as static TF.
+#include "ros_test_helpers.h"
+
+#include <gtest/gtest.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_ros/static_transform_broadcaster.h>
+
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+using namespace vsc_test;
+
+namespace
+{
+tf2_ros::Buffer* g_tf = nullptr;
+DiagnosticsWatcher* g_diag = nullptr;
+
+struct FixtureSet
+{
+  std::vector<sensor_msgs::PointCloud2> clouds;
+  std::vector<vsc::JointPositions> joints;
+  Eigen::Isometry3d T_base_cloud_truth;
+};
+
+FixtureSet loadMulti(const std::string& frame)
+{
+  FixtureSet set;
+  for (int k = 0; k < 3; ++k)
+  {
+    const std::string base = dataDir() + "multi_" + std::to_string(k);
+    set.clouds.push_back(toMsg(*vsc::loadCloudPcd(base + ".pcd"), frame));
+    set.joints.push_back(vsc::loadJointsYaml(base + ".yaml"));
+  }
+  set.T_base_cloud_truth = readTruth(dataDir() + "multi_truth.yaml");
+  return set;
+}
+
+// The guess for the /fixture instance: the truth moved 4 cm and turned 4 deg.
+Eigen::Isometry3d fixtureGuess(const Eigen::Isometry3d& T_base_cloud_truth)
+{
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.4, -0.7, 0.6).normalized();
+  Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+  delta.linear() = Eigen::AngleAxisd(4.0 * vsc::kDegToRad, axis).toRotationMatrix();
+  Eigen::Isometry3d T = T_base_cloud_truth * delta;
+  T.translation() += 0.04 * Eigen::Vector3d(0.6, 0.0, -0.8);
+  return T;
+}
+
+const Eigen::Isometry3d kNoJointsGuess = vsc::parseXyzRpy("1.5 0.6 0.9 -1.9 0 2.0", "nojoints guess");
+const Eigen::Isometry3d kRobustGuess = vsc::parseXyzRpy("1.56 0.66 0.94 -1.93 0 2.0", "robust guess");
+
+bool waitForServices(const std::vector<std::string>& names, double timeout_s)
+{
+  for (const auto& n : names)
+    if (!ros::service::waitForService(n, ros::Duration(timeout_s)))
+      return false;
+  return true;
+}
+
+// Publishes joint states at 20 Hz and clouds at 2 Hz on a background thread until stopped.
+class Player
+{
+public:
+  using JointFn = std::function<sensor_msgs::JointState(double t)>;
+  using CloudFn = std::function<const sensor_msgs::PointCloud2*(double t)>;
+  Player(ros::NodeHandle& nh, const std::string& ns) : nh_(nh)
+  {
+    joint_pub_ = nh_.advertise<sensor_msgs::JointState>(ns + "/joint_states", 50);
+    cloud_pub_ = nh_.advertise<sensor_msgs::PointCloud2>(ns + "/points", 2);
+  }
+  ~Player() { stop(); }
+  void start(JointFn joints, CloudFn clouds)
+  {
+    stop();
+    running_ = true;
+    thread_ = std::thread([this, joints, clouds] {
+      const ros::WallTime t0 = ros::WallTime::now();
+      int tick = 0;
+      while (running_ && ros::ok())
+      {
+        const double t = (ros::WallTime::now() - t0).toSec();
+        const ros::Time now = ros::Time::now();
+        if (joints)
+        {
+          sensor_msgs::JointState js = joints(t);
+          js.header.stamp = now;
+          if (!js.name.empty() || !js.position.empty())
+            joint_pub_.publish(js);
+        }
+        if (clouds && tick % 10 == 5)
+        {
+          if (const sensor_msgs::PointCloud2* c = clouds(t))
+          {
+            sensor_msgs::PointCloud2 msg = *c;
+            msg.header.stamp = now;
+            cloud_pub_.publish(msg);
+          }
+        }
+        ++tick;
+        ros::WallDuration(0.05).sleep();
+      }
+    });
+  }
+  void stop()
+  {
+    running_ = false;
+    if (thread_.joinable())
+      thread_.join();
+  }
+
+private:
+  ros::NodeHandle& nh_;
+  ros::Publisher joint_pub_, cloud_pub_;
+  std::atomic<bool> running_{false};
+  std::thread thread_;
+};
+}  // namespace
+
+TEST(CalibrationNodelet, LoadsInManagerAndStandalone)
+{
+  EXPECT_TRUE(waitForServices({"/fixture/calibration/calibrate", "/fixture/calibration/save"}, 30.0))
+      << "the nodelet in the manager did not come up";
+  EXPECT_TRUE(waitForServices({"/nojoints/calibration/calibrate", "/nojoints/calibration/reset"}, 30.0))
+      << "the standalone nodelet did not come up";
+  EXPECT_TRUE(waitForServices({"/robust/calibration/reset"}, 30.0));
+}
+
+TEST(CalibrationNodelet, FixtureFramesGiveGroundTruth)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/fixture/calibration/calibrate"}, 30.0));
+  const FixtureSet set = loadMulti("fixA_ir");
+  Player player(nh, "/fixture");
+  ros::WallDuration(1.0).sleep();  // let the subscriptions connect
+  // The robot holds each fixture pose for 1.5 s; the clouds of that pose are published during the hold.
+  auto pose_at = [](double t) { return static_cast<std::size_t>(t / 1.5) % 3; };
+  const ros::WallTime start = ros::WallTime::now();
+  player.start([&](double t) { return jointMsg(set.joints[pose_at(t)]); },
+               [&](double t) {
+                 const double in = std::fmod(t, 1.5);
+                 return in > 0.4 ? &set.clouds[pose_at(t)] : nullptr;
+               });
+  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
+  PoseError error{1e9, 1e9};
+  bool within = false;
+  while (ros::ok() && (ros::WallTime::now() - start).toSec() < 20.0)
+  {
+    Eigen::Isometry3d T_base_camera;
+    if (lookup(*g_tf, "base_link", "fixA_link", T_base_camera))
+    {
+      error = poseError(T_base_camera * T_camera_cloud, set.T_base_cloud_truth);
+      if (error.translation_m < 0.003 && error.rotation_deg < 0.2)
+      {
+        within = true;
+        break;
+      }
+    }
+    ros::WallDuration(0.2).sleep();
+  }
+  player.stop();
+  const double elapsed = (ros::WallTime::now() - start).toSec();
+  EXPECT_TRUE(within) << "after " << elapsed << " s the cloud frame is " << error.translation_m * 1e3 << " mm, "
+                      << error.rotation_deg << " deg from the truth";
+  RecordProperty("converged_after_s", std::to_string(elapsed));
+
+  std_srvs::Trigger save;
+  ASSERT_TRUE(ros::service::call("/fixture/calibration/save", save));
+  EXPECT_TRUE(save.response.success) << save.response.message;
+}
+
+TEST(CalibrationNodelet, NoJointStatesIsReportedAndTfStaysPut)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/nojoints/calibration/calibrate"}, 30.0));
+  const sensor_msgs::PointCloud2 cloud = toMsg(*vsc::loadCloudPcd(dataDir() + "multi_0.pcd"), "nj_ir");
+  Player player(nh, "/nojoints");
+  player.start(nullptr, [&](double) { return &cloud; });
+  std::string last;
+  EXPECT_TRUE(g_diag->waitForMessage("nojoints/calibration", "no joint states", 10.0, last)) << last;
+  const Eigen::Isometry3d expected = kNoJointsGuess * testCameraToCloud().inverse();
+  int samples = 0;
+  for (int i = 0; i < 15; ++i)
+  {
+    Eigen::Isometry3d T;
+    if (lookup(*g_tf, "base_link", "nj_link", T))
+    {
+      ++samples;
+      const PoseError e = poseError(T, expected);
+      EXPECT_LT(e.translation_m, 1e-6) << "sample " << i;
+      EXPECT_LT(e.rotation_deg, 1e-4) << "sample " << i;
+    }
+    ros::WallDuration(0.2).sleep();
+  }
+  EXPECT_GT(samples, 10) << "the initial guess is not being published";
+  player.stop();
+}
+
+TEST(CalibrationNodelet, SurvivesBadInput)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/robust/calibration/reset"}, 30.0));
+  const std::string node = "robust/calibration";
+  const FixtureSet set = loadMulti("rob_ir");
+  Player player(nh, "/robust");
+  std::string last;
+
+  // Joint states that name none of the robot's joints, after one whose lengths differ.
+  {
+    ros::Publisher pub = nh.advertise<sensor_msgs::JointState>("/robust/joint_states", 5);
+    ros::WallDuration(0.5).sleep();
+    sensor_msgs::JointState bad;
+    bad.header.stamp = ros::Time::now();
+    bad.name = {"joint_s", "joint_l"};
+    bad.position = {0.1};
+    pub.publish(bad);
+  }
+  player.start(
+      [](double) {
+        sensor_msgs::JointState js;
+        js.name = {"gripper_finger", "conveyor"};
+        js.position = {0.01, 2.0};
+        return js;
+      },
+      [&](double) { return &set.clouds[0]; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "lack joint", 10.0, last)) << last;
+
+  // NaN-only, empty and truncated clouds.
+  pcl::PointCloud<pcl::PointXYZ> nan_cloud(512, 424);
+  for (auto& p : nan_cloud.points)
+    p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  const sensor_msgs::PointCloud2 nan_msg = toMsg(nan_cloud, "rob_ir");
+  sensor_msgs::PointCloud2 empty_msg = toMsg(pcl::PointCloud<pcl::PointXYZ>(), "rob_ir");
+  sensor_msgs::PointCloud2 truncated = set.clouds[0];
+  truncated.data.resize(truncated.data.size() / 2);
+  std::vector<const sensor_msgs::PointCloud2*> bad_clouds{&nan_msg, &empty_msg, &truncated};
+  std::atomic<int> n{0};
+  player.start([&](double) { return jointMsg(set.joints[0]); },
+               [&](double) { return bad_clouds[static_cast<std::size_t>(n++) % bad_clouds.size()]; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "valid points", 10.0, last)) << last;
+  EXPECT_TRUE(g_diag->waitForMessage(node, "does not match", 10.0, last)) << last;
+
+  // A cloud in a frame that is not the instance's cloud frame.
+  sensor_msgs::PointCloud2 elsewhere = set.clouds[0];
+  elsewhere.header.frame_id = "no_such_frame";
+  player.start([&](double) { return jointMsg(set.joints[0]); }, [&](double) { return &elsewhere; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "expected 'rob_ir'", 10.0, last)) << last;
+
+  // A robot that keeps moving: good clouds, but never a still frame.
+  player.start(
+      [&](double t) {
+        vsc::JointPositions q = set.joints[0];
+        q["joint_s"] += 0.3 * std::sin(2.0 * t);
+        return jointMsg(q);
+      },
+      [&](double) { return &set.clouds[0]; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "robot moving", 10.0, last)) << last;
+  player.stop();
+
+  diagnostic_msgs::DiagnosticStatus status;
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_EQ(DiagnosticsWatcher::value(status, "clouds used"), "0") << "a bad frame was used";
+  EXPECT_EQ(DiagnosticsWatcher::value(status, "estimate is calibrated"), "no (initial guess)");
+  Eigen::Isometry3d T;
+  ASSERT_TRUE(lookup(*g_tf, "base_link", "rob_link", T));
+  const PoseError e = poseError(T, kRobustGuess * testCameraToCloud().inverse());
+  EXPECT_LT(e.translation_m, 1e-6);
+  EXPECT_LT(e.rotation_deg, 1e-4);
+
+  // Still alive, and so is the manager it shares with /fixture.
+  std_srvs::Trigger reset;
+  EXPECT_TRUE(ros::service::call("/robust/calibration/reset", reset));
+  EXPECT_TRUE(reset.response.success);
+  std_srvs::Trigger save;
+  EXPECT_TRUE(ros::service::call("/fixture/calibration/save", save));
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_nodelet_ros");
+  ros::NodeHandle nh;
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  tf2_ros::Buffer buffer;
+  tf2_ros::TransformListener listener(buffer);
+  DiagnosticsWatcher diag(nh);
+  g_tf = &buffer;
+  g_diag = &diag;
+
+  // The instances' camera frames, and the /fixture guess as a TF frame (~initial_frame).
+  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
+  const Eigen::Isometry3d truth = readTruth(dataDir() + "multi_truth.yaml");
+  tf2_ros::StaticTransformBroadcaster static_tf;
+  std::vector<geometry_msgs::TransformStamped> frames;
+  auto add = [&](const Eigen::Isometry3d& T, const std::string& parent, const std::string& child) {
+    geometry_msgs::TransformStamped t = tf2::eigenToTransform(T);
+    t.header.stamp = ros::Time::now();
+    t.header.frame_id = parent;
+    t.child_frame_id = child;
+    frames.push_back(t);
+  };
+  add(T_camera_cloud, "fixA_link", "fixA_ir");
+  add(T_camera_cloud, "nj_link", "nj_ir");
+  add(T_camera_cloud, "rob_link", "rob_ir");
+  add(fixtureGuess(truth) * T_camera_cloud.inverse(), "base_link", "fixA_guess");
+  static_tf.sendTransform(frames);
+
+  const int result = RUN_ALL_TESTS();
+  spinner.stop();
+  return result;
+}
