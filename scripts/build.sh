@@ -10,7 +10,7 @@ launcher=()
 command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 cd "$VSC_WS"
 log="$VSC_WS/build.log"
-if ! catkin_make -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCATKIN_ENABLE_TESTING=ON \
+if ! catkin_make -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCATKIN_ENABLE_TESTING=ON -DVSC_CORE_ONLY=OFF \
     "${launcher[@]}" -j2 "$@" >"$log" 2>&1; then
   grep -E "error|Error|warning" "$log" | head -60 >&2 || true
   tail -20 "$log" >&2

@@ -1,3 +1,1065 @@
+// End-to-end tests of the command-line tools: the built `calibrate` and `simulate` executables are run as
+// subprocesses on the fixtures in test/data and on files written here, and their exit codes, stdout (JSON)
+// and stderr (human messages) are checked against the contract in the design notes.
+#include "test_util.h"
+
+#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/result_io.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
-int main(int argc, char** argv) { testing::InitGoogleTest(&argc, argv); return RUN_ALL_TESTS(); }
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#ifndef VSC_SOURCE_DIR
+#error "VSC_SOURCE_DIR must be defined (the package source directory)"
+#endif
+#ifndef VSC_TOOL_DIR
+#error "VSC_TOOL_DIR must be defined (the directory of the built tools)"
+#endif
+
+namespace vsc = virtual_sensor_calibration;
+namespace fs = std::filesystem;
+using vsc_test::TempDir;
+using vsc_test::writeFile;
+
+namespace
+{
+const std::string kSource = VSC_SOURCE_DIR;
+const std::string kData = kSource + "/test/data";
+const std::string kUrdf = kSource + "/urdf/sia5.urdf";
+const std::string kCalibrate = std::string(VSC_TOOL_DIR) + "/calibrate";
+const std::string kSimulate = std::string(VSC_TOOL_DIR) + "/simulate";
+
+// ---- running a tool ------------------------------------------------------------------------------------
+
+struct RunResult
+{
+  int code = -1;        // exit status, or 128 + signal when the tool was killed
+  bool signaled = false;
+  bool timed_out = false;
+  std::string out, err;
+  double seconds = 0.0;
+  std::string command;
+};
+
+std::ostream& operator<<(std::ostream& os, const RunResult& r)
+{
+  return os << "command: " << r.command << "\nexit: " << r.code << (r.signaled ? " (signal)" : "")
+            << (r.timed_out ? " (timed out)" : "") << "\n--- stdout ---\n"
+            << r.out << "\n--- stderr ---\n"
+            << r.err;
+}
+
+// Runs `program args...` with stdout and stderr captured separately; kills it after `timeout_s`.
+RunResult run(const std::string& program, const std::vector<std::string>& args, double timeout_s = 60.0)
+{
+  RunResult r;
+  r.command = program;
+  for (const auto& a : args)
+    r.command += " '" + a + "'";
+  int out_pipe[2], err_pipe[2];
+  if (pipe(out_pipe) != 0 || pipe(err_pipe) != 0)
+  {
+    r.err = "pipe() failed";
+    return r;
+  }
+  const auto start = std::chrono::steady_clock::now();
+  const pid_t pid = fork();
+  if (pid < 0)
+  {
+    r.err = "fork() failed";
+    return r;
+  }
+  if (pid == 0)
+  {
+    dup2(out_pipe[1], STDOUT_FILENO);
+    dup2(err_pipe[1], STDERR_FILENO);
+    close(out_pipe[0]);
+    close(out_pipe[1]);
+    close(err_pipe[0]);
+    close(err_pipe[1]);
+    std::vector<char*> argv;
+    argv.push_back(const_cast<char*>(program.c_str()));
+    for (const auto& a : args)
+      argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(program.c_str(), argv.data());
+    _exit(127);
+  }
+  close(out_pipe[1]);
+  close(err_pipe[1]);
+  pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
+  std::string* sinks[2] = {&r.out, &r.err};
+  int open_fds = 2;
+  char buf[65536];
+  while (open_fds > 0)
+  {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (elapsed > timeout_s)
+    {
+      kill(pid, SIGKILL);
+      r.timed_out = true;
+      break;
+    }
+    const int ready = poll(fds, 2, 200);
+    if (ready < 0 && errno != EINTR)
+      break;
+    for (int i = 0; i < 2; ++i)
+    {
+      if (fds[i].fd < 0 || !(fds[i].revents & (POLLIN | POLLHUP | POLLERR)))
+        continue;
+      const ssize_t n = read(fds[i].fd, buf, sizeof(buf));
+      if (n > 0)
+        sinks[i]->append(buf, static_cast<std::size_t>(n));
+      else if (n == 0 || errno != EINTR)
+      {
+        close(fds[i].fd);
+        fds[i].fd = -1;
+        --open_fds;
+      }
+    }
+  }
+  for (auto& f : fds)
+    if (f.fd >= 0)
+      close(f.fd);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (WIFEXITED(status))
+    r.code = WEXITSTATUS(status);
+  else if (WIFSIGNALED(status))
+  {
+    r.signaled = true;
+    r.code = 128 + WTERMSIG(status);
+  }
+  return r;
+}
+
+RunResult calibrate(const std::vector<std::string>& args) { return run(kCalibrate, args); }
+
+bool contains(const std::string& haystack, const std::string& needle)
+{
+  return haystack.find(needle) != std::string::npos;
+}
+
+// ---- a minimal JSON reader (enough to check the tool's output strictly) --------------------------------
+
+struct Json
+{
+  enum class Type { Null, Bool, Number, String, Array, Object } type = Type::Null;
+  bool b = false;
+  double number = 0.0;
+  std::string text;
+  std::vector<Json> items;
+  std::vector<std::pair<std::string, Json>> members;
+
+  const Json* get(const std::string& key) const
+  {
+    for (const auto& m : members)
+      if (m.first == key)
+        return &m.second;
+    return nullptr;
+  }
+  bool has(const std::string& key) const { return get(key) != nullptr; }
+};
+
+class JsonParser
+{
+public:
+  explicit JsonParser(const std::string& s) : s_(s) {}
+
+  // Parses exactly one value followed only by white space; throws std::runtime_error otherwise.
+  Json parseDocument()
+  {
+    Json v = value();
+    skip();
+    if (pos_ != s_.size())
+      fail("trailing text after the JSON value");
+    return v;
+  }
+
+private:
+  [[noreturn]] void fail(const std::string& what) const
+  {
+    throw std::runtime_error(what + " at offset " + std::to_string(pos_));
+  }
+  void skip()
+  {
+    while (pos_ < s_.size() && (s_[pos_] == ' ' || s_[pos_] == '\n' || s_[pos_] == '\r' || s_[pos_] == '\t'))
+      ++pos_;
+  }
+  bool literal(const char* word)
+  {
+    const std::string w(word);
+    if (s_.compare(pos_, w.size(), w) != 0)
+      return false;
+    pos_ += w.size();
+    return true;
+  }
+  Json value()
+  {
+    skip();
+    if (pos_ >= s_.size())
+      fail("unexpected end");
+    Json v;
+    const char c = s_[pos_];
+    if (c == '{')
+    {
+      v.type = Json::Type::Object;
+      ++pos_;
+      skip();
+      if (pos_ < s_.size() && s_[pos_] == '}')
+        return ++pos_, v;
+      while (true)
+      {
+        skip();
+        if (pos_ >= s_.size() || s_[pos_] != '"')
+          fail("expected a key");
+        std::string key = string();
+        for (const auto& m : v.members)
+          if (m.first == key)
+            fail("duplicate key '" + key + "'");
+        skip();
+        if (pos_ >= s_.size() || s_[pos_] != ':')
+          fail("expected ':'");
+        ++pos_;
+        v.members.emplace_back(key, value());
+        skip();
+        if (pos_ < s_.size() && s_[pos_] == ',')
+          ++pos_;
+        else if (pos_ < s_.size() && s_[pos_] == '}')
+          return ++pos_, v;
+        else
+          fail("expected ',' or '}'");
+      }
+    }
+    if (c == '[')
+    {
+      v.type = Json::Type::Array;
+      ++pos_;
+      skip();
+      if (pos_ < s_.size() && s_[pos_] == ']')
+        return ++pos_, v;
+      while (true)
+      {
+        v.items.push_back(value());
+        skip();
+        if (pos_ < s_.size() && s_[pos_] == ',')
+          ++pos_;
+        else if (pos_ < s_.size() && s_[pos_] == ']')
+          return ++pos_, v;
+        else
+          fail("expected ',' or ']'");
+      }
+    }
+    if (c == '"')
+    {
+      v.type = Json::Type::String;
+      v.text = string();
+      return v;
+    }
+    if (literal("true"))
+      return v.type = Json::Type::Bool, v.b = true, v;
+    if (literal("false"))
+      return v.type = Json::Type::Bool, v.b = false, v;
+    if (literal("null"))
+      return v;
+    // A number, in JSON's own grammar (no leading '+', no "nan" or "inf").
+    const std::size_t start = pos_;
+    if (s_[pos_] == '-')
+      ++pos_;
+    if (pos_ >= s_.size() || !std::isdigit(static_cast<unsigned char>(s_[pos_])))
+      fail("unexpected character");
+    while (pos_ < s_.size() && (std::isdigit(static_cast<unsigned char>(s_[pos_])) || s_[pos_] == '.' ||
+                                s_[pos_] == 'e' || s_[pos_] == 'E' || s_[pos_] == '-' || s_[pos_] == '+'))
+      ++pos_;
+    const std::string number = s_.substr(start, pos_ - start);
+    char* end = nullptr;
+    v.type = Json::Type::Number;
+    v.number = std::strtod(number.c_str(), &end);
+    if (end != number.c_str() + number.size())
+      fail("bad number '" + number + "'");
+    return v;
+  }
+  std::string string()
+  {
+    ++pos_;  // opening quote
+    std::string out;
+    while (pos_ < s_.size() && s_[pos_] != '"')
+    {
+      const char c = s_[pos_++];
+      if (static_cast<unsigned char>(c) < 0x20)
+        fail("control character in a string");
+      if (c != '\\')
+      {
+        out += c;
+        continue;
+      }
+      if (pos_ >= s_.size())
+        fail("unfinished escape");
+      const char e = s_[pos_++];
+      switch (e)
+      {
+        case 'n': out += '\n'; break;
+        case 't': out += '\t'; break;
+        case 'r': out += '\r'; break;
+        case 'b': out += '\b'; break;
+        case 'f': out += '\f'; break;
+        case 'u':
+          if (pos_ + 4 > s_.size())
+            fail("short \\u escape");
+          out += '?';
+          pos_ += 4;
+          break;
+        case '"': case '\\': case '/': out += e; break;
+        default: fail(std::string("bad escape \\") + e);
+      }
+    }
+    if (pos_ >= s_.size())
+      fail("unterminated string");
+    ++pos_;
+    return out;
+  }
+
+  const std::string& s_;
+  std::size_t pos_ = 0;
+};
+
+// Checks that `text` is exactly one JSON object, and returns it.
+::testing::AssertionResult parseJsonObject(const std::string& text, Json& out)
+{
+  try
+  {
+    out = JsonParser(text).parseDocument();
+  }
+  catch (const std::exception& e)
+  {
+    return ::testing::AssertionFailure() << "stdout is not one JSON value (" << e.what() << "):\n" << text;
+  }
+  if (out.type != Json::Type::Object)
+    return ::testing::AssertionFailure() << "stdout is JSON but not an object:\n" << text;
+  return ::testing::AssertionSuccess();
+}
+
+::testing::AssertionResult numberArray(const Json& obj, const std::string& key, std::size_t n, std::vector<double>& out)
+{
+  const Json* v = obj.get(key);
+  if (!v)
+    return ::testing::AssertionFailure() << "missing key '" << key << "'";
+  if (v->type != Json::Type::Array || v->items.size() != n)
+    return ::testing::AssertionFailure() << "'" << key << "' is not an array of " << n;
+  out.clear();
+  for (const auto& item : v->items)
+  {
+    if (item.type != Json::Type::Number || !std::isfinite(item.number))
+      return ::testing::AssertionFailure() << "'" << key << "' holds a non-number";
+    out.push_back(item.number);
+  }
+  return ::testing::AssertionSuccess();
+}
+
+::testing::AssertionResult finiteNumber(const Json& obj, const std::string& key, double& out)
+{
+  const Json* v = obj.get(key);
+  if (!v)
+    return ::testing::AssertionFailure() << "missing key '" << key << "'";
+  if (v->type != Json::Type::Number || !std::isfinite(v->number))
+    return ::testing::AssertionFailure() << "'" << key << "' is not a finite number";
+  out = v->number;
+  return ::testing::AssertionSuccess();
+}
+
+// The contract's keys, with their types; returns the pose they carry.
+::testing::AssertionResult checkContract(const Json& j, Eigen::Isometry3d& pose)
+{
+  const Json* converged = j.get("converged");
+  if (!converged || converged->type != Json::Type::Bool)
+    return ::testing::AssertionFailure() << "'converged' missing or not a bool";
+  double frame_count = 0, total_ms = 0;
+  auto r = finiteNumber(j, "frame_count", frame_count);
+  if (!r)
+    return r;
+  if (frame_count != std::floor(frame_count))
+    return ::testing::AssertionFailure() << "'frame_count' is not an integer";
+  std::vector<double> t, q, rpy;
+  if (!(r = numberArray(j, "translation", 3, t)) || !(r = numberArray(j, "rotation_xyzw", 4, q)) ||
+      !(r = numberArray(j, "rpy", 3, rpy)))
+    return r;
+  // rmse and inlier ratio may be null for a run that found nothing; present they must be.
+  for (const char* key : {"rmse_m", "inlier_ratio"})
+    if (!j.has(key))
+      return ::testing::AssertionFailure() << "missing key '" << key << "'";
+  const Json* time = j.get("time_ms");
+  if (!time || time->type != Json::Type::Object)
+    return ::testing::AssertionFailure() << "'time_ms' missing or not an object";
+  if (!(r = finiteNumber(*time, "total", total_ms)))
+    return ::testing::AssertionFailure() << "time_ms: " << r.message();
+  if (total_ms < 0.0)
+    return ::testing::AssertionFailure() << "time_ms.total is negative";
+  const Eigen::Quaterniond quat(q[3], q[0], q[1], q[2]);
+  if (std::abs(quat.norm() - 1.0) > 1e-6)
+    return ::testing::AssertionFailure() << "rotation_xyzw is not a unit quaternion (norm " << quat.norm() << ")";
+  const Eigen::Matrix3d R_rpy = vsc::poseFromXyzRpy({0, 0, 0}, {rpy[0], rpy[1], rpy[2]}).linear();
+  const double disagreement = vsc::rotationAngleRad(R_rpy, quat.toRotationMatrix());
+  if (disagreement > 1e-6)
+    return ::testing::AssertionFailure() << "rpy and rotation_xyzw disagree by " << disagreement << " rad";
+  pose = vsc::poseFromXyzQuat({t[0], t[1], t[2]}, quat);
+  return ::testing::AssertionSuccess();
+}
+
+// ---- fixtures and inputs ---------------------------------------------------------------------------------
+
+std::string readText(const std::string& path)
+{
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The `xyz_rpy: "x y z r p y"` line of a ground-truth file.
+Eigen::Isometry3d readTruth(const std::string& path)
+{
+  std::istringstream in(readText(path));
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("xyz_rpy:", 0) == 0)
+    {
+      std::string value = line.substr(8);
+      std::string cleaned;
+      for (char c : value)
+        if (c != '"')
+          cleaned += c;
+      return vsc::parseXyzRpy(cleaned, path);
+    }
+  throw std::runtime_error(path + ": no xyz_rpy line");
+}
+
+std::string xyzRpyText(const Eigen::Isometry3d& T)
+{
+  const Eigen::Vector3d t = T.translation();
+  const Eigen::Vector3d rpy = vsc::rpyFromRotation(T.linear());
+  std::ostringstream out;
+  out.precision(12);
+  out << t.x() << " " << t.y() << " " << t.z() << " " << rpy.x() << " " << rpy.y() << " " << rpy.z();
+  return out.str();
+}
+
+// The truth moved by `offset_m` and turned by `angle_deg` about `axis` through the camera's own centre.
+Eigen::Isometry3d perturbed(const Eigen::Isometry3d& truth, const Eigen::Vector3d& offset_m, double angle_deg,
+                            const Eigen::Vector3d& axis)
+{
+  Eigen::Isometry3d T = truth;
+  T.translation() += offset_m;
+  T.linear() = truth.linear() * Eigen::AngleAxisd(angle_deg / vsc::kRadToDeg, axis.normalized()).toRotationMatrix();
+  return T;
+}
+
+double translationErrorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return (a.translation() - b.translation()).norm() * 1e3;
+}
+double rotationErrorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
+}
+
+const Eigen::Isometry3d& multiTruth()
+{
+  static const Eigen::Isometry3d T = readTruth(kData + "/multi_truth.yaml");
+  return T;
+}
+const Eigen::Isometry3d& norobotTruth()
+{
+  static const Eigen::Isometry3d T = readTruth(kData + "/norobot_truth.yaml");
+  return T;
+}
+
+// About 4 cm and 3 deg away from the truth of the multi set.
+std::string multiGuess()
+{
+  return xyzRpyText(perturbed(multiTruth(), {0.025, -0.02, 0.02}, 3.0, {0.3, -1.0, 0.5}));
+}
+
+std::string data(const std::string& name) { return kData + "/" + name; }
+
+// A good single-frame command line; `extra` is appended.
+std::vector<std::string> goodArgs(const std::vector<std::string>& extra = {})
+{
+  std::vector<std::string> a = {"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"),
+                                "--initial", multiGuess(), "--json"};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+// Fields of a PCD header (the text lines before DATA, and the DATA line).
+std::map<std::string, std::string> pcdHeader(const std::string& path)
+{
+  std::ifstream in(path, std::ios::binary);
+  std::map<std::string, std::string> h;
+  std::string line;
+  while (std::getline(in, line))
+  {
+    if (line.empty() || line[0] == '#')
+      continue;
+    const auto space = line.find(' ');
+    const std::string key = line.substr(0, space);
+    h[key] = space == std::string::npos ? "" : line.substr(space + 1);
+    if (key == "DATA")
+      break;
+  }
+  return h;
+}
+
+const char* kJointsNoHeader =
+    "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b, joint_t]\n"
+    "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5, 0.2]\n";
+
+// ---- a good run -------------------------------------------------------------------------------------------
+
+void expectGoodRun(const RunResult& r, int frame_count, const Eigen::Isometry3d& truth, double max_mm, double max_deg)
+{
+  ASSERT_FALSE(r.signaled) << r;
+  ASSERT_EQ(r.code, 0) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  Eigen::Isometry3d pose;
+  ASSERT_TRUE(checkContract(j, pose)) << r;
+  EXPECT_TRUE(j.get("converged")->b) << r;
+  EXPECT_EQ(j.get("frame_count")->number, frame_count) << r;
+  EXPECT_FALSE(j.has("reason")) << "a converged result carries no reason\n" << r;
+  double rmse = 0, inliers = 0;
+  ASSERT_TRUE(finiteNumber(j, "rmse_m", rmse)) << r;
+  ASSERT_TRUE(finiteNumber(j, "inlier_ratio", inliers)) << r;
+  EXPECT_GT(rmse, 0.0);
+  EXPECT_LT(rmse, 0.02) << "RMSE in metres";
+  EXPECT_GT(inliers, 0.0);
+  EXPECT_LE(inliers, 1.0);
+  EXPECT_LT(translationErrorMm(pose, truth), max_mm) << r;
+  EXPECT_LT(rotationErrorDeg(pose, truth), max_deg) << r;
+}
+
+TEST(Calibrate, SingleFrameFromAFewCentimetresOff)
+{
+  const Eigen::Isometry3d guess = vsc::parseXyzRpy(multiGuess(), "guess");
+  // The guess really is a few cm / few deg off, so the test is not trivially passed by echoing it.
+  ASSERT_GT(translationErrorMm(guess, multiTruth()), 30.0);
+  ASSERT_GT(rotationErrorDeg(guess, multiTruth()), 2.5);
+
+  const RunResult r = calibrate(goodArgs());
+  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j));
+  EXPECT_GT(j.get("time_ms")->get("total")->number, 0.0);
+  // The human summary is on stderr, in mm and degrees.
+  EXPECT_TRUE(contains(r.err, "converged")) << r;
+  EXPECT_TRUE(contains(r.err, " mm")) << r;
+  EXPECT_TRUE(contains(r.err, " deg")) << r;
+  EXPECT_FALSE(contains(r.err, "NOT converged")) << r;
+  EXPECT_LT(r.seconds, 15.0) << r;
+}
+
+TEST(Calibrate, ThreeFramesSolvedTogether)
+{
+  const RunResult r =
+      calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--frame",
+                 data("multi_1.yaml"), data("multi_1.pcd"), "--frame", data("multi_2.yaml"), data("multi_2.pcd"),
+                 "--initial", multiGuess(), "--json"});
+  expectGoodRun(r, 3, multiTruth(), 3.0, 0.2);
+  EXPECT_TRUE(contains(r.err, "3 frame")) << r;
+}
+
+TEST(Calibrate, WithoutJsonStdoutStillCarriesThePose)
+{
+  const std::vector<std::string> args = {"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"),
+                                         "--initial", multiGuess()};
+  const RunResult r = calibrate(args);
+  ASSERT_EQ(r.code, 0) << r;
+  EXPECT_TRUE(contains(r.out, "translation")) << r;
+  EXPECT_FALSE(contains(r.out, "{")) << "JSON only with --json\n" << r;
+}
+
+TEST(Calibrate, HelpExitsZero)
+{
+  const RunResult r = calibrate({"--help"});
+  EXPECT_EQ(r.code, 0) << r;
+  EXPECT_TRUE(contains(r.out + r.err, "--initial")) << r;
+}
+
+// ---- result files and report ----------------------------------------------------------------------------
+
+TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
+{
+  TempDir dir;
+  const std::string yaml = dir.file("result.yaml");
+  const RunResult first = calibrate(goodArgs({"--output", yaml}));
+  ASSERT_EQ(first.code, 0) << first;
+  ASSERT_TRUE(fs::is_regular_file(yaml)) << first;
+  ASSERT_TRUE(fs::is_regular_file(dir.file("result.launch"))) << first;
+  ASSERT_TRUE(fs::is_regular_file(dir.file("result.urdf"))) << first;
+  EXPECT_FALSE(fs::exists(yaml + ".bak")) << "no previous file to keep on the first run";
+
+  // The YAML holds the pose that the JSON reported.
+  Json j;
+  ASSERT_TRUE(parseJsonObject(first.out, j));
+  Eigen::Isometry3d json_pose;
+  ASSERT_TRUE(checkContract(j, json_pose));
+  const vsc::ResultRecord record = vsc::readResultYaml(yaml);
+  EXPECT_TRUE(record.converged);
+  EXPECT_EQ(record.frame_count, 1);
+  EXPECT_EQ(record.parent_frame, "base_link");
+  EXPECT_LT(translationErrorMm(record.T_parent_child, json_pose), 1e-3);
+  EXPECT_LT(rotationErrorDeg(record.T_parent_child, json_pose), 1e-4);
+  EXPECT_LT(translationErrorMm(record.T_parent_child, multiTruth()), 3.0);
+
+  const std::string launch = readText(dir.file("result.launch"));
+  EXPECT_TRUE(contains(launch, "static_transform_publisher")) << launch;
+  EXPECT_TRUE(contains(launch, "base_link")) << launch;
+  const std::string urdf = readText(dir.file("result.urdf"));
+  EXPECT_TRUE(contains(urdf, "<joint")) << urdf;
+  EXPECT_TRUE(contains(urdf, "<origin")) << urdf;
+
+  const std::string first_yaml = readText(yaml);
+  const RunResult second = calibrate(goodArgs({"--output", yaml}));
+  ASSERT_EQ(second.code, 0) << second;
+  ASSERT_TRUE(fs::is_regular_file(yaml + ".bak")) << second;
+  EXPECT_EQ(readText(yaml + ".bak"), first_yaml) << "the backup is the previous result";
+  EXPECT_TRUE(fs::is_regular_file(yaml));
+  // No temporary files are left behind.
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(dir.path()))
+    files += e.is_regular_file();
+  EXPECT_LE(files, 6u) << "expected result.{yaml,launch,urdf} and backups only";
+}
+
+TEST(Calibrate, ReportWritesPngImages)
+{
+  TempDir dir;
+  const std::string report = dir.file("report");  // does not exist yet: the tool creates it
+  const RunResult r = calibrate(goodArgs({"--report", report}));
+  ASSERT_EQ(r.code, 0) << r;
+  ASSERT_TRUE(fs::is_directory(report)) << r;
+  std::size_t pngs = 0;
+  for (const auto& e : fs::directory_iterator(report))
+  {
+    if (e.path().extension() != ".png")
+      continue;
+    ++pngs;
+    const std::string bytes = readText(e.path().string());
+    ASSERT_GE(bytes.size(), 8u) << e.path();
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << e.path() << " has no PNG signature";
+    EXPECT_GT(bytes.size(), 2000u) << e.path() << " is suspiciously small";
+    EXPECT_EQ(bytes.substr(12, 4), "IHDR") << e.path();
+  }
+  EXPECT_GE(pngs, 2u) << "before and after images\n" << r;
+}
+
+TEST(Calibrate, ReportPathThatIsAFileIsBadInput)
+{
+  TempDir dir;
+  writeFile(dir.file("taken"), "x");
+  const RunResult r = calibrate(goodArgs({"--report", dir.file("taken")}));
+  EXPECT_EQ(r.code, 2) << r;
+  EXPECT_TRUE(contains(r.err, "taken")) << r;
+}
+
+// ---- joint-state formats ----------------------------------------------------------------------------------
+
+TEST(Calibrate, JointsFileFormats)
+{
+  // The fixtures are `rostopic echo` output, with header: and a trailing ---.
+  const std::string fixture = readText(data("multi_0.yaml"));
+  ASSERT_TRUE(contains(fixture, "header:"));
+  ASSERT_TRUE(contains(fixture, "\n---"));
+
+  TempDir dir;
+  // Plain lists, no header, no ---.
+  writeFile(dir.file("plain.yaml"), kJointsNoHeader);
+  // `rostopic echo` without -n 1: several messages; the first is used.
+  writeFile(dir.file("stream.yaml"), fixture + "header:\n  seq: 1\nname: [joint_s]\nposition: [9.0]\n---\n");
+  for (const std::string name : {"plain.yaml", "stream.yaml"})
+  {
+    const RunResult r = calibrate({"--urdf", kUrdf, "--frame", dir.file(name), data("multi_0.pcd"), "--initial",
+                                   multiGuess(), "--json"});
+    SCOPED_TRACE(name);
+    expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+  }
+}
+
+// ---- bad input: exit 2, and the message names the input ----------------------------------------------------
+
+void expectBadInput(const RunResult& r, const std::vector<std::string>& named)
+{
+  EXPECT_FALSE(r.signaled) << r;
+  EXPECT_EQ(r.code, 2) << r;
+  for (const auto& n : named)
+    EXPECT_TRUE(contains(r.err, n)) << "stderr should name '" << n << "'\n" << r;
+  EXPECT_TRUE(r.out.empty()) << "nothing on stdout for bad input\n" << r;
+  EXPECT_LT(r.seconds, 10.0) << "bad input is found before any heavy work\n" << r;
+}
+
+RunResult calibrateCloud(const std::string& pcd)
+{
+  return calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), pcd, "--initial", multiGuess(), "--json"});
+}
+
+RunResult calibrateJoints(const std::string& joints)
+{
+  return calibrate({"--urdf", kUrdf, "--frame", joints, data("multi_0.pcd"), "--initial", multiGuess(), "--json"});
+}
+
+TEST(CalibrateBadInput, MissingCloud)
+{
+  TempDir dir;
+  expectBadInput(calibrateCloud(dir.file("no_such_cloud.pcd")), {"no_such_cloud.pcd"});
+}
+
+TEST(CalibrateBadInput, CloudIsADirectory)
+{
+  TempDir dir;
+  fs::create_directories(dir.file("dir.pcd"));
+  expectBadInput(calibrateCloud(dir.file("dir.pcd")), {"dir.pcd"});
+}
+
+TEST(CalibrateBadInput, UnreadableCloud)
+{
+  TempDir dir;
+  writeFile(dir.file("garbage.pcd"), "this is not a point cloud\n\x01\x02\x03 at all\n");
+  expectBadInput(calibrateCloud(dir.file("garbage.pcd")), {"garbage.pcd"});
+}
+
+TEST(CalibrateBadInput, TruncatedBinaryCloud)
+{
+  TempDir dir;
+  // A binary header promising 1000 points, with only a few bytes of data.
+  writeFile(dir.file("truncated.pcd"),
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1000\nDATA binary\n0123456789");
+  expectBadInput(calibrateCloud(dir.file("truncated.pcd")), {"truncated.pcd"});
+}
+
+TEST(CalibrateBadInput, MalformedClouds)
+{
+  TempDir dir;
+  const std::string header = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\n"
+                             "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 5\n";
+  const std::string fixture = readText(data("multi_0.pcd"));
+  ASSERT_GT(fixture.size(), 4000u);
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"no_data_line.pcd", header},
+      {"words.pcd", header + "DATA ascii\nfoo bar baz\n1 2\n"},
+      {"bad_compressed.pcd",
+       header + "DATA binary_compressed\n" + std::string("\x05\x00\x00\x00\xff\xff\x00\x00" "abc", 11)},
+      {"cut_fixture.pcd", fixture.substr(0, 2000)},
+      {"sizes.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\nPOINTS 5\n"
+                    "DATA ascii\n1 2 3\n"},
+      {"doubles.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n"
+                      "DATA ascii\n1 2 3\n"},
+  };
+  for (const auto& f : files)
+  {
+    SCOPED_TRACE(f.first);
+    writeFile(dir.file(f.first), f.second);
+    expectBadInput(calibrateCloud(dir.file(f.first)), {f.first});
+  }
+}
+
+TEST(CalibrateBadInput, EmptyCloudFile)
+{
+  TempDir dir;
+  writeFile(dir.file("empty.pcd"), "");
+  expectBadInput(calibrateCloud(dir.file("empty.pcd")), {"empty.pcd"});
+}
+
+TEST(CalibrateBadInput, CloudWithNoPoints)
+{
+  TempDir dir;
+  writeFile(dir.file("zero.pcd"),
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n");
+  expectBadInput(calibrateCloud(dir.file("zero.pcd")), {"zero.pcd"});
+}
+
+TEST(CalibrateBadInput, CloudWithoutXyz)
+{
+  TempDir dir;
+  writeFile(dir.file("intensity.pcd"),
+            "VERSION 0.7\nFIELDS intensity\nSIZE 4\nTYPE F\nCOUNT 1\nWIDTH 3\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1.0\n2.0\n3.0\n");
+  expectBadInput(calibrateCloud(dir.file("intensity.pcd")), {"intensity.pcd", "x y z"});
+}
+
+TEST(CalibrateBadInput, CloudOfNaNs)
+{
+  TempDir dir;
+  writeFile(dir.file("nan.pcd"),
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\nnan nan nan\nnan nan nan\nnan nan nan\nnan nan nan\n");
+  expectBadInput(calibrateCloud(dir.file("nan.pcd")), {"nan.pcd"});
+}
+
+TEST(CalibrateBadInput, UnknownJointName)
+{
+  TempDir dir;
+  writeFile(dir.file("alien.yaml"),
+            "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b, joint_zz]\n"
+            "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5, 0.2]\n");
+  expectBadInput(calibrateJoints(dir.file("alien.yaml")), {"alien.yaml", "joint_zz"});
+}
+
+TEST(CalibrateBadInput, NamesAndPositionsOfDifferentLengths)
+{
+  TempDir dir;
+  writeFile(dir.file("lengths.yaml"),
+            "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b, joint_t]\n"
+            "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5]\n");
+  expectBadInput(calibrateJoints(dir.file("lengths.yaml")), {"lengths.yaml"});
+}
+
+TEST(CalibrateBadInput, JointMissingFromJointsFile)
+{
+  TempDir dir;
+  writeFile(dir.file("short.yaml"),
+            "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b]\n"
+            "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5]\n");
+  expectBadInput(calibrateJoints(dir.file("short.yaml")), {"short.yaml", "joint_t"});
+}
+
+TEST(CalibrateBadInput, JointsFileWithoutLists)
+{
+  TempDir dir;
+  writeFile(dir.file("nolists.yaml"), "header:\n  seq: 0\nvelocity: []\n---\n");
+  expectBadInput(calibrateJoints(dir.file("nolists.yaml")), {"nolists.yaml"});
+}
+
+TEST(CalibrateBadInput, MissingJointsFile)
+{
+  TempDir dir;
+  expectBadInput(calibrateJoints(dir.file("no_such_joints.yaml")), {"no_such_joints.yaml"});
+}
+
+TEST(CalibrateBadInput, MalformedInitial)
+{
+  const std::vector<std::string> bad = {"1.5 0.6 0.9 -1.9 0", "1.5 0.6 0.9 -1.9 0 two", "guess", "",
+                                        "1 2 3 4 5 6 7", "1 2 3 nan 5 6"};
+  for (const auto& initial : bad)
+  {
+    SCOPED_TRACE("--initial \"" + initial + "\"");
+    expectBadInput(calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--initial",
+                              initial, "--json"}),
+                   {"--initial"});
+  }
+}
+
+TEST(CalibrateBadInput, MissingInitial)
+{
+  expectBadInput(calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--json"}),
+                 {"--initial"});
+  // The option at the end of the line, without its value.
+  expectBadInput(
+      calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--json", "--initial"}),
+      {"--initial"});
+}
+
+TEST(CalibrateBadInput, UnknownParamsKey)
+{
+  TempDir dir;
+  writeFile(dir.file("params.yaml"), "voxel_leaf_m: 0.01\nvoxel_leef_m: 0.02\n");
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("params.yaml")})), {"voxel_leef_m", "params.yaml"});
+}
+
+TEST(CalibrateBadInput, ParamOutOfRange)
+{
+  TempDir dir;
+  writeFile(dir.file("range.yaml"), "trim_ratio: 7.5\n");
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("range.yaml")})), {"trim_ratio", "range.yaml"});
+}
+
+TEST(CalibrateBadInput, ParamOfWrongKind)
+{
+  TempDir dir;
+  writeFile(dir.file("kind.yaml"), "icp_method: sideways\n");
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("kind.yaml")})), {"icp_method"});
+  writeFile(dir.file("word.yaml"), "max_rescans: lots\n");
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("word.yaml")})), {"max_rescans"});
+}
+
+TEST(CalibrateBadInput, MissingParamsFile)
+{
+  TempDir dir;
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("no_such_params.yaml")})), {"no_such_params.yaml"});
+}
+
+TEST(CalibrateBadInput, GoodParamsFileIsAccepted)
+{
+  // The same runs as above, with valid values, do not fail: the errors above come from the values.
+  TempDir dir;
+  writeFile(dir.file("ok.yaml"), "voxel_leaf_m: 0.01\ntrim_ratio: 0.9\nicp_method: point_to_plane\n");
+  const RunResult r = calibrate(goodArgs({"--params", dir.file("ok.yaml")}));
+  EXPECT_EQ(r.code, 0) << r;
+}
+
+TEST(CalibrateBadInput, MissingUrdf)
+{
+  TempDir dir;
+  expectBadInput(calibrate({"--urdf", dir.file("no_such_robot.urdf"), "--frame", data("multi_0.yaml"),
+                            data("multi_0.pcd"), "--initial", multiGuess(), "--json"}),
+                 {"no_such_robot.urdf"});
+}
+
+TEST(CalibrateBadInput, UrdfThatIsNotUrdf)
+{
+  TempDir dir;
+  writeFile(dir.file("broken.urdf"), "<robot name='x'><link name='a'/><joint name='j'");
+  expectBadInput(calibrate({"--urdf", dir.file("broken.urdf"), "--frame", data("multi_0.yaml"), data("multi_0.pcd"),
+                            "--initial", multiGuess(), "--json"}),
+                 {"broken.urdf"});
+}
+
+TEST(CalibrateBadInput, UnknownBaseFrame)
+{
+  expectBadInput(calibrate(goodArgs({"--base-frame", "no_such_link"})), {"no_such_link"});
+}
+
+TEST(CalibrateBadInput, UnknownArgument)
+{
+  expectBadInput(calibrate(goodArgs({"--frobnicate"})), {"--frobnicate"});
+}
+
+TEST(CalibrateBadInput, FrameWithoutCloud)
+{
+  expectBadInput(calibrate({"--urdf", kUrdf, "--initial", multiGuess(), "--json", "--frame", data("multi_0.yaml")}),
+                 {"--frame"});
+}
+
+TEST(CalibrateBadInput, NoFrameOrNoUrdf)
+{
+  expectBadInput(calibrate({"--urdf", kUrdf, "--initial", multiGuess(), "--json"}), {"--frame"});
+  expectBadInput(
+      calibrate({"--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--initial", multiGuess(), "--json"}),
+      {"--urdf"});
+}
+
+// ---- a cloud without the robot: not converged, never a confident wrong pose -----------------------------------
+
+void expectNotConverged(const RunResult& r)
+{
+  ASSERT_FALSE(r.signaled) << r;
+  EXPECT_EQ(r.code, 3) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  Eigen::Isometry3d pose;
+  ASSERT_TRUE(checkContract(j, pose)) << r;
+  EXPECT_FALSE(j.get("converged")->b) << r;
+  const Json* reason = j.get("reason");
+  ASSERT_NE(reason, nullptr) << r;
+  ASSERT_EQ(reason->type, Json::Type::String) << r;
+  EXPECT_FALSE(reason->text.empty()) << r;
+  EXPECT_TRUE(contains(r.err, "NOT converged")) << r;
+}
+
+TEST(CalibrateNoRobot, GuessAtTheTrueCamera)
+{
+  TempDir dir;
+  const std::string yaml = dir.file("result.yaml");
+  const RunResult r = calibrate({"--urdf", kUrdf, "--frame", data("norobot_0.yaml"), data("norobot_0.pcd"),
+                                 "--initial", xyzRpyText(norobotTruth()), "--json", "--output", yaml});
+  expectNotConverged(r);
+  EXPECT_FALSE(fs::exists(yaml)) << "a result that did not converge is not written\n" << r;
+}
+
+TEST(CalibrateNoRobot, GuessWhereTheRobotWouldBeInView)
+{
+  // The joints and cloud of the norobot set with a guess that puts the robot in view: the real cloud has no
+  // robot where the model says it should be.
+  const RunResult r = calibrate({"--urdf", kUrdf, "--frame", data("norobot_0.yaml"), data("norobot_0.pcd"),
+                                 "--initial", xyzRpyText(multiTruth()), "--json"});
+  expectNotConverged(r);
+}
+
+// ---- simulate ---------------------------------------------------------------------------------------------------
+
+TEST(Simulate, WritesAnOrganizedCloudThatCalibrateAccepts)
+{
+  TempDir dir;
+  const RunResult sim =
+      run(kSimulate, {"--urdf", kUrdf, "--out-dir", dir.path(), "--name", "rt", "--look-at",
+                      "1.55 0.65 0.95  0.15 0.0 0.35", "--joints", "-0.9 -0.3 0.8 1.1 -0.6 0.9 -0.4", "--no-noise"});
+  ASSERT_EQ(sim.code, 0) << sim;
+  const std::string pcd = dir.file("rt_0.pcd"), joints = dir.file("rt_0.yaml"), truth = dir.file("rt_truth.yaml");
+  ASSERT_TRUE(fs::is_regular_file(pcd)) << sim;
+  ASSERT_TRUE(fs::is_regular_file(joints)) << sim;
+  ASSERT_TRUE(fs::is_regular_file(truth)) << sim;
+
+  auto header = pcdHeader(pcd);
+  EXPECT_EQ(header["WIDTH"], "512");
+  EXPECT_EQ(header["HEIGHT"], "424");
+  EXPECT_EQ(header["POINTS"], "217088");
+  EXPECT_EQ(header["DATA"], "binary");
+  EXPECT_TRUE(contains(" " + header["FIELDS"] + " ", " x y z ")) << header["FIELDS"];
+  EXPECT_GE(fs::file_size(pcd), 217088u * 12u);
+  const std::string joint_text = readText(joints);
+  EXPECT_TRUE(contains(joint_text, "header:")) << joint_text;
+  EXPECT_TRUE(contains(joint_text, "---")) << joint_text;
+
+  const Eigen::Isometry3d T_truth = readTruth(truth);
+  EXPECT_LT(translationErrorMm(T_truth, multiTruth()), 1e-3) << "the same look-at as the multi fixtures";
+  const std::string guess = xyzRpyText(perturbed(T_truth, {-0.02, 0.03, -0.01}, 3.0, {1.0, 0.2, -0.4}));
+  const RunResult cal =
+      calibrate({"--urdf", kUrdf, "--frame", joints, pcd, "--initial", guess, "--json"});
+  expectGoodRun(cal, 1, T_truth, 3.0, 0.2);
+}
+
+TEST(Simulate, RejectsAWrongNumberOfJointValues)
+{
+  TempDir dir;
+  const RunResult r = run(kSimulate, {"--urdf", kUrdf, "--out-dir", dir.path(), "--name", "bad", "--camera",
+                                      "1.5 0.6 0.9 -1.9 0 2.0", "--joints", "0.1 0.2 0.3", "--no-noise"});
+  EXPECT_EQ(r.code, 2) << r;
+  EXPECT_TRUE(contains(r.err, "--joints")) << r;
+  EXPECT_FALSE(fs::exists(dir.file("bad_0.pcd"))) << r;
+}
+
+TEST(Simulate, RejectsBadArguments)
+{
+  TempDir dir;
+  const RunResult unknown = run(kSimulate, {"--urdf", kUrdf, "--out-dir", dir.path(), "--name", "x", "--camera",
+                                            "1 0 1 0 0 0", "--joints", "0 0 0 0 0 0 0", "--wobble"});
+  EXPECT_EQ(unknown.code, 2) << unknown;
+  EXPECT_TRUE(contains(unknown.err, "--wobble")) << unknown;
+  const RunResult camera = run(kSimulate, {"--urdf", kUrdf, "--out-dir", dir.path(), "--name", "x", "--camera",
+                                           "1 0 1 0", "--joints", "0 0 0 0 0 0 0"});
+  EXPECT_EQ(camera.code, 2) << camera;
+  EXPECT_TRUE(contains(camera.err, "--camera")) << camera;
+  const RunResult urdf = run(kSimulate, {"--urdf", dir.file("nope.urdf"), "--out-dir", dir.path(), "--name", "x",
+                                         "--camera", "1 0 1 0 0 0", "--joints", "0 0 0 0 0 0 0"});
+  EXPECT_EQ(urdf.code, 2) << urdf;
+  EXPECT_TRUE(contains(urdf.err, "nope.urdf")) << urdf;
+}
+
+}  // namespace
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  if (access(kCalibrate.c_str(), X_OK) != 0 || access(kSimulate.c_str(), X_OK) != 0)
+  {
+    std::fprintf(stderr, "test_tools: the tools are not built: %s, %s\n", kCalibrate.c_str(), kSimulate.c_str());
+    return 1;
+  }
+  return RUN_ALL_TESTS();
+}

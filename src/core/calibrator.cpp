@@ -129,7 +129,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       ms.registration += msSince(t0);
       return sol;
     }
-    tree = makeLabelledTree(sol.target);
+    tree = makeLabelledTree(sol.target, r.search_epsilon);
     if (const char* dump = std::getenv("VSC_DUMP_DIR"))
     {
       pcl::io::savePCDFileASCII(std::string(dump) + "/source_" + std::to_string(pass) + ".pcd", *sol.source);

@@ -20,12 +20,27 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
     throw InputError("cloud '" + path + "': file not found");
   if (st.st_size == 0)
     throw InputError("cloud '" + path + "': file is empty");
-  pcl::PCLPointCloud2 blob;
+  // Check the header before reading the data: PCL's reader crashes on a file without a PCD header, takes
+  // the header for data when there is no DATA line, and throws std::bad_alloc on absurd point counts.
+  pcl::PCLPointCloud2 header;
   pcl::PCDReader reader;
-  if (reader.read(path, blob) < 0)
-    throw InputError("cloud '" + path + "': not a readable PCD file");
+  Eigen::Vector4f origin;
+  Eigen::Quaternionf orientation;
+  int pcd_version = 0, data_type = 0;
+  unsigned int data_idx = 0;
+  int header_status = -1;
+  try
+  {
+    header_status = reader.readHeader(path, header, origin, orientation, pcd_version, data_type, data_idx);
+  }
+  catch (const std::exception& e)
+  {
+    throw InputError("cloud '" + path + "': not a readable PCD file (" + e.what() + ")");
+  }
+  if (header_status < 0 || header.fields.empty() || data_idx == 0)
+    throw InputError("cloud '" + path + "': not a readable PCD file (no valid header with FIELDS and DATA)");
   bool has[3] = {false, false, false};
-  for (const auto& f : blob.fields)
+  for (const auto& f : header.fields)
   {
     const int i = f.name == "x" ? 0 : f.name == "y" ? 1 : f.name == "z" ? 2 : -1;
     if (i >= 0)
@@ -37,6 +52,17 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
   }
   if (!has[0] || !has[1] || !has[2])
     throw InputError("cloud '" + path + "': has no float x y z fields");
+  header = pcl::PCLPointCloud2();
+  pcl::PCLPointCloud2 blob;
+  try
+  {
+    if (reader.read(path, blob) < 0)
+      throw InputError("cloud '" + path + "': not a readable PCD file");
+  }
+  catch (const std::bad_alloc&)
+  {
+    throw InputError("cloud '" + path + "': not a readable PCD file (more points than memory)");
+  }
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   pcl::fromPCLPointCloud2(blob, *cloud);
   if (cloud->empty())

@@ -27,7 +27,9 @@ void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settin
                        double margin_m, float label, RegCloud& out);
 
 /// A search tree over a labelled target: points of different labels are never neighbours.
-RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target);
+/// `epsilon` > 0 makes the nearest-neighbour search approximate (within a factor 1 + epsilon of the nearest):
+/// much faster for the far points that ICP then rejects anyway.
+RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon);
 
 struct AlignOutcome
 {

@@ -80,9 +80,10 @@ private:
 };
 }  // namespace
 
-RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target)
+RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon)
 {
   RegTree::Ptr tree(new RegTree(false));
+  tree->setEpsilon(static_cast<float>(epsilon));
   tree->setPointRepresentation(pcl::PointRepresentation<RegPoint>::ConstPtr(new LabelledRepresentation));
   tree->setInputCloud(target);
   return tree;

@@ -153,6 +153,14 @@ int main(int argc, char** argv)
       vsc::CalibrationFrame frame;
       frame.joints = vsc::loadJointsYaml(f.first);
       vsc::checkJointNames(frame.joints, known, "joints file '" + f.first + "'");
+      try
+      {
+        model->forwardKinematics(frame.joints);  // every joint the model moves has a position
+      }
+      catch (const vsc::InputError& e)
+      {
+        throw vsc::InputError("joints file '" + f.first + "': " + e.what());
+      }
       frame.cloud = vsc::loadCloudPcd(f.second);
       frames.push_back(frame);
     }
