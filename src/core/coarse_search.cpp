@@ -1,5 +1,12 @@
 #include "pipeline.h"
 
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/segmentation/extract_clusters.h>
+#include <pcl/segmentation/sac_segmentation.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -197,6 +204,112 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
     best.push_back(refine(scorer, h.T, h.score, {a / 2.0, a / 4.0, a / 8.0, a / 16.0}, d / 2.0));
   }
   return best;
+}
+
+std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const PosedRobot& posed,
+                                                 const CalibrationFrame& frame, const CameraIntrinsics& intrinsics,
+                                                 const Eigen::Isometry3d& T_guess, int count)
+{
+  // The whole cloud, coarsely: big planes (table, floor, walls) removed, the rest clustered.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr coarse(new pcl::PointCloud<pcl::PointXYZ>);
+  {
+    pcl::VoxelGrid<pcl::PointXYZ> grid;
+    grid.setInputCloud(frame.cloud);
+    grid.setLeafSize(0.03f, 0.03f, 0.03f);
+    grid.filter(*coarse);
+  }
+  for (int plane = 0; plane < 5 && coarse->size() > 100; ++plane)
+  {
+    pcl::SACSegmentation<pcl::PointXYZ> seg;
+    seg.setModelType(pcl::SACMODEL_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setDistanceThreshold(0.03);
+    seg.setMaxIterations(100);
+    seg.setInputCloud(coarse);
+    pcl::PointIndices inliers;
+    pcl::ModelCoefficients coefficients;
+    seg.segment(inliers, coefficients);
+    if (inliers.indices.size() < coarse->size() / 8)
+      break;
+    std::vector<char> drop(coarse->size(), 0);
+    for (int i : inliers.indices)
+      drop[i] = 1;
+    pcl::PointCloud<pcl::PointXYZ>::Ptr kept(new pcl::PointCloud<pcl::PointXYZ>);
+    for (std::size_t i = 0; i < coarse->size(); ++i)
+      if (!drop[i])
+        kept->push_back((*coarse)[i]);
+    coarse = kept;
+  }
+  std::vector<pcl::PointIndices> clusters;
+  if (coarse->size() >= 10)
+  {
+    pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
+    tree->setInputCloud(coarse);
+    pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
+    ec.setClusterTolerance(0.07);
+    ec.setMinClusterSize(8);
+    ec.setSearchMethod(tree);
+    ec.setInputCloud(coarse);
+    ec.extract(clusters);
+  }
+  // The robot seen from the guess: where its box centre is, and how big it is.
+  const Eigen::Vector3d centre_camera = T_guess.inverse() * posed.bounds_base.center();
+  const double robot_size = posed.bounds_base.diagonal().norm();
+  struct Candidate
+  {
+    Eigen::Vector3d centroid;
+    double size;
+    std::size_t points;
+  };
+  std::vector<Candidate> candidates;
+  for (const auto& c : clusters)
+  {
+    Eigen::AlignedBox3d box;
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (int i : c.indices)
+    {
+      const Eigen::Vector3d p = (*coarse)[i].getVector3fMap().cast<double>();
+      box.extend(p);
+      centroid += p;
+    }
+    centroid /= static_cast<double>(c.indices.size());
+    const double size = box.diagonal().norm();
+    if (size < 0.25 * robot_size || size > 2.0 * robot_size)
+      continue;
+    candidates.push_back({centroid, size, c.indices.size()});
+  }
+  std::sort(candidates.begin(), candidates.end(),
+            [](const Candidate& a, const Candidate& b) { return a.points > b.points; });
+
+  DepthScorer scorer(model, {posed}, {frame}, intrinsics);
+  std::vector<std::pair<double, Eigen::Isometry3d>> scored;
+  const double deg = M_PI / 180.0;
+  for (std::size_t k = 0; k < candidates.size() && k < 4; ++k)
+  {
+    // Turn the camera about its centre so the robot's centre moves onto the cluster's direction, and move it
+    // along that direction to the cluster's distance (the seen surface is nearer than the box centre).
+    const Eigen::Vector3d target = candidates[k].centroid + 0.3 * candidates[k].size * candidates[k].centroid.normalized() * 0.25;
+    const Eigen::Matrix3d R = Eigen::Quaterniond::FromTwoVectors(target, centre_camera).toRotationMatrix();
+    for (int roll = -1; roll <= 1; ++roll)
+    {
+      const Eigen::Matrix3d R_roll = Eigen::AngleAxisd(roll * 15.0 * deg, centre_camera.normalized()).toRotationMatrix();
+      Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+      delta.linear() = R_roll * R;
+      delta.translation() = centre_camera - delta.linear() * target;
+      Eigen::Isometry3d T = T_guess * delta;
+      double score = scorer.score(T);
+      T = refine(scorer, T, score, {6.0 * deg, 3.0 * deg, 1.5 * deg}, 0.08);
+      scored.emplace_back(score, T);
+    }
+  }
+  std::sort(scored.begin(), scored.end(),
+            [](const std::pair<double, Eigen::Isometry3d>& a, const std::pair<double, Eigen::Isometry3d>& b) {
+              return a.first > b.first;
+            });
+  std::vector<Eigen::Isometry3d> out;
+  for (std::size_t i = 0; i < scored.size() && static_cast<int>(out.size()) < count; ++i)
+    out.push_back(scored[i].second);
+  return out;
 }
 
 }  // namespace virtual_sensor_calibration

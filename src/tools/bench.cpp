@@ -1,6 +1,8 @@
 // Accuracy and speed on randomised simulated trials: the original method's pipeline ("paper") and the
 // package's default, side by side on the same frames and initial guesses.
 #include "tool_common.h"
+
+#include <pcl/console/print.h>
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
@@ -76,6 +78,7 @@ void usage()
 
 int main(int argc, char** argv)
 {
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // PCL's own notes are not for this tool's user
   std::string urdf = std::string(VSC_DEFAULT_URDF);
   int trials = 20;
   unsigned seed = 2026;

@@ -1,6 +1,8 @@
 // Offline calibration on PCD files: the pose of the clouds' frame in the robot's base frame.
 // Exit codes: 0 converged, 3 not converged (the JSON carries a "reason"), 2 bad input.
 #include "tool_common.h"
+
+#include <pcl/console/print.h>
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/frame_io.h"
 #include "virtual_sensor_calibration/image_report.h"
@@ -127,6 +129,7 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r)
 
 int main(int argc, char** argv)
 {
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // PCL's own notes are not for this tool's user
   for (int i = 1; i < argc; ++i)
     if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h")
     {

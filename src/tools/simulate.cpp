@@ -1,6 +1,8 @@
 // Writes simulated Kinect V2 frames of the robot cell: organized binary PCD clouds (camera optical frame),
 // joint states in the `rostopic echo` format, and the ground-truth camera pose.
 #include "tool_common.h"
+
+#include <pcl/console/print.h>
 #include "virtual_sensor_calibration/frame_io.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
 
@@ -32,6 +34,7 @@ void usage()
 
 int main(int argc, char** argv)
 {
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // PCL's own notes are not for this tool's user
   std::string urdf, out_dir, name;
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
   bool have_camera = false, noise = true, compressed = false;
