@@ -2,10 +2,7 @@
 
 #include "pipeline.h"
 
-#include <pcl/io/pcd_io.h>
-
 #include <chrono>
-#include <cstdlib>
 #include <cstdio>
 #include <cmath>
 #include <sstream>
@@ -130,11 +127,6 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       return sol;
     }
     tree = makeLabelledTree(sol.target, r.search_epsilon);
-    if (const char* dump = std::getenv("VSC_DUMP_DIR"))
-    {
-      pcl::io::savePCDFileASCII(std::string(dump) + "/source_" + std::to_string(pass) + ".pcd", *sol.source);
-      pcl::io::savePCDFileASCII(std::string(dump) + "/target_" + std::to_string(pass) + ".pcd", *sol.target);
-    }
     if (pass == 0 && evaluate_start)
       sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
     const std::vector<double> fine{r.correspondence_schedule_m.back()};

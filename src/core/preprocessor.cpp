@@ -15,9 +15,6 @@
 #include <cmath>
 #include <limits>
 #include <random>
-#include <cstdio>
-#include <cstdlib>
-#include <cstdlib>
 
 namespace virtual_sensor_calibration
 {
@@ -256,9 +253,6 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   }
   if (reduced->size() < 3)
     return cropped_count;
-  if (std::getenv("VSC_DEBUG"))
-    std::fprintf(stderr, "[prep] valid %zu cropped %d reduced %zu window %d..%d x %d..%d\n", valid->size(), cropped_count,
-                 reduced->size(), u0, u1, v0, v1);
 
   pcl::PointCloud<pcl::Normal> normals;
   if (image)

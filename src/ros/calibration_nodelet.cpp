@@ -24,6 +24,7 @@
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pcl/common/transforms.h>
+#include <pcl/console/print.h>
 #include <pluginlib/class_list_macros.hpp>
 #include <ros/package.h>
 #include <ros/ros.h>
@@ -213,6 +214,8 @@ CalibrationNodelet::~CalibrationNodelet()
 void CalibrationNodelet::onInit()
 {
   installRosLogSink();
+  // PCL prints its own notes (for example RANSAC finding no plane) to stderr; the nodelet reports for itself.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   try
   {
     readParameters();
