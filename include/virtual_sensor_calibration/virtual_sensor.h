@@ -105,6 +105,7 @@ private:
   // Surface sampling: cumulative triangle areas over all geometry, and each triangle's geometry index.
   std::vector<double> cumulative_area_;
   std::vector<std::pair<int, int>> triangle_ref_;  ///< (geometry index, triangle index)
+  std::vector<Eigen::Vector3f> triangle_normal_;  ///< unit face normals in the link frame
 };
 
 }  // namespace virtual_sensor_calibration

@@ -117,13 +117,14 @@ public:
 
 private:
   const Grid* activeGrid() const;
-  void ensureFallbackTree() const;
+  bool ensureFallbackTree() const;  // false: no valid point
 
   double radius_ = 0.0;
   mutable std::mutex mutex_;
   mutable std::atomic<const Grid*> active_{nullptr};
   mutable std::vector<std::pair<double, std::shared_ptr<const Grid>>> cache_;  // oldest first
   mutable std::atomic<bool> fallback_ready_{false};
+  mutable bool fallback_usable_ = false;
 };
 
 }  // namespace virtual_sensor_calibration

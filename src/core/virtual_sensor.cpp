@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <random>
 
 namespace virtual_sensor_calibration
 {
@@ -180,6 +179,8 @@ VirtualSensor::VirtualSensor(const RobotModel& model, const CameraIntrinsics& in
       total += area;
       cumulative_area_.push_back(total);
       triangle_ref_.emplace_back(static_cast<int>(g), static_cast<int>(t));
+      triangle_normal_.push_back(
+          (mesh.vertices[tri[1]] - mesh.vertices[tri[0]]).cross(mesh.vertices[tri[2]] - mesh.vertices[tri[0]]).normalized());
     }
   }
 }
@@ -231,6 +232,24 @@ void VirtualSensor::scanVisible(const PosedRobot& posed, const Eigen::Isometry3d
   out.points.is_dense = true;
 }
 
+namespace
+{
+// splitmix64: a small, fast generator; deterministic for a seed on every platform (std distributions are not).
+struct SplitMix64
+{
+  std::uint64_t state;
+  std::uint64_t next()
+  {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  }
+  /// Uniform in [0, 1) with 24 bits.
+  float unit() { return static_cast<float>(next() >> 40) * (1.0f / 16777216.0f); }
+};
+}  // namespace
+
 void VirtualSensor::scanSurface(const PosedRobot& posed, VirtualScan& out) const
 {
   out.points.clear();
@@ -241,15 +260,14 @@ void VirtualSensor::scanSurface(const PosedRobot& posed, VirtualScan& out) const
   const std::size_t count = settings_.surface_density_per_m2 > 0.0
                                 ? static_cast<std::size_t>(std::lround(settings_.surface_density_per_m2 * total))
                                 : static_cast<std::size_t>(std::max(0, settings_.surface_points));
-  std::mt19937 rng(settings_.surface_seed);
-  std::uniform_real_distribution<double> area_draw(0.0, total);
-  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
-  out.points.reserve(count);
-  out.link_index.reserve(count);
+  SplitMix64 rng{settings_.surface_seed};
+  out.points.resize(count);
+  out.link_index.resize(count);
   const auto& geometry = model_.geometry();
   for (std::size_t i = 0; i < count; ++i)
   {
-    const auto it = std::upper_bound(cumulative_area_.begin(), cumulative_area_.end(), area_draw(rng));
+    const double draw = (static_cast<double>(rng.next() >> 11) * (1.0 / 9007199254740992.0)) * total;
+    const auto it = std::upper_bound(cumulative_area_.begin(), cumulative_area_.end(), draw);
     const std::size_t ti = std::min(static_cast<std::size_t>(it - cumulative_area_.begin()), triangle_ref_.size() - 1);
     const int g = triangle_ref_[ti].first;
     const auto& mesh = geometry[g].mesh;
@@ -257,21 +275,14 @@ void VirtualSensor::scanSurface(const PosedRobot& posed, VirtualScan& out) const
     const Eigen::Vector3f& a = mesh.vertices[tri[0]];
     const Eigen::Vector3f& b = mesh.vertices[tri[1]];
     const Eigen::Vector3f& c = mesh.vertices[tri[2]];
-    const float r1 = std::sqrt(unit(rng)), r2 = unit(rng);
+    const float r1 = std::sqrt(rng.unit()), r2 = rng.unit();
     const Eigen::Vector3f p_link = (1.0f - r1) * a + r1 * (1.0f - r2) * b + r1 * r2 * c;
     const Eigen::Isometry3f& T = posed.T_base_geometry[g];
-    const Eigen::Vector3f p = T * p_link;
-    const Eigen::Vector3f n = (T.linear() * (b - a).cross(c - a)).normalized();
-    pcl::PointNormal pt;
-    pt.x = p.x();
-    pt.y = p.y();
-    pt.z = p.z();
-    pt.normal_x = n.x();
-    pt.normal_y = n.y();
-    pt.normal_z = n.z();
+    pcl::PointNormal& pt = out.points[i];
+    pt.getVector3fMap() = T * p_link;
+    pt.getNormalVector3fMap() = T.linear() * triangle_normal_[ti];
     pt.curvature = 0.0f;
-    out.points.push_back(pt);
-    out.link_index.push_back(geometry[g].link_index);
+    out.link_index[i] = geometry[g].link_index;
   }
   out.points.width = static_cast<std::uint32_t>(out.points.size());
   out.points.height = 1;

@@ -136,6 +136,41 @@ int main(int argc, char** argv)
     calibrators[p.first].reset(new vsc::Calibrator(model, p.second));
   vsc::KinectSimulator sim(*model);
 
+  // Components on their own, one core: posing the robot, a visible scan at the sensor's full 512 x 424,
+  // and a 20k-point surface scan after precomputation.
+  std::vector<double> fk_us, visible_ms, surface_ms;
+  {
+    vsc::JointPositions joints;
+    for (const auto& n : model->activeJointNames())
+      joints[n] = 0.3;
+    vsc::PosedRobot posed;
+    const Eigen::Isometry3d T_cam = vsc::tools::lookAt({1.6, 0.4, 0.8}, {0.15, 0.0, 0.35});
+    vsc::VirtualSensorSettings full;
+    full.resolution_fraction = 1.0;
+    vsc::VirtualSensor visible(*model, {}, full);
+    vsc::VirtualSensorSettings surf;
+    surf.mode = vsc::VirtualScanMode::Surface;
+    surf.surface_points = 20000;
+    vsc::VirtualSensor surface(*model, {}, surf);
+    vsc::VirtualScan scan;
+    using Clock = std::chrono::steady_clock;
+    for (int i = 0; i < 200; ++i)
+    {
+      joints[model->activeJointNames().front()] = 0.001 * i;
+      auto t0 = Clock::now();
+      model->forwardKinematics(joints, posed);
+      fk_us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      if (i % 4)
+        continue;
+      t0 = Clock::now();
+      visible.scan(posed, T_cam, scan);
+      visible_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      t0 = Clock::now();
+      surface.scan(posed, T_cam, scan);
+      surface_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    }
+  }
+
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   std::map<std::string, std::map<std::string, Samples>> samples;
@@ -235,12 +270,17 @@ int main(int argc, char** argv)
     }
     Json track;
     track.add("median", quantile(tracking_ms, 0.5)).add("p95", quantile(tracking_ms, 0.95));
+    Json components;
+    components.add("forward_kinematics_us", quantile(fk_us, 0.5))
+        .add("visible_scan_512x424_ms", quantile(visible_ms, 0.5))
+        .add("surface_scan_20k_ms", quantile(surface_ms, 0.5));
     Json out;
     out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
         .add("trials_per_level", trials)
         .add("pipelines", pipes)
         .add("tracking_update_ms", track)
-        .add("peak_rss_mb", peakRssMb());
+        .add("peak_rss_mb", peakRssMb())
+        .add("components_median", components);
     std::cout << out.str() << std::endl;
   }
   else
@@ -259,6 +299,9 @@ int main(int argc, char** argv)
       }
     std::printf("tracking update: median %.1f ms, p95 %.1f ms\npeak RSS %.0f MB\n", quantile(tracking_ms, 0.5),
                 quantile(tracking_ms, 0.95), peakRssMb());
+    std::printf("components (median): forward kinematics + posing %.1f us, visible scan 512x424 %.2f ms, surface scan "
+                "20k points %.2f ms\n",
+                quantile(fk_us, 0.5), quantile(visible_ms, 0.5), quantile(surface_ms, 0.5));
   }
 
   if (!plot_dir.empty())

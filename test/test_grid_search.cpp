@@ -1,0 +1,553 @@
+// LabelledGridSearch against a brute force and against the labelled kd-tree inside pcl::IterativeClosestPoint.
+#include "../src/core/grid_search.h"
+
+#include <pcl/point_representation.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/transformation_estimation_svd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+using Point = pcl::PointXYZINormal;
+using Cloud = pcl::PointCloud<Point>;
+constexpr float kFloatMax = std::numeric_limits<float>::max();
+
+// The representation of makeLabelledTree.
+class LabelledRepresentation : public pcl::PointRepresentation<Point>
+{
+public:
+  LabelledRepresentation()
+  {
+    nr_dimensions_ = 4;
+    trivial_ = false;
+  }
+  void copyToFloatArray(const Point& p, float* out) const override
+  {
+    out[0] = p.x;
+    out[1] = p.y;
+    out[2] = p.z;
+    out[3] = p.intensity * 1000.0f;
+  }
+};
+
+pcl::search::KdTree<Point>::Ptr labelledKdTree(const Cloud::ConstPtr& target)
+{
+  pcl::search::KdTree<Point>::Ptr tree(new pcl::search::KdTree<Point>(false));
+  tree->setEpsilon(0.0f);
+  tree->setPointRepresentation(pcl::PointRepresentation<Point>::ConstPtr(new LabelledRepresentation));
+  tree->setInputCloud(target);
+  return tree;
+}
+
+Point makePoint(float x, float y, float z, float label)
+{
+  Point p;
+  p.x = x;
+  p.y = y;
+  p.z = z;
+  p.intensity = label;
+  p.normal_x = p.normal_y = 0.0f;
+  p.normal_z = 1.0f;
+  p.curvature = 0.0f;
+  return p;
+}
+
+float sqrDistance(const Point& a, const Point& q)
+{
+  const float dx = q.x - a.x, dy = q.y - a.y, dz = q.z - a.z;
+  return dx * dx + dy * dy + dz * dz;
+}
+
+bool valid(const Point& p)
+{
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && std::isfinite(p.intensity);
+}
+
+// The smallest squared distance from q to a valid point of its label (among `subset` if given), or +inf.
+float bruteNearest(const Cloud& cloud, const Point& q, const std::vector<int>* subset = nullptr)
+{
+  float best = std::numeric_limits<float>::infinity();
+  const std::size_t n = subset ? subset->size() : cloud.size();
+  for (std::size_t k = 0; k < n; ++k)
+  {
+    const Point& p = cloud[subset ? (*subset)[k] : k];
+    if (valid(p) && p.intensity == q.intensity)
+      best = std::min(best, sqrDistance(p, q));
+  }
+  return best;
+}
+
+// Checks the nearestKSearch contract for one query.
+void expectNearest(const vsc::LabelledGridSearch& grid, const Cloud& cloud, const Point& q, double r,
+                   const std::vector<int>* subset = nullptr)
+{
+  vsc::SearchIndices idx;
+  std::vector<float> d;
+  const int found = grid.nearestKSearch(q, 1, idx, d);
+  ASSERT_EQ(idx.size(), 1u);
+  ASSERT_EQ(d.size(), 1u);
+  const float best = bruteNearest(cloud, q, subset);
+  if (static_cast<double>(best) <= r * r)
+  {
+    ASSERT_EQ(found, 1) << "r " << r << " q " << q.x << " " << q.y << " " << q.z << " best " << std::sqrt(best);
+    ASSERT_EQ(d[0], best);
+    ASSERT_GE(idx[0], 0);
+    ASSERT_LT(static_cast<std::size_t>(idx[0]), cloud.size());
+    EXPECT_EQ(cloud[idx[0]].intensity, q.intensity);
+    EXPECT_EQ(sqrDistance(cloud[idx[0]], q), best);
+  }
+  else
+  {
+    ASSERT_EQ(found, 0) << "r " << r << " d " << d[0];
+    EXPECT_EQ(idx[0], 0);
+    EXPECT_EQ(d[0], kFloatMax);
+  }
+}
+
+// 2-3 labels: a wide uniform part, a dense cluster, and some NaN points.
+Cloud::Ptr randomCloud(std::mt19937& rng, int n, int labels)
+{
+  Cloud::Ptr cloud(new Cloud);
+  std::uniform_real_distribution<float> wide(-1.0f, 1.0f), dense(0.0f, 0.2f), unit(0.0f, 1.0f);
+  std::uniform_int_distribution<int> label(0, labels - 1);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int i = 0; i < n; ++i)
+  {
+    const float l = static_cast<float>(label(rng));
+    if (unit(rng) < 0.5f)
+      cloud->push_back(makePoint(wide(rng), wide(rng), wide(rng), l));
+    else
+      cloud->push_back(makePoint(dense(rng), dense(rng) + 0.3f, dense(rng), l));
+    if (i % 97 == 0)
+      cloud->push_back(makePoint(nan, wide(rng), wide(rng), l));
+    if (i % 193 == 0)
+      cloud->push_back(makePoint(wide(rng), wide(rng), wide(rng), nan));
+  }
+  return cloud;
+}
+
+// Queries near target points, uniform ones (many outside the bounding box), and labels without points.
+std::vector<Point> randomQueries(std::mt19937& rng, const Cloud& cloud, int n, int labels)
+{
+  std::vector<Point> queries;
+  std::uniform_real_distribution<float> offset(-0.05f, 0.05f), far(-1.6f, 1.6f), unit(0.0f, 1.0f);
+  std::uniform_int_distribution<std::size_t> pick(0, cloud.size() - 1);
+  std::uniform_int_distribution<int> label(0, labels);  // `labels` has no point
+  for (int i = 0; i < n; ++i)
+  {
+    Point q;
+    if (unit(rng) < 0.6f)
+    {
+      q = cloud[pick(rng)];
+      if (!valid(q))
+        q = makePoint(0.1f, 0.4f, 0.1f, 0.0f);
+      const float s = unit(rng) < 0.5f ? 0.2f : 1.0f;
+      q.x += s * offset(rng);
+      q.y += s * offset(rng);
+      q.z += s * offset(rng);
+    }
+    else
+      q = makePoint(far(rng), far(rng), far(rng), static_cast<float>(label(rng)));
+    queries.push_back(q);
+  }
+  return queries;
+}
+
+// Points on the surface of a box (half sizes h) turned by R about c, and on a sphere next to it.
+void sampleShape(std::mt19937& rng, const Eigen::Vector3f& c, const Eigen::Matrix3f& R, const Eigen::Vector3f& h,
+                 int n, float label, Cloud& out)
+{
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::uniform_int_distribution<int> face(0, 5);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  for (int i = 0; i < n; ++i)
+  {
+    Eigen::Vector3f p;
+    if (i % 4 == 3)
+    {
+      p = Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized() * 0.08f + Eigen::Vector3f(h.x() + 0.12f, 0.0f, 0.0f);
+    }
+    else
+    {
+      const int f = face(rng);
+      p = Eigen::Vector3f(u(rng), u(rng), u(rng)).cwiseProduct(h);
+      p(f / 2) = (f % 2 ? 1.0f : -1.0f) * h(f / 2);
+    }
+    const Eigen::Vector3f w = R * p + c;
+    out.push_back(makePoint(w.x(), w.y(), w.z(), label));
+  }
+}
+
+Eigen::Matrix3f rotation(float ax, float ay, float az)
+{
+  return (Eigen::AngleAxisf(az, Eigen::Vector3f::UnitZ()) * Eigen::AngleAxisf(ay, Eigen::Vector3f::UnitY()) *
+          Eigen::AngleAxisf(ax, Eigen::Vector3f::UnitX()))
+      .toRotationMatrix();
+}
+
+// A labelled target (3 labels) and a source: other samples of the same shapes, moved by the inverse of T.
+void labelledPair(std::mt19937& rng, int per_label, const Eigen::Matrix4f& T, Cloud::Ptr& source, Cloud::Ptr& target)
+{
+  source.reset(new Cloud);
+  target.reset(new Cloud);
+  const Eigen::Vector3f centres[3] = {{0.0f, 0.0f, 1.0f}, {0.35f, 0.1f, 1.2f}, {-0.3f, 0.05f, 0.9f}};
+  const Eigen::Matrix3f turns[3] = {rotation(0.1f, 0.2f, 0.3f), rotation(-0.4f, 0.1f, 0.8f), rotation(0.3f, -0.5f, -0.2f)};
+  const Eigen::Vector3f halves[3] = {{0.12f, 0.08f, 0.05f}, {0.06f, 0.1f, 0.07f}, {0.09f, 0.05f, 0.11f}};
+  Cloud src_base;
+  for (int l = 0; l < 3; ++l)
+  {
+    sampleShape(rng, centres[l], turns[l], halves[l], per_label, static_cast<float>(l), *target);
+    sampleShape(rng, centres[l], turns[l], halves[l], per_label * 3 / 4, static_cast<float>(l), src_base);
+  }
+  const Eigen::Matrix4f inv = T.inverse();
+  for (const Point& p : src_base)
+  {
+    Point q = p;
+    q.getVector3fMap() = (inv * p.getVector4fMap()).head<3>();
+    source->push_back(q);
+  }
+}
+
+Eigen::Matrix4f smallTransform()
+{
+  Eigen::Matrix4f T = Eigen::Matrix4f::Identity();
+  T.topLeftCorner<3, 3>() = rotation(0.02f, -0.03f, 0.025f);
+  T.topRightCorner<3, 1>() = Eigen::Vector3f(0.015f, -0.01f, 0.02f);
+  return T;
+}
+}  // namespace
+
+TEST(LabelledGridSearch, MatchesBruteForceAtSeveralRadii)
+{
+  std::mt19937 rng(7);
+  for (int labels : {2, 3})
+  {
+    const Cloud::Ptr cloud = randomCloud(rng, 4000, labels);
+    vsc::LabelledGridSearch grid;
+    grid.setInputCloud(cloud);
+    const std::vector<Point> queries = randomQueries(rng, *cloud, 3000, labels);
+    for (double r : {0.15, 0.06, 0.025, 0.012, 0.5})
+    {
+      grid.setSearchRadius(r);
+      for (const Point& q : queries)
+        expectNearest(grid, *cloud, q, r);
+      EXPECT_GE(grid.cellSize(0.0f), r);
+      EXPECT_LT(grid.cellSize(0.0f), r * 1.001);
+    }
+    EXPECT_EQ(grid.cachedGridCount(), 5u);
+  }
+}
+
+TEST(LabelledGridSearch, CachesGridsPerRadius)
+{
+  std::mt19937 rng(3);
+  const Cloud::Ptr cloud = randomCloud(rng, 500, 2);
+  vsc::LabelledGridSearch grid(0.15);
+  grid.setInputCloud(cloud);
+  const std::vector<Point> queries = randomQueries(rng, *cloud, 200, 2);
+  for (int pass = 0; pass < 3; ++pass)
+    for (double r : {0.15, 0.06, 0.025, 0.012})
+    {
+      grid.setSearchRadius(r);
+      for (const Point& q : queries)
+        expectNearest(grid, *cloud, q, r);
+    }
+  EXPECT_EQ(grid.cachedGridCount(), 4u);
+  grid.setInputCloud(cloud);
+  EXPECT_EQ(grid.cachedGridCount(), 0u);
+  for (int i = 0; i < 12; ++i)
+  {
+    grid.setSearchRadius(0.01 * (i + 1));
+    expectNearest(grid, *cloud, queries[i], 0.01 * (i + 1));
+  }
+  EXPECT_EQ(grid.cachedGridCount(), vsc::LabelledGridSearch::kMaxCachedRadii);
+}
+
+TEST(LabelledGridSearch, EmptyCloudAndNoValidPoint)
+{
+  const Point q = makePoint(0.0f, 0.0f, 0.0f, 0.0f);
+  vsc::SearchIndices idx;
+  std::vector<float> d;
+  vsc::LabelledGridSearch unset(0.1);
+  EXPECT_EQ(unset.nearestKSearch(q, 1, idx, d), 0);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0], kFloatMax);
+
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  Cloud::Ptr empty(new Cloud), invalid(new Cloud);
+  invalid->push_back(makePoint(nan, 0.0f, 0.0f, 0.0f));
+  invalid->push_back(makePoint(0.0f, 0.0f, 0.0f, nan));
+  for (const Cloud::Ptr& cloud : {empty, invalid})
+    for (double r : {0.1, 0.0})  // grid, and the kd-tree fallback
+    {
+      vsc::LabelledGridSearch grid(r);
+      grid.setInputCloud(cloud);
+      EXPECT_EQ(grid.nearestKSearch(q, 1, idx, d), 0);
+      ASSERT_EQ(idx.size(), 1u);
+      EXPECT_EQ(idx[0], 0);
+      EXPECT_EQ(d[0], kFloatMax);
+      EXPECT_EQ(grid.nearestKSearch(q, 3, idx, d), 0);
+      EXPECT_EQ(grid.radiusSearch(q, 0.05, idx, d), 0);
+      EXPECT_TRUE(idx.empty());
+    }
+}
+
+TEST(LabelledGridSearch, OnePoint)
+{
+  Cloud::Ptr cloud(new Cloud);
+  cloud->push_back(makePoint(0.5f, -0.2f, 1.0f, 2.0f));
+  vsc::LabelledGridSearch grid(0.05);
+  grid.setInputCloud(cloud);
+  for (float dx : {0.0f, 0.01f, -0.03f, 0.049f, 0.051f, 0.2f, -5.0f})
+    for (float label : {2.0f, 1.0f})
+      expectNearest(grid, *cloud, makePoint(0.5f + dx, -0.2f + dx * 0.3f, 1.0f - dx * 0.2f, label), 0.05);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  vsc::SearchIndices idx;
+  std::vector<float> d;
+  EXPECT_EQ(grid.nearestKSearch(makePoint(nan, -0.2f, 1.0f, 2.0f), 1, idx, d), 0);
+  EXPECT_EQ(d[0], kFloatMax);
+  EXPECT_EQ(grid.nearestKSearch(makePoint(0.5f, -0.2f, 1.0f, nan), 1, idx, d), 0);
+}
+
+TEST(LabelledGridSearch, QueriesOutsideTheBoundingBox)
+{
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f), out(-0.04f, 0.04f);
+  Cloud::Ptr cloud(new Cloud);
+  for (int i = 0; i < 1000; ++i)
+    cloud->push_back(makePoint(u(rng), u(rng), u(rng), static_cast<float>(i % 2)));
+  vsc::LabelledGridSearch grid(0.03);
+  grid.setInputCloud(cloud);
+  for (int i = 0; i < 3000; ++i)
+  {
+    // On a face of the unit box, pushed out (or in) by up to 4 cm.
+    Point q = makePoint(u(rng), u(rng), u(rng), static_cast<float>(i % 2));
+    const int axis = i % 3;
+    float* c = axis == 0 ? &q.x : axis == 1 ? &q.y : &q.z;
+    *c = (i % 6 < 3 ? 0.0f : 1.0f) + out(rng);
+    expectNearest(grid, *cloud, q, 0.03);
+  }
+  for (float big : {1e3f, -1e6f, 1e30f, std::numeric_limits<float>::infinity()})
+    expectNearest(grid, *cloud, makePoint(big, 0.5f, 0.5f, 0.0f), 0.03);
+}
+
+TEST(LabelledGridSearch, CellBudgetKeepsResultsExact)
+{
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  Cloud::Ptr cloud(new Cloud);
+  // A few dense clusters spread over a 2 km box: at r = 1 cm that would be 8e15 cells.
+  for (int c = 0; c < 8; ++c)
+  {
+    const Eigen::Vector3f centre(1000.0f * (c & 1 ? 1 : -1), 1000.0f * (c & 2 ? 1 : -1), 1000.0f * (c & 4 ? 1 : -1));
+    for (int i = 0; i < 400; ++i)
+      cloud->push_back(makePoint(centre.x() + 0.1f * u(rng), centre.y() + 0.1f * u(rng), centre.z() + 0.1f * u(rng),
+                                 static_cast<float>(i % 3)));
+  }
+  vsc::LabelledGridSearch grid(0.01);
+  grid.setInputCloud(cloud);
+  EXPECT_GT(grid.cellSize(0.0f), 1.0);
+  std::uniform_int_distribution<std::size_t> pick(0, cloud->size() - 1);
+  for (int i = 0; i < 2000; ++i)
+  {
+    Point q = (*cloud)[pick(rng)];
+    q.x += 0.01f * u(rng);
+    q.y += 0.01f * u(rng);
+    q.z += 0.01f * u(rng);
+    expectNearest(grid, *cloud, q, 0.01);
+  }
+}
+
+TEST(LabelledGridSearch, IndicesSubset)
+{
+  std::mt19937 rng(13);
+  const Cloud::Ptr cloud = randomCloud(rng, 2000, 3);
+  pcl::IndicesPtr subset(new vsc::SearchIndices);
+  for (std::size_t i = 0; i < cloud->size(); i += 3)
+    subset->push_back(static_cast<int>(i));
+  const std::vector<int> plain(subset->begin(), subset->end());
+  vsc::LabelledGridSearch grid(0.06);
+  grid.setInputCloud(cloud, subset);
+  for (const Point& q : randomQueries(rng, *cloud, 2000, 3))
+    expectNearest(grid, *cloud, q, 0.06, &plain);
+}
+
+TEST(LabelledGridSearch, OtherSearchMethods)
+{
+  std::mt19937 rng(17);
+  const Cloud::Ptr cloud = randomCloud(rng, 1500, 3);
+  vsc::LabelledGridSearch grid(0.1);
+  grid.setInputCloud(cloud);
+  grid.setSortedResults(true);
+  const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
+  vsc::SearchIndices idx, ref_idx;
+  std::vector<float> d, ref_d;
+
+  // By index: the point itself (or no neighbour for an invalid one).
+  for (int i = 0; i < static_cast<int>(cloud->size()); i += 7)
+  {
+    const int found = grid.nearestKSearch(i, 1, idx, d);
+    if (valid((*cloud)[i]))
+    {
+      ASSERT_EQ(found, 1);
+      EXPECT_EQ(d[0], 0.0f);
+      EXPECT_EQ(sqrDistance((*cloud)[idx[0]], (*cloud)[i]), 0.0f);
+    }
+    else
+      EXPECT_EQ(found, 0);
+    EXPECT_EQ(grid.nearestKSearch(*cloud, i, 1, idx, d), found);
+  }
+
+  const std::vector<Point> queries = randomQueries(rng, *cloud, 500, 3);
+  for (const Point& q : queries)
+  {
+    // k > 1 and radius searches beyond the cell size: the kd-tree answers.
+    const int k = grid.nearestKSearch(q, 4, idx, d);
+    const int ref_k = tree->nearestKSearch(q, 4, ref_idx, ref_d);
+    ASSERT_EQ(k, ref_k);
+    for (int j = 0; j < k; ++j)
+      EXPECT_EQ(d[j], ref_d[j]);
+
+    for (double radius : {0.02, 0.1, 0.3})
+    {
+      const int n = grid.radiusSearch(q, radius, idx, d);
+      std::vector<float> brute;
+      for (const Point& p : *cloud)
+        if (valid(p) && p.intensity == q.intensity && sqrDistance(p, q) <= static_cast<float>(radius * radius))
+          brute.push_back(sqrDistance(p, q));
+      std::sort(brute.begin(), brute.end());
+      ASSERT_EQ(n, static_cast<int>(brute.size())) << radius;
+      for (int j = 0; j < n; ++j)
+      {
+        EXPECT_FLOAT_EQ(d[j], brute[j]);
+        EXPECT_EQ((*cloud)[idx[j]].intensity, q.intensity);
+      }
+      const int capped = grid.radiusSearch(q, radius, idx, d, 2);
+      EXPECT_EQ(capped, std::min(n, 2));
+      for (int j = 0; j < capped; ++j)
+        EXPECT_FLOAT_EQ(d[j], brute[j]);
+    }
+  }
+}
+
+TEST(LabelledGridSearch, NoRadiusBehavesLikeTheLabelledKdTree)
+{
+  std::mt19937 rng(19);
+  const Cloud::Ptr cloud = randomCloud(rng, 1500, 2);
+  vsc::LabelledGridSearch grid;
+  grid.setInputCloud(cloud);
+  const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
+  vsc::SearchIndices idx, ref_idx;
+  std::vector<float> d, ref_d;
+  for (const Point& q : randomQueries(rng, *cloud, 500, 2))
+  {
+    ASSERT_EQ(grid.nearestKSearch(q, 1, idx, d), tree->nearestKSearch(q, 1, ref_idx, ref_d));
+    EXPECT_EQ(idx, ref_idx);
+    EXPECT_EQ(d, ref_d);
+  }
+}
+
+TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
+{
+  std::mt19937 rng(23);
+  const Eigen::Matrix4f T_true = smallTransform();
+  Cloud::Ptr source, target;
+  labelledPair(rng, 700, T_true, source, target);
+  const std::vector<double> schedule = {0.15, 0.06, 0.025, 0.012};
+
+  auto run = [&](const pcl::search::KdTree<Point>::Ptr& tree, vsc::LabelledGridSearch* grid) {
+    pcl::IterativeClosestPoint<Point, Point> icp;
+    icp.setInputSource(source);
+    icp.setInputTarget(target);
+    icp.setSearchMethodTarget(tree, true);
+    icp.setTransformationEstimation(pcl::registration::TransformationEstimationSVD<Point, Point>::Ptr(
+        new pcl::registration::TransformationEstimationSVD<Point, Point>));
+    icp.setMaximumIterations(30);
+    icp.setTransformationEpsilon(1e-10);
+    icp.setEuclideanFitnessEpsilon(1e-12);
+    Eigen::Matrix4f T = Eigen::Matrix4f::Identity();
+    Cloud aligned;
+    for (double distance : schedule)
+    {
+      if (grid)
+        grid->setSearchRadius(distance);
+      icp.setMaxCorrespondenceDistance(distance);
+      icp.align(aligned, T);
+      T = icp.getFinalTransformation();
+    }
+    return T;
+  };
+
+  const Eigen::Matrix4f T_tree = run(labelledKdTree(target), nullptr);
+  vsc::LabelledGridSearch::Ptr grid(new vsc::LabelledGridSearch);
+  grid->setInputCloud(target);
+  const Eigen::Matrix4f T_grid = run(grid, grid.get());
+  EXPECT_LT((T_tree - T_grid).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\ngrid\n" << T_grid;
+  // Sanity: the registration recovers the transform.
+  EXPECT_LT((T_grid.topRightCorner<3, 1>() - T_true.topRightCorner<3, 1>()).norm(), 2e-3);
+  EXPECT_LT((T_grid.topLeftCorner<3, 3>() - T_true.topLeftCorner<3, 3>()).norm(), 1e-2);
+}
+
+TEST(LabelledGridSearch, Timing)
+{
+  std::mt19937 rng(29);
+  Cloud::Ptr source, target;
+  labelledPair(rng, 667, smallTransform(), source, target);  // ~2000 target points
+  std::vector<Point> queries(source->begin(), source->begin() + std::min<std::size_t>(1500, source->size()));
+  const int repeats = 200;
+  using Clock = std::chrono::steady_clock;
+  vsc::SearchIndices idx(1);
+  std::vector<float> d(1);
+  double checksum = 0.0;
+
+  const auto t0 = Clock::now();
+  const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(target);
+  const auto t1 = Clock::now();
+  for (int r = 0; r < repeats; ++r)
+    for (const Point& q : queries)
+    {
+      tree->nearestKSearch(q, 1, idx, d);
+      checksum += d[0] < 1.0f ? d[0] : 0.0f;
+    }
+  const auto t2 = Clock::now();
+  const double n = static_cast<double>(repeats) * queries.size();
+  const double tree_qps = n / std::chrono::duration<double>(t2 - t1).count();
+  std::printf("[timing] %zu target points, %zu queries x %d: kd-tree build %.2f ms, %.0f queries/s\n", target->size(),
+              queries.size(), repeats, std::chrono::duration<double, std::milli>(t1 - t0).count(), tree_qps);
+
+  vsc::LabelledGridSearch grid;
+  grid.setInputCloud(target);
+  for (double radius : {0.15, 0.06, 0.025, 0.012})
+  {
+    const auto g0 = Clock::now();
+    grid.setSearchRadius(radius);
+    grid.nearestKSearch(queries[0], 1, idx, d);  // builds the grid
+    const auto g1 = Clock::now();
+    for (int r = 0; r < repeats; ++r)
+      for (const Point& q : queries)
+      {
+        grid.nearestKSearch(q, 1, idx, d);
+        checksum += d[0] < 1.0f ? d[0] : 0.0f;
+      }
+    const auto g2 = Clock::now();
+    const double grid_qps = n / std::chrono::duration<double>(g2 - g1).count();
+    std::printf("[timing] grid r = %.3f m: build %.2f ms, %.0f queries/s, %.1fx the kd-tree\n", radius,
+                std::chrono::duration<double, std::milli>(g1 - g0).count(), grid_qps, grid_qps / tree_qps);
+  }
+  EXPECT_GT(checksum, 0.0);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
