@@ -144,6 +144,8 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(${t} ${PROJECT_NAME}_core)
   endforeach()
   add_dependencies(test_tools calibrate simulate)
+  # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
+  set_source_files_properties(test/test_grid_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
   target_sources(test_joint_state_buffer PRIVATE ${PROJECT_SOURCE_DIR}/src/ros/joint_state_buffer.cpp)
 
   if(NOT VSC_CORE_ONLY)

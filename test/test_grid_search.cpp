@@ -202,17 +202,17 @@ void labelledPair(std::mt19937& rng, int per_label, const Eigen::Matrix4f& T, Cl
   const Eigen::Vector3f centres[3] = {{0.0f, 0.0f, 1.0f}, {0.35f, 0.1f, 1.2f}, {-0.3f, 0.05f, 0.9f}};
   const Eigen::Matrix3f turns[3] = {rotation(0.1f, 0.2f, 0.3f), rotation(-0.4f, 0.1f, 0.8f), rotation(0.3f, -0.5f, -0.2f)};
   const Eigen::Vector3f halves[3] = {{0.12f, 0.08f, 0.05f}, {0.06f, 0.1f, 0.07f}, {0.09f, 0.05f, 0.11f}};
-  Cloud src_base;
   for (int l = 0; l < 3; ++l)
-  {
     sampleShape(rng, centres[l], turns[l], halves[l], per_label, static_cast<float>(l), *target);
-    sampleShape(rng, centres[l], turns[l], halves[l], per_label * 3 / 4, static_cast<float>(l), src_base);
-  }
+  // Three quarters of the target points with 0.5 mm noise.
+  std::normal_distribution<float> noise(0.0f, 5e-4f);
   const Eigen::Matrix4f inv = T.inverse();
-  for (const Point& p : src_base)
+  for (std::size_t i = 0; i < target->size(); ++i)
   {
-    Point q = p;
-    q.getVector3fMap() = (inv * p.getVector4fMap()).head<3>();
+    if (i % 4 == 0)
+      continue;
+    Point q = (*target)[i];
+    q.getVector3fMap() = (inv * q.getVector4fMap()).head<3>() + Eigen::Vector3f(noise(rng), noise(rng), noise(rng));
     source->push_back(q);
   }
 }
@@ -240,8 +240,8 @@ TEST(LabelledGridSearch, MatchesBruteForceAtSeveralRadii)
       grid.setSearchRadius(r);
       for (const Point& q : queries)
         expectNearest(grid, *cloud, q, r);
-      EXPECT_GE(grid.cellSize(0.0f), r);
-      EXPECT_LT(grid.cellSize(0.0f), r * 1.001);
+      EXPECT_GT(grid.cellSize(0.0f), 0.0);
+      EXPECT_EQ(grid.cellSize(static_cast<float>(labels)), 0.0);
     }
     EXPECT_EQ(grid.cachedGridCount(), 5u);
   }
@@ -499,49 +499,57 @@ TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
 
 TEST(LabelledGridSearch, Timing)
 {
-  std::mt19937 rng(29);
-  Cloud::Ptr source, target;
-  labelledPair(rng, 667, smallTransform(), source, target);  // ~2000 target points
-  std::vector<Point> queries(source->begin(), source->begin() + std::min<std::size_t>(1500, source->size()));
-  const int repeats = 200;
   using Clock = std::chrono::steady_clock;
-  vsc::SearchIndices idx(1);
-  std::vector<float> d(1);
   double checksum = 0.0;
-
-  const auto t0 = Clock::now();
-  const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(target);
-  const auto t1 = Clock::now();
-  for (int r = 0; r < repeats; ++r)
-    for (const Point& q : queries)
-    {
-      tree->nearestKSearch(q, 1, idx, d);
-      checksum += d[0] < 1.0f ? d[0] : 0.0f;
-    }
-  const auto t2 = Clock::now();
-  const double n = static_cast<double>(repeats) * queries.size();
-  const double tree_qps = n / std::chrono::duration<double>(t2 - t1).count();
-  std::printf("[timing] %zu target points, %zu queries x %d: kd-tree build %.2f ms, %.0f queries/s\n", target->size(),
-              queries.size(), repeats, std::chrono::duration<double, std::milli>(t1 - t0).count(), tree_qps);
-
-  vsc::LabelledGridSearch grid;
-  grid.setInputCloud(target);
-  for (double radius : {0.15, 0.06, 0.025, 0.012})
+  for (int per_label : {667, 6667})  // ~2000 and ~20000 target points
   {
-    const auto g0 = Clock::now();
-    grid.setSearchRadius(radius);
-    grid.nearestKSearch(queries[0], 1, idx, d);  // builds the grid
-    const auto g1 = Clock::now();
+    std::mt19937 rng(29);
+    Cloud::Ptr source, target;
+    labelledPair(rng, per_label, smallTransform(), source, target);
+    // ICP-like queries: the source at the identity, 1-4 cm from the target.
+    std::vector<Point> queries;
+    for (std::size_t i = 0; i < source->size() && queries.size() < 1500; i += source->size() / 1500)
+      queries.push_back((*source)[i]);
+    const int repeats = per_label > 1000 ? 100 : 200;
+    vsc::SearchIndices idx(1);
+    std::vector<float> d(1);
+
+    const auto t0 = Clock::now();
+    const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(target);
+    const auto t1 = Clock::now();
     for (int r = 0; r < repeats; ++r)
       for (const Point& q : queries)
       {
-        grid.nearestKSearch(q, 1, idx, d);
+        tree->nearestKSearch(q, 1, idx, d);
         checksum += d[0] < 1.0f ? d[0] : 0.0f;
       }
-    const auto g2 = Clock::now();
-    const double grid_qps = n / std::chrono::duration<double>(g2 - g1).count();
-    std::printf("[timing] grid r = %.3f m: build %.2f ms, %.0f queries/s, %.1fx the kd-tree\n", radius,
-                std::chrono::duration<double, std::milli>(g1 - g0).count(), grid_qps, grid_qps / tree_qps);
+    const auto t2 = Clock::now();
+    const double n = static_cast<double>(repeats) * queries.size();
+    const double tree_qps = n / std::chrono::duration<double>(t2 - t1).count();
+    std::printf("[timing] %zu target points, %zu queries x %d: kd-tree build %.2f ms, %.0f queries/s\n",
+                target->size(), queries.size(), repeats, std::chrono::duration<double, std::milli>(t1 - t0).count(),
+                tree_qps);
+
+    vsc::LabelledGridSearch grid;
+    grid.setInputCloud(target);
+    for (double radius : {0.15, 0.06, 0.025, 0.012})
+    {
+      const auto g0 = Clock::now();
+      grid.setSearchRadius(radius);
+      grid.nearestKSearch(queries[0], 1, idx, d);  // builds the grid
+      const auto g1 = Clock::now();
+      for (int r = 0; r < repeats; ++r)
+        for (const Point& q : queries)
+        {
+          grid.nearestKSearch(q, 1, idx, d);
+          checksum += d[0] < 1.0f ? d[0] : 0.0f;
+        }
+      const auto g2 = Clock::now();
+      const double grid_qps = n / std::chrono::duration<double>(g2 - g1).count();
+      std::printf("[timing]   grid r = %.3f m (cell %.4f m): build %.2f ms, %.0f queries/s, %.1fx the kd-tree\n",
+                  radius, grid.cellSize(0.0f), std::chrono::duration<double, std::milli>(g1 - g0).count(), grid_qps,
+                  grid_qps / tree_qps);
+    }
   }
   EXPECT_GT(checksum, 0.0);
 }

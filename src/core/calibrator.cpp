@@ -126,7 +126,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       ms.registration += msSince(t0);
       return sol;
     }
-    tree = makeLabelledTree(sol.target, r.search_epsilon);
+    tree = makeLabelledTree(sol.target, r.search_epsilon, r.grid_search);
     if (pass == 0 && evaluate_start)
       sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
     const std::vector<double> fine{r.correspondence_schedule_m.back()};

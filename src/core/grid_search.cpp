@@ -37,12 +37,14 @@ struct GridPoint
 };
 
 // One label's points in counting-sort order: the points of cell c are points[start[c] .. start[c + 1]),
-// cells numbered (iz * ny + iy) * nx + ix, so the cells of an x-row are contiguous.
+// cells numbered (iz * ny + iy) * nx + ix, so the cells of an x-row are contiguous. A point within the radius
+// of a query lies at most `reach` cells away along each axis (reach * cell >= radius).
 struct LabelGrid
 {
   float label = 0.0f;
   double ox = 0.0, oy = 0.0, oz = 0.0;  // minimum corner
   double cell = 0.0, inv = 0.0;
+  int reach = 1;
   int nx = 1, ny = 1, nz = 1;
   std::vector<std::uint32_t> start;
   std::vector<GridPoint> points;
@@ -53,10 +55,13 @@ bool finitePoint(const PointT& p)
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
 }
 
-// The cell coordinate of v along one axis; the same expression is used to build and to query.
-inline double cellCoordinate(float v, double origin, double inv)
+// The cell coordinate of v along one axis, for finite v; the same expression is used to build and to query.
+// std::floor without SSE4.1 is a library call; values beyond +-1e9 (far outside any grid) are clamped.
+inline double cellCoordinate(double v, double origin, double inv)
 {
-  return std::floor((static_cast<double>(v) - origin) * inv);
+  const double x = std::min(std::max((v - origin) * inv, -1e9), 1e9);
+  const double t = static_cast<double>(static_cast<std::int64_t>(x));
+  return t > x ? t - 1.0 : t;
 }
 
 inline float squaredDistance(const GridPoint& p, const PointT& q)
@@ -67,18 +72,76 @@ inline float squaredDistance(const GridPoint& p, const PointT& q)
   return dx * dx + dy * dy + dz * dz;
 }
 
-// Gap between q (in cell i) and the neighbouring cell i + d (d = -1, 0, +1) along one axis, squared, made a
-// little smaller so that rounding never prunes a cell that holds a candidate.
-inline double gapSquared(float q, double origin, double cell, int i, int d)
+// Squared gap between q (in cell i) and cell i + d along one axis, made a little smaller so that rounding
+// never prunes a cell that holds a candidate.
+inline double gapSquared(double q, double origin, double cell, int i, int d)
 {
   if (d == 0)
     return 0.0;
-  const double boundary = origin + cell * (d < 0 ? i : i + 1);
-  const double gap = std::abs(static_cast<double>(q) - boundary) - cell * 1e-6;
+  const double face = origin + cell * (d < 0 ? i + d + 1 : i + d);
+  const double gap = std::abs(q - face) - cell * 1e-6;
   return gap > 0.0 ? gap * gap : 0.0;
 }
 
-constexpr int kOffsets[3] = {0, -1, 1};  // the query's own cell first
+// Builds the grid of one label's points with cells of at least `cell` (grown while the box would need more
+// than `cap` cells); `radius` sets the reach.
+void buildLabelGrid(const std::vector<GridPoint>& pts, double radius, double cell, double cap, LabelGrid& g)
+{
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (const GridPoint& p : pts)
+  {
+    lo = lo.cwiseMin(Eigen::Vector3d(p.x, p.y, p.z));
+    hi = hi.cwiseMax(Eigen::Vector3d(p.x, p.y, p.z));
+  }
+  g.ox = lo.x();
+  g.oy = lo.y();
+  g.oz = lo.z();
+  const Eigen::Vector3d extent = hi - lo;
+  for (;;)
+  {
+    const double cells = ((extent / cell).array().floor() + 1.0).prod();
+    if (cells <= cap)
+      break;
+    cell *= std::max(std::cbrt(cells / cap), 1.0 + 1e-3);
+  }
+  g.cell = cell;
+  g.inv = 1.0 / cell;
+  g.reach = std::max(1, static_cast<int>(std::ceil(radius / cell)));
+  // With the query's expression, so that the box's maximum corner falls in the last cell.
+  g.nx = static_cast<int>(cellCoordinate(hi.x(), g.ox, g.inv)) + 1;
+  g.ny = static_cast<int>(cellCoordinate(hi.y(), g.oy, g.inv)) + 1;
+  g.nz = static_cast<int>(cellCoordinate(hi.z(), g.oz, g.inv)) + 1;
+  g.start.assign(static_cast<std::size_t>(g.nx) * g.ny * g.nz + 1, 0);
+  std::vector<std::uint32_t> cell_of(pts.size());
+  for (std::size_t k = 0; k < pts.size(); ++k)
+  {
+    const int ix = std::clamp(static_cast<int>(cellCoordinate(pts[k].x, g.ox, g.inv)), 0, g.nx - 1);
+    const int iy = std::clamp(static_cast<int>(cellCoordinate(pts[k].y, g.oy, g.inv)), 0, g.ny - 1);
+    const int iz = std::clamp(static_cast<int>(cellCoordinate(pts[k].z, g.oz, g.inv)), 0, g.nz - 1);
+    const std::size_t c = (static_cast<std::size_t>(iz) * g.ny + iy) * g.nx + ix;
+    cell_of[k] = static_cast<std::uint32_t>(c);
+    ++g.start[c + 1];
+  }
+  for (std::size_t c = 1; c < g.start.size(); ++c)
+    g.start[c] += g.start[c - 1];
+  std::vector<std::uint32_t> cursor(g.start.begin(), g.start.end() - 1);
+  g.points.resize(pts.size());
+  for (std::size_t k = 0; k < pts.size(); ++k)
+    g.points[cursor[cell_of[k]]++] = pts[k];
+}
+
+// Mean number of points in the non-empty cells.
+double meanOccupancy(const LabelGrid& g)
+{
+  std::size_t occupied = 0;
+  for (std::size_t c = 0; c + 1 < g.start.size(); ++c)
+    occupied += g.start[c + 1] != g.start[c];
+  return occupied ? static_cast<double>(g.points.size()) / static_cast<double>(occupied) : 0.0;
+}
+
+constexpr int kMaxReach = 4;
+constexpr double kTargetOccupancy = 4.0;
 }  // namespace
 
 struct LabelledGridSearch::Grid
@@ -100,47 +163,65 @@ struct LabelledGridSearch::Grid
     return it != labels.end() && it->label == label ? &*it : nullptr;
   }
 
-  // Visits the candidate points of q's label that may lie within sqrt(bound()) of q: the 3 x 3 x 3 cells
-  // around q's cell, rows whose gap exceeds the current bound skipped. `visit(point)` sees each candidate.
+  // Visits the candidate points of q's label that may lie within sqrt(bound()) of q: the cells up to
+  // `reach` away from q's cell along each axis (3 x 3 x 3 for reach 1), nearest layers first, skipping
+  // z-layers, y-rows and x-cells whose gap to q exceeds the current bound.
   template <typename Bound, typename Visit>
   static void scan(const LabelGrid& g, const PointT& q, Bound bound, Visit visit)
   {
-    const double fx = cellCoordinate(q.x, g.ox, g.inv);
-    const double fy = cellCoordinate(q.y, g.oy, g.inv);
-    const double fz = cellCoordinate(q.z, g.oz, g.inv);
-    // Also rejects NaN: a query farther than one cell outside the box has no candidate.
-    if (!(fx >= -1.0 && fx <= g.nx && fy >= -1.0 && fy <= g.ny && fz >= -1.0 && fz <= g.nz))
+    const double qx = q.x, qy = q.y, qz = q.z;
+    const double fx = cellCoordinate(qx, g.ox, g.inv);
+    const double fy = cellCoordinate(qy, g.oy, g.inv);
+    const double fz = cellCoordinate(qz, g.oz, g.inv);
+    const int m = g.reach;
+    // A query more than `reach` cells outside the box has no candidate.
+    if (!(fx >= -m && fx < g.nx + m && fy >= -m && fy < g.ny + m && fz >= -m && fz < g.nz + m))
       return;
     const int ix = static_cast<int>(fx), iy = static_cast<int>(fy), iz = static_cast<int>(fz);
-    const double gxm = gapSquared(q.x, g.ox, g.cell, ix, -1);
-    const double gxp = gapSquared(q.x, g.ox, g.cell, ix, 1);
-    for (int dz : kOffsets)
+    const double slack = g.cell * 1e-6;
+    for (int az = 0; az <= m; ++az)
     {
-      const int jz = iz + dz;
-      if (jz < 0 || jz >= g.nz)
-        continue;
-      const double gz = gapSquared(q.z, g.oz, g.cell, iz, dz);
-      for (int dy : kOffsets)
+      bool any_z = false;
+      for (int sz = az == 0 ? 1 : -1; sz <= 1; sz += 2)
       {
-        const int jy = iy + dy;
-        if (jy < 0 || jy >= g.ny)
+        const int dz = sz * az, jz = iz + dz;
+        const double gz = gapSquared(qz, g.oz, g.cell, iz, dz);
+        if (gz > bound())
           continue;
-        const double gyz = gz + gapSquared(q.y, g.oy, g.cell, iy, dy);
-        const double b = bound();
-        if (gyz > b)
+        any_z = true;
+        if (jz < 0 || jz >= g.nz)
           continue;
-        int lo = gxm + gyz > b ? ix : ix - 1;
-        int hi = gxp + gyz > b ? ix : ix + 1;
-        lo = std::max(lo, 0);
-        hi = std::min(hi, g.nx - 1);
-        if (lo > hi)
-          continue;
-        const std::size_t row = (static_cast<std::size_t>(jz) * g.ny + jy) * g.nx;
-        const GridPoint* p = g.points.data() + g.start[row + lo];
-        const GridPoint* end = g.points.data() + g.start[row + hi + 1];
-        for (; p != end; ++p)
-          visit(*p);
+        for (int ay = 0; ay <= m; ++ay)
+        {
+          bool any_y = false;
+          for (int sy = ay == 0 ? 1 : -1; sy <= 1; sy += 2)
+          {
+            const int dy = sy * ay, jy = iy + dy;
+            const double gyz = gz + gapSquared(qy, g.oy, g.cell, iy, dy);
+            const double b = bound();
+            if (gyz > b)
+              continue;
+            any_y = true;
+            if (jy < 0 || jy >= g.ny)
+              continue;
+            const double e = std::sqrt(b - gyz) + slack;
+            const int lo = std::max({ix - m, 0, static_cast<int>(std::max(cellCoordinate(qx - e, g.ox, g.inv), -1.0))});
+            const int hi = std::min({ix + m, g.nx - 1,
+                                     static_cast<int>(std::min(cellCoordinate(qx + e, g.ox, g.inv), double(g.nx)))});
+            if (lo > hi)
+              continue;
+            const std::size_t row = (static_cast<std::size_t>(jz) * g.ny + jy) * g.nx;
+            const GridPoint* p = g.points.data() + g.start[row + lo];
+            const GridPoint* end = g.points.data() + g.start[row + hi + 1];
+            for (; p != end; ++p)
+              visit(*p);
+          }
+          if (!any_y)
+            break;  // farther rows are farther still
+        }
       }
+      if (!any_z)
+        break;
     }
   }
 };
@@ -154,102 +235,46 @@ std::shared_ptr<const LabelledGridSearch::Grid> buildGrid(const LabelledGridSear
   auto grid = std::make_shared<LabelledGridSearch::Grid>();
   grid->radius = radius;
 
-  // The valid points with their labels.
-  std::vector<GridPoint> valid;
-  std::vector<float> label_of;
+  // The valid points, grouped by label.
+  std::vector<std::pair<float, GridPoint>> valid;
   const std::size_t n_in = indices ? indices->size() : cloud.size();
   valid.reserve(n_in);
-  label_of.reserve(n_in);
   for (std::size_t k = 0; k < n_in; ++k)
   {
     const SearchIndex i = indices ? (*indices)[k] : static_cast<SearchIndex>(k);
     if (i < 0 || static_cast<std::size_t>(i) >= cloud.size())
       continue;
     const PointT& p = cloud[i];
-    if (!finitePoint(p) || !std::isfinite(p.intensity))
-      continue;
-    valid.push_back({p.x, p.y, p.z, i});
-    label_of.push_back(p.intensity);
+    if (finitePoint(p) && std::isfinite(p.intensity))
+      valid.push_back({p.intensity, GridPoint{p.x, p.y, p.z, i}});
   }
   if (valid.empty())
     return grid;
+  std::stable_sort(valid.begin(), valid.end(),
+                   [](const std::pair<float, GridPoint>& a, const std::pair<float, GridPoint>& b) { return a.first < b.first; });
 
-  std::vector<float> labels = label_of;
-  std::sort(labels.begin(), labels.end());
-  labels.erase(std::unique(labels.begin(), labels.end()), labels.end());
-  const std::size_t n_labels = labels.size();
-  std::vector<std::uint32_t> label_id(valid.size());
-  std::vector<std::size_t> label_count(n_labels, 0);
-  std::vector<Eigen::Vector3d> lo(n_labels, Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
-  std::vector<Eigen::Vector3d> hi(n_labels, Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()));
-  for (std::size_t k = 0; k < valid.size(); ++k)
+  // Cells of r, grown slightly so that two points within r are at most one cell apart along each axis despite
+  // rounding. Where that leaves many points per cell (dense surfaces at a wide radius), cells of r / m with
+  // a reach of m cells instead. Each label gets a share of the cell budget proportional to its points.
+  const double grown = radius * (1.0 + 1e-6);
+  std::vector<GridPoint> pts;
+  for (std::size_t b = 0; b < valid.size();)
   {
-    const auto l = static_cast<std::uint32_t>(std::lower_bound(labels.begin(), labels.end(), label_of[k]) - labels.begin());
-    label_id[k] = l;
-    ++label_count[l];
-    const Eigen::Vector3d p(valid[k].x, valid[k].y, valid[k].z);
-    lo[l] = lo[l].cwiseMin(p);
-    hi[l] = hi[l].cwiseMax(p);
-  }
-
-  // The cell size: r, grown slightly so that two points within r are at most one cell apart along each
-  // axis despite rounding, and grown further where the label's share of the cell budget requires it.
-  grid->labels.resize(n_labels);
-  for (std::size_t l = 0; l < n_labels; ++l)
-  {
-    LabelGrid& g = grid->labels[l];
-    g.label = labels[l];
-    g.ox = lo[l].x();
-    g.oy = lo[l].y();
-    g.oz = lo[l].z();
-    const double share = static_cast<double>(LabelledGridSearch::kMaxCells) * static_cast<double>(label_count[l]) /
+    std::size_t e = b;
+    pts.clear();
+    while (e < valid.size() && valid[e].first == valid[b].first)
+      pts.push_back(valid[e++].second);
+    const double share = static_cast<double>(LabelledGridSearch::kMaxCells) * static_cast<double>(pts.size()) /
                          static_cast<double>(valid.size());
     const double cap = std::max(share, static_cast<double>(LabelledGridSearch::kMinCellsPerLabel));
-    const Eigen::Vector3d extent = hi[l] - lo[l];
-    double cell = radius * (1.0 + 1e-6);
-    Eigen::Vector3d dims;
-    for (;;)
-    {
-      dims = (extent / cell).array().floor() + 1.0;
-      const double cells = dims.prod();
-      if (cells <= cap)
-        break;
-      cell *= std::max(std::cbrt(cells / cap), 1.0 + 1e-3);
-    }
-    g.cell = cell;
-    g.inv = 1.0 / cell;
-    // Recomputed with the query's expression, so the box's maximum corner falls in the last cell.
-    g.nx = static_cast<int>(cellCoordinate(static_cast<float>(hi[l].x()), g.ox, g.inv)) + 1;
-    g.ny = static_cast<int>(cellCoordinate(static_cast<float>(hi[l].y()), g.oy, g.inv)) + 1;
-    g.nz = static_cast<int>(cellCoordinate(static_cast<float>(hi[l].z()), g.oz, g.inv)) + 1;
-    g.start.assign(static_cast<std::size_t>(g.nx) * g.ny * g.nz + 1, 0);
-    g.points.resize(label_count[l]);
-  }
-
-  // Counting sort of the points into their cells.
-  std::vector<std::uint32_t> cell_of(valid.size());
-  for (std::size_t k = 0; k < valid.size(); ++k)
-  {
-    LabelGrid& g = grid->labels[label_id[k]];
-    const int ix = std::clamp(static_cast<int>(cellCoordinate(valid[k].x, g.ox, g.inv)), 0, g.nx - 1);
-    const int iy = std::clamp(static_cast<int>(cellCoordinate(valid[k].y, g.oy, g.inv)), 0, g.ny - 1);
-    const int iz = std::clamp(static_cast<int>(cellCoordinate(valid[k].z, g.oz, g.inv)), 0, g.nz - 1);
-    const std::size_t c = (static_cast<std::size_t>(iz) * g.ny + iy) * g.nx + ix;
-    cell_of[k] = static_cast<std::uint32_t>(c);
-    ++g.start[c + 1];
-  }
-  std::vector<std::vector<std::uint32_t>> cursor(n_labels);
-  for (std::size_t l = 0; l < n_labels; ++l)
-  {
-    LabelGrid& g = grid->labels[l];
-    for (std::size_t c = 1; c < g.start.size(); ++c)
-      g.start[c] += g.start[c - 1];
-    cursor[l].assign(g.start.begin(), g.start.end() - 1);
-  }
-  for (std::size_t k = 0; k < valid.size(); ++k)
-  {
-    const std::uint32_t l = label_id[k];
-    grid->labels[l].points[cursor[l][cell_of[k]]++] = valid[k];
+    grid->labels.emplace_back();
+    LabelGrid& g = grid->labels.back();
+    g.label = valid[b].first;
+    buildLabelGrid(pts, grown, grown, cap, g);
+    const int m = std::min(kMaxReach, static_cast<int>(std::lround(std::sqrt(meanOccupancy(g) / kTargetOccupancy))));
+    if (m > 1 && g.cell == grown)
+      buildLabelGrid(pts, grown, grown / m, cap, g);
+    b = e;
   }
   return grid;
 }
@@ -403,7 +428,7 @@ int LabelledGridSearch::radiusSearch(const PointT& point, double radius, SearchI
     return 0;
   const Grid* grid = activeGrid();
   const LabelGrid* g = grid ? grid->find(point.intensity) : nullptr;
-  if (!grid || (g && radius > g->cell))
+  if (!grid || (g && radius > g->cell * g->reach))
   {
     SearchIndices indices;
     std::vector<float> distances;

@@ -34,8 +34,14 @@ using SearchIndex = int;
 ///
 /// Usage: `setInputCloud(target)` (stores the cloud, builds nothing), then `setSearchRadius(r)` before each
 /// ICP stage with r >= that stage's maximum correspondence distance. The grid of a radius is built on the
-/// first query after it is selected (O(points + cells)) and cached, so returning to a radius reuses it;
-/// setInputCloud drops the cache.
+/// first query after it is selected (O(points + cells), a fraction of a millisecond for a few thousand
+/// points) and cached, so returning to a radius reuses it; setInputCloud drops the cache.
+///
+/// The grid: one uniform 3-D grid per label over that label's bounding box, dense cell array with the points
+/// in counting-sort (CSR) order. Cells have the size r and a query looks at the 3 x 3 x 3 cells around its
+/// own; where that leaves many points per cell (on average more than ~4 * 2^2 in the non-empty cells, e.g. a
+/// dense surface at a wide radius) the cells are r / m instead (m <= 4) and the query looks m cells far.
+/// Cells whose gap to the query exceeds the best distance so far are skipped.
 ///
 /// Contract of nearestKSearch(point, 1, ...) with a radius set:
 ///  - if a target point with the query's label lies within r (squared float distance <= r * r), the
@@ -46,11 +52,11 @@ using SearchIndex = int;
 ///    "no neighbour". Consequently a consumer that needs neighbours farther than r (e.g.
 ///    Registration::getFitnessScore, which compares squared distances with its range) must select a
 ///    large enough radius first.
-///  - query points with a non-finite coordinate have no neighbour.
+///  - query points with a non-finite coordinate or label have no neighbour.
 ///
-/// k > 1, or no radius set (radius <= 0, the initial state), or radiusSearch with a radius larger than the
-/// current grid's cell size: answered exactly by a pcl::KdTreeFLANN with the labelled 4-D representation,
-/// built lazily on first such use (so without setSearchRadius the class behaves like makeLabelledTree(target, 0)).
+/// k > 1, or no radius set (radius <= 0, the initial state), or radiusSearch with a radius beyond what the
+/// current grid covers: answered exactly by a pcl::KdTreeFLANN with the labelled 4-D representation, built
+/// lazily on first such use (so without setSearchRadius the class behaves like makeLabelledTree(target, 0)).
 ///
 /// The by-index overloads of pcl::search::Search (nearestKSearch(index, ...), nearestKSearch(cloud, index, ...),
 /// the batch versions, and the radiusSearch equivalents) look the point up and call the virtual point
@@ -59,10 +65,10 @@ using SearchIndex = int;
 /// Points with non-finite x, y, z or label are left out. With indices given to setInputCloud only those
 /// points are searched, and returned indices refer to the cloud (as with pcl::KdTreeFLANN).
 ///
-/// Memory: a grid has at most kMaxCells cells in total over all labels (each label gets a share
-/// proportional to its point count, at least kMinCellsPerLabel); where a label's bounding box / r would need
-/// more, its cells are enlarged, which keeps the search exact (3 x 3 x 3 cells of size >= r cover the
-/// r-ball) and only costs speed. At most kMaxCachedRadii grids are kept (the oldest is dropped).
+/// Memory: a grid has at most about kMaxCells cells in total over all labels (each label gets a share
+/// proportional to its point count, at least kMinCellsPerLabel); where a label's bounding box would need
+/// more, its cells are enlarged, which keeps the search exact (the cells looked at still cover the r-ball)
+/// and only costs speed. At most kMaxCachedRadii grids are kept (the oldest is dropped).
 ///
 /// Thread safety: concurrent queries are safe; setInputCloud / setSearchRadius must not run concurrently
 /// with queries.
@@ -99,7 +105,7 @@ public:
 
   /// Number of grids currently cached (for tests and diagnostics).
   std::size_t cachedGridCount() const;
-  /// Cell size of the current radius' grid for `label` (builds it if needed); 0 if none.
+  /// Cell size of the current radius' grid for `label` (builds it if needed); 0 if none (no radius, no such label).
   double cellSize(float label) const;
 
   using Base::nearestKSearch;

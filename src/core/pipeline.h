@@ -27,9 +27,9 @@ void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settin
                        double margin_m, float label, RegCloud& out);
 
 /// A search tree over a labelled target: points of different labels are never neighbours.
-/// `epsilon` > 0 makes the nearest-neighbour search approximate (within a factor 1 + epsilon of the nearest):
-/// much faster for the far points that ICP then rejects anyway.
-RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon);
+/// `grid`: a uniform-grid search, exact within the radius each query needs (see grid_search.h), else PCL's
+/// kd-tree; `epsilon` > 0 makes the kd-tree's search approximate (within a factor 1 + epsilon of the nearest).
+RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, bool grid);
 
 struct AlignOutcome
 {

@@ -1,5 +1,7 @@
 #include "pipeline.h"
 
+#include "grid_search.h"
+
 #include <pcl/registration/correspondence_rejection_surface_normal.h>
 #include <pcl/registration/correspondence_rejection_trimmed.h>
 #include <pcl/registration/icp.h>
@@ -78,10 +80,23 @@ private:
   }
   Base::Ptr inner_;
 };
+
+// The grid search answers within a radius set per query distance; a kd-tree needs nothing.
+void setSearchRadius(RegTree& tree, double radius_m)
+{
+  if (auto* grid = dynamic_cast<LabelledGridSearch*>(&tree))
+    grid->setSearchRadius(radius_m);
+}
 }  // namespace
 
-RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon)
+RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, bool grid)
 {
+  if (grid)
+  {
+    RegTree::Ptr search(new LabelledGridSearch());
+    search->setInputCloud(target);
+    return search;
+  }
   RegTree::Ptr tree(new RegTree(false));
   tree->setEpsilon(static_cast<float>(epsilon));
   tree->setPointRepresentation(pcl::PointRepresentation<RegPoint>::ConstPtr(new LabelledRepresentation));
@@ -137,6 +152,7 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
     else
       icp.setTransformationEstimation(point_to_point);
     icp.setMaxCorrespondenceDistance(distance);
+    setSearchRadius(*target_tree, distance);
     icp.align(aligned, T);
     outcome.iterations += icp.nr_iterations_;
     if (!icp.getFinalTransformation().allFinite())
@@ -148,7 +164,11 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
   result.linear() = Eigen::Quaterniond(result.linear()).normalized().toRotationMatrix();
   outcome.T_base_camera = result;
   if (!schedule_m.empty())
+  {
+    // The fitness score counts neighbours whose squared distance is below its argument.
+    setSearchRadius(*target_tree, std::sqrt(schedule_m.back()));
     outcome.fitness = icp.getFitnessScore(schedule_m.back());
+  }
   outcome.ok = true;
   return outcome;
 }
@@ -163,6 +183,7 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
     return st;
   const Eigen::Isometry3f T = T_base_camera.cast<float>();
   const double tau = q.inlier_distance_m;
+  setSearchRadius(*target_tree, gate_m);
   std::vector<int> index(1);
   std::vector<float> dist_sq(1);
   std::vector<char> target_hit(target_base->size(), 0);
