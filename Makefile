@@ -29,7 +29,8 @@ screenshot: build
 	@scripts/screenshot.sh
 
 lint: deps
-	@catkin_lint -W2 --strict $(CURDIR) || catkin_lint -W1 $(CURDIR)
+	@catkin_lint -W1 $(CURDIR) || true
+	@catkin_lint -W0 --strict $(CURDIR)
 
 clean:
 	rm -rf $(WS)

@@ -25,7 +25,7 @@ struct PreprocessSettings
   double plane_distance_m = 0.012;  ///< RANSAC inlier distance of the table plane
   Downsample downsample = Downsample::Voxel;
   double voxel_leaf_m = 0.01;
-  int max_points = 1500;  ///< real points per frame after downsampling, subsampled evenly (0 = all)
+  int max_points = 1500;  ///< real points per frame after downsampling, random subsample, fixed seed (0 = all)
   bool outlier_removal = false;
   int outlier_mean_k = 10;
   double outlier_stddev = 2.0;

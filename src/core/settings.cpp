@@ -77,7 +77,7 @@ std::vector<Entry> buildTable()
     t.push_back(e);
   }
   t.push_back(VSC_NUM("voxel_leaf_m", T::Double, "m", 0.001, 0.2, "leaf size of the voxel grid / uniform sampling", preprocess.voxel_leaf_m));
-  t.push_back(VSC_NUM("max_points", T::Int, "points", 0, 1e7, "real points per frame after downsampling, subsampled evenly (0 = all)", preprocess.max_points));
+  t.push_back(VSC_NUM("max_points", T::Int, "points", 0, 1e7, "real points per frame after downsampling, a random subsample with a fixed seed (0 = all)", preprocess.max_points));
   t.push_back(VSC_NUM("outlier_removal", T::Bool, "", 0, 1, "statistical outlier removal on the real cloud", preprocess.outlier_removal));
   t.push_back(VSC_NUM("outlier_mean_k", T::Int, "points", 2, 200, "neighbours for the outlier statistics", preprocess.outlier_mean_k));
   t.push_back(VSC_NUM("outlier_stddev", T::Double, "sigma", 0.1, 10.0, "outlier threshold in standard deviations", preprocess.outlier_stddev));
@@ -116,7 +116,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("min_points", T::Int, "points", 10, 1e7, "quality gate: cropped real points needed per frame", quality.min_points));
   t.push_back(VSC_NUM("min_virtual_coverage", T::Double, "", 0, 1, "quality gate: fraction of the virtual scan matched by real points", quality.min_virtual_coverage));
   t.push_back(VSC_NUM("depth_tolerance_m", T::Double, "m", 0.001, 0.5, "quality gate: a real depth this close to the rendered model agrees", quality.depth_tolerance_m));
-  t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels whose real depth agrees within 4 cm", quality.min_depth_match));
+  t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels (rendered at the result) whose real depth agrees within depth_tolerance_m", quality.min_depth_match));
   t.push_back(VSC_NUM("max_see_through", T::Double, "", 0, 1, "quality gate: largest fraction of the robot's pixels where the camera sees through the model", quality.max_see_through));
   t.push_back(VSC_NUM("weak_observability_ratio", T::Double, "", 0, 1, "warn when the smallest / largest information eigenvalue is below this", quality.weak_observability_ratio));
   t.push_back(VSC_NUM("tracking_smoothing", T::Double, "", 0.01, 1.0, "weight of a new tracking estimate", tracking.smoothing));

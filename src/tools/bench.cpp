@@ -72,6 +72,7 @@ double peakRssMb()
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
+               "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
                "             [--plot DIR]\n";
 }
 }  // namespace
@@ -82,7 +83,8 @@ int main(int argc, char** argv)
   std::string urdf = std::string(VSC_DEFAULT_URDF);
   int trials = 20;
   unsigned seed = 2026;
-  bool json = false;
+  bool json = false, verbose = false;
+  std::string params;
   std::string plot_dir, level_filter = "small,medium,large";
   for (int i = 1; i < argc; ++i)
   {
@@ -105,6 +107,10 @@ int main(int argc, char** argv)
       json = true;
     else if (a == "--plot")
       plot_dir = next();
+    else if (a == "--params")
+      params = next();
+    else if (a == "--verbose")
+      verbose = true;
     else if (a == "--levels")
       level_filter = next();
     else
@@ -129,8 +135,19 @@ int main(int argc, char** argv)
     if (level_filter.find(l.name) != std::string::npos)
       levels.push_back(l);
 
+  vsc::CalibrationSettings tuned;
+  try
+  {
+    if (!params.empty())
+      vsc::loadParametersYaml(params, tuned);
+  }
+  catch (const vsc::InputError& e)
+  {
+    std::cerr << "bench: " << e.what() << "\n";
+    return 2;
+  }
   const std::map<std::string, vsc::CalibrationSettings> pipelines = {
-      {"paper", vsc::CalibrationSettings::paperPipeline()}, {"default", vsc::CalibrationSettings()}};
+      {"paper", vsc::CalibrationSettings::paperPipeline()}, {"default", tuned}};
   std::map<std::string, std::unique_ptr<vsc::Calibrator>> calibrators;
   for (const auto& p : pipelines)
     calibrators[p.first].reset(new vsc::Calibrator(model, p.second));
@@ -227,6 +244,10 @@ int main(int argc, char** argv)
         s.reg.push_back(r.ms.registration);
         s.success += (t_mm < 5.0 && r_deg < 0.5) ? 1 : 0;
         scatter.push_back({c.first, level.distance_m, t_mm});
+        if (verbose)
+          std::fprintf(stderr, "trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg %s %s\n", trial, c.first.c_str(),
+                       level.name.c_str(), distance, t_mm, r_deg, r.converged ? "converged" : "rejected:",
+                       r.reason.c_str());
         if (c.first == "default" && &level == &levels.front())
         {
           // A continuous-tracking update from the last estimate, camera unmoved.

@@ -28,6 +28,7 @@ void usage(std::ostream& out)
          "  --output    result YAML, plus .launch and .urdf snippets beside it\n"
          "  --report    directory for before/after residual images (PNG)\n"
          "  --json      print one JSON object on stdout\n"
+         "  --list-params  print every tunable of --params (name, default, range, meaning) and exit\n"
          "exit: 0 converged, 3 not converged, 2 bad input\n";
 }
 
@@ -131,11 +132,18 @@ int main(int argc, char** argv)
 {
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // PCL's own notes are not for this tool's user
   for (int i = 1; i < argc; ++i)
+  {
     if (std::string(argv[i]) == "--help" || std::string(argv[i]) == "-h")
     {
       usage(std::cout);
       return 0;
     }
+    if (std::string(argv[i]) == "--list-params")
+    {
+      std::cout << vsc::parameterTableMarkdown();
+      return 0;
+    }
+  }
   Args args;
   std::shared_ptr<vsc::RobotModel> model;
   vsc::CalibrationSettings settings;
