@@ -12,24 +12,6 @@ namespace
 {
 using PointT = LabelledGridSearch::PointT;
 
-// The representation of makeLabelledTree, for the kd-tree fallback.
-class LabelledRepresentation : public pcl::PointRepresentation<PointT>
-{
-public:
-  LabelledRepresentation()
-  {
-    nr_dimensions_ = 4;
-    trivial_ = false;
-  }
-  void copyToFloatArray(const PointT& p, float* out) const override
-  {
-    out[0] = p.x;
-    out[1] = p.y;
-    out[2] = p.z;
-    out[3] = p.intensity * 1000.0f;
-  }
-};
-
 struct GridPoint
 {
   float x, y, z;

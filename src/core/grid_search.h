@@ -4,6 +4,7 @@
 #pragma once
 
 #include <pcl/pcl_config.h>
+#include <pcl/point_representation.h>
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 
@@ -25,6 +26,25 @@ using SearchIndex = pcl::index_t;
 using SearchIndices = std::vector<int>;
 using SearchIndex = int;
 #endif
+
+/// x, y, z and the frame label (`intensity`), scaled so that points of different frames are metres apart:
+/// the point representation of every labelled search, so that frames never share neighbours.
+class LabelledRepresentation : public pcl::PointRepresentation<pcl::PointXYZINormal>
+{
+public:
+  LabelledRepresentation()
+  {
+    nr_dimensions_ = 4;
+    trivial_ = false;
+  }
+  void copyToFloatArray(const pcl::PointXYZINormal& p, float* out) const override
+  {
+    out[0] = p.x;
+    out[1] = p.y;
+    out[2] = p.z;
+    out[3] = p.intensity * 1000.0f;
+  }
+};
 
 /// Exact nearest-neighbour search within a radius, per label, for pcl::IterativeClosestPoint.
 ///

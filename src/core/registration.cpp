@@ -17,23 +17,6 @@ namespace virtual_sensor_calibration
 {
 namespace
 {
-// x, y, z and the frame label, scaled so that points of different frames are metres apart.
-class LabelledRepresentation : public pcl::PointRepresentation<RegPoint>
-{
-public:
-  LabelledRepresentation()
-  {
-    nr_dimensions_ = 4;
-    trivial_ = false;
-  }
-  void copyToFloatArray(const RegPoint& p, float* out) const override
-  {
-    out[0] = p.x;
-    out[1] = p.y;
-    out[2] = p.z;
-    out[3] = p.intensity * 1000.0f;
-  }
-};
 
 // Delegates to an inner estimator and refuses a non-finite step (a degenerate system), so ICP stops there
 // instead of carrying NaN into its search.

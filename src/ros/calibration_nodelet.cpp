@@ -26,7 +26,6 @@
 #include <pcl/common/transforms.h>
 #include <pcl/console/print.h>
 #include <pluginlib/class_list_macros.hpp>
-#include <ros/package.h>
 #include <ros/ros.h>
 #include <sensor_msgs/JointState.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -327,19 +326,8 @@ void CalibrationNodelet::readParameters()
 void CalibrationNodelet::loadModel()
 {
   ros::NodeHandle& nh = getNodeHandle();
-  std::string key = robot_description_param_, urdf;
-  if (key.empty() || key[0] != '/')
-  {
-    std::string found;
-    if (nh.searchParam(key, found))
-      key = found;
-  }
-  if (!nh.getParam(key, urdf) || urdf.empty())
-    throw InputError("no URDF in parameter " + nh.resolveName(key) + " (~robot_description names the parameter)");
-  RobotModelOptions options;
-  options.base_frame = base_frame_;
-  options.package_resolver = [](const std::string& package) { return ros::package::getPath(package); };
-  model_ = RobotModel::fromUrdfString(urdf, options);
+  std::string key;
+  model_ = loadRobotModelParam(nh, robot_description_param_, base_frame_, &key);
   base_frame_ = model_->baseFrame();
   ROS_INFO_NAMED(kLogger, "[%s] robot '%s' from %s: %zu links, %zu triangles, base frame %s", getName().c_str(),
                  model_->name().c_str(), key.c_str(), model_->linkNames().size(), model_->triangleCount(),

@@ -1,5 +1,7 @@
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
+#include <ros/package.h>
+
 #include <pcl_conversions/pcl_conversions.h>
 #include <ros/console.h>
 #include <XmlRpcException.h>
@@ -433,6 +435,26 @@ void installRosLogSink()
         break;
     }
   });
+}
+
+std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const std::string& param,
+                                                const std::string& base_frame, std::string* key_used)
+{
+  std::string key = param, urdf;
+  if (key.empty() || key[0] != '/')
+  {
+    std::string found;
+    if (nh.searchParam(key, found))
+      key = found;
+  }
+  if (!nh.getParam(key, urdf) || urdf.empty())
+    throw InputError("no URDF in parameter " + nh.resolveName(key) + " (~robot_description names the parameter)");
+  if (key_used)
+    *key_used = key;
+  RobotModelOptions options;
+  options.base_frame = base_frame;
+  options.package_resolver = [](const std::string& package) { return ros::package::getPath(package); };
+  return RobotModel::fromUrdfString(urdf, options);
 }
 
 }  // namespace virtual_sensor_calibration

@@ -23,7 +23,6 @@
 #include <geometry_msgs/PoseStamped.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
-#include <ros/package.h>
 #include <ros/ros.h>
 #include <sensor_msgs/JointState.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -122,19 +121,7 @@ void SimSensorNodelet::onInit()
     cell.wall = readBoolParam(pnh, "wall", true, L);
     cell.clutter_boxes = readIntParam(pnh, "clutter_boxes", cell.clutter_boxes, 0, 100, "boxes", L);
 
-    std::string key = urdf_param, urdf;
-    if (key.empty() || key[0] != '/')
-    {
-      std::string found;
-      if (nh.searchParam(key, found))
-        key = found;
-    }
-    if (!nh.getParam(key, urdf) || urdf.empty())
-      throw InputError("no URDF in parameter " + nh.resolveName(key) + " (~robot_description names the parameter)");
-    RobotModelOptions options;
-    options.base_frame = base_frame_;
-    options.package_resolver = [](const std::string& package) { return ros::package::getPath(package); };
-    model_ = RobotModel::fromUrdfString(urdf, options);
+    model_ = loadRobotModelParam(nh, urdf_param, base_frame_);
     base_frame_ = model_->baseFrame();
     simulator_.reset(new KinectSimulator(*model_, cell, noise));
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/robot_model.h"
 #include "virtual_sensor_calibration/settings.h"
 
 #include <geometry_msgs/Pose.h>
@@ -77,5 +78,11 @@ void warnUnknownParams(const ros::NodeHandle& nh, const std::vector<std::string>
 
 /// Routes the core's log lines to rosconsole (logger name "<package>.core").
 void installRosLogSink();
+
+/// The robot model from the URDF in parameter `param` (a relative name is searched up the namespace),
+/// package:// URIs resolved through ros::package. `key_used` receives the parameter's full name.
+/// Throws InputError naming the parameter when it holds no URDF, or the URDF's own error.
+std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const std::string& param,
+                                                const std::string& base_frame, std::string* key_used = nullptr);
 
 }  // namespace virtual_sensor_calibration
