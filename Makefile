@@ -20,7 +20,7 @@ demo: build
 	@scripts/demo.sh
 
 bench: build
-	@source $(WS)/devel/setup.bash && rosrun virtual_sensor_calibration bench
+	@$(WS)/devel/lib/virtual_sensor_calibration/bench
 
 fixtures: build
 	@scripts/make_fixtures.sh

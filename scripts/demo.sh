@@ -19,7 +19,7 @@ cleanup() {
 trap cleanup EXIT
 echo "[demo] simulated cell started (log: $log_dir/launch.log); waiting for the calibration to converge"
 status=0
-rosrun virtual_sensor_calibration demo_monitor _timeout:="$timeout_s" || status=$?
+"$VSC_WS/devel/lib/virtual_sensor_calibration/demo_monitor" _timeout:="$timeout_s" || status=$?
 if [ "$status" -ne 0 ]; then
   echo "[demo] FAILED; the last lines of the launch log:" >&2
   tail -25 "$log_dir/launch.log" >&2

@@ -62,13 +62,16 @@ void addAgreement(const TriangleScene& scene, const std::vector<float>& real, co
   }
 }
 
-// The depth images and robot scenes of all frames at the search resolution, and the score of a pose.
+// The depth images and robot scenes of all frames at a reduced resolution, and how a pose agrees with them.
 class DepthScorer
 {
 public:
   DepthScorer(const RobotModel& model, const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
-              const CameraIntrinsics& intrinsics)
-    : K_(intrinsics.scaled(0.125)), real_(frames.size()), scenes_(frames.size())
+              const CameraIntrinsics& intrinsics, double resolution_fraction = 0.125, double tolerance_m = kMatchDepthM)
+    : K_(intrinsics.scaled(resolution_fraction))
+    , tolerance_m_(static_cast<float>(tolerance_m))
+    , real_(frames.size())
+    , scenes_(frames.size())
   {
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
@@ -76,16 +79,22 @@ public:
       scenes_[f].addRobot(model, posed[f]);
     }
   }
-  double score(const Eigen::Isometry3d& T)
+  Agreement agreement(const Eigen::Isometry3d& T)
   {
     Agreement a;
     for (std::size_t f = 0; f < scenes_.size(); ++f)
-      addAgreement(scenes_[f], real_[f], K_, T, kMatchDepthM, render_, a);
+      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, render_, a);
+    return a;
+  }
+  double score(const Eigen::Isometry3d& T)
+  {
+    const Agreement a = agreement(T);
     return a.match - a.see_through - 0.25 * a.no_return;
   }
 
 private:
   CameraIntrinsics K_;
+  float tolerance_m_;
   std::vector<std::vector<float>> real_;
   std::vector<TriangleScene> scenes_;
   DepthImage render_;
@@ -144,15 +153,7 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
                               const Eigen::Isometry3d& T_base_camera, double tolerance_m)
 {
-  const CameraIntrinsics K = intrinsics.scaled(0.25);
-  Agreement a;
-  DepthImage render;
-  for (std::size_t f = 0; f < frames.size(); ++f)
-  {
-    TriangleScene scene;
-    scene.addRobot(model, posed[f]);
-    addAgreement(scene, realDepthImage(*frames[f].cloud, K), K, T_base_camera, static_cast<float>(tolerance_m), render, a);
-  }
+  const Agreement a = DepthScorer(model, posed, frames, intrinsics, 0.25, tolerance_m).agreement(T_base_camera);
   DepthAgreement out;
   if (a.robot_pixels > 0.0)
   {
