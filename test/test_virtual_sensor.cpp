@@ -19,19 +19,10 @@ namespace
 constexpr double kDepthTolM = 0.5e-3;  // analytic depth tolerance
 constexpr double kSurfaceTolM = 2e-4;  // float round-off of a back-projected point, a few metres away
 
-/// Camera optical frame (z forward, x right, y down) at `eye`, looking at `target`, image "up" along `up`.
 Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target,
                          const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ())
 {
-  const Eigen::Vector3d z = (target - eye).normalized();
-  const Eigen::Vector3d x = z.cross(up).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear().col(0) = x;
-  T.linear().col(1) = y;
-  T.linear().col(2) = z;
-  T.translation() = eye;
-  return T;
+  return lookAtOptical(eye, target, up);
 }
 
 Eigen::Isometry3d translation(double x, double y, double z)

@@ -44,6 +44,10 @@ Eigen::Isometry3d poseFromXyzQuat(const Eigen::Vector3d& xyz_m, const Eigen::Qua
 Eigen::Vector3d rpyFromRotation(const Eigen::Matrix3d& R);
 /// Parses "x y z roll pitch yaw" (metres, radians). Throws InputError naming `what` on bad text.
 Eigen::Isometry3d parseXyzRpy(const std::string& text, const std::string& what);
+/// A camera optical frame (z forward, x right, y down) at `eye` looking at `target`, its image x axis
+/// horizontal with respect to `up` (the base z axis by default).
+Eigen::Isometry3d lookAtOptical(const Eigen::Vector3d& eye, const Eigen::Vector3d& target,
+                                const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
 /// Angle of the rotation between two orientations, radians.
 double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b);
 /// "12.3 mm, 0.45 deg" style summary of the difference of two poses.

@@ -91,6 +91,21 @@ Eigen::Isometry3d parseXyzRpy(const std::string& text, const std::string& what)
   return poseFromXyzRpy({v[0], v[1], v[2]}, {v[3], v[4], v[5]});
 }
 
+Eigen::Isometry3d lookAtOptical(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const Eigen::Vector3d& up)
+{
+  const Eigen::Vector3d z = (target - eye).normalized();
+  Eigen::Vector3d x = z.cross(up);
+  if (x.norm() < 1e-6)
+    x = z.unitOrthogonal();  // looking along `up`: any horizontal axis will do
+  x.normalize();
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear().col(0) = x;
+  T.linear().col(1) = z.cross(x);
+  T.linear().col(2) = z;
+  T.translation() = eye;
+  return T;
+}
+
 double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b)
 {
   return Eigen::AngleAxisd(R_a.transpose() * R_b).angle();

@@ -161,7 +161,7 @@ int main(int argc, char** argv)
     for (const auto& n : model->activeJointNames())
       joints[n] = 0.3;
     vsc::PosedRobot posed;
-    const Eigen::Isometry3d T_cam = vsc::tools::lookAt({1.6, 0.4, 0.8}, {0.15, 0.0, 0.35});
+    const Eigen::Isometry3d T_cam = vsc::lookAtOptical({1.6, 0.4, 0.8}, {0.15, 0.0, 0.35});
     vsc::VirtualSensorSettings full;
     full.resolution_fraction = 1.0;
     vsc::VirtualSensor visible(*model, {}, full);
@@ -222,7 +222,7 @@ int main(int argc, char** argv)
     const Eigen::Vector3d eye = target + distance * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
                                                                     std::cos(elevation) * std::sin(azimuth),
                                                                     std::sin(elevation));
-    const Eigen::Isometry3d T_true = vsc::tools::lookAt(eye, target);
+    const Eigen::Isometry3d T_true = vsc::lookAtOptical(eye, target);
     const vsc::SimulatedFrame sim_frame = sim.render(joints, T_true, seed + 100 + static_cast<unsigned>(trial));
     const vsc::CalibrationFrame frame{sim_frame.cloud, joints};
 

@@ -67,7 +67,7 @@ int main(int argc, char** argv)
         Eigen::Vector3d eye, target;
         if (!(in >> eye.x() >> eye.y() >> eye.z() >> target.x() >> target.y() >> target.z()))
           throw vsc::InputError("--look-at needs 6 numbers \"eye_x eye_y eye_z target_x target_y target_z\"");
-        T_base_camera = vsc::tools::lookAt(eye, target), have_camera = true;
+        T_base_camera = vsc::lookAtOptical(eye, target), have_camera = true;
       }
       else if (a == "--compressed")
         compressed = true;

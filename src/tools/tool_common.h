@@ -92,22 +92,6 @@ inline std::string poseText(const Eigen::Isometry3d& T)
 /// Optical frame (z forward, x right, y down) in a camera body frame (x forward, y left, z up).
 inline Eigen::Isometry3d T_body_optical() { return poseFromXyzRpy({0, 0, 0}, {-M_PI / 2, 0, -M_PI / 2}); }
 
-/// A camera optical frame at `eye` looking at `target`, image x axis horizontal (base z up).
-inline Eigen::Isometry3d lookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target)
-{
-  const Eigen::Vector3d z = (target - eye).normalized();
-  Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
-  if (x.norm() < 1e-6)
-    x = Eigen::Vector3d::UnitX();
-  x.normalize();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear().col(0) = x;
-  T.linear().col(1) = y;
-  T.linear().col(2) = z;
-  T.translation() = eye;
-  return T;
-}
 
 }  // namespace tools
 }  // namespace virtual_sensor_calibration
