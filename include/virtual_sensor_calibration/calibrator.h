@@ -99,9 +99,6 @@ public:
   CalibrationResult track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
                           CalibrationDebug* debug = nullptr);
 
-  /// Inlier statistics of frames at a fixed pose (no registration).
-  CalibrationResult evaluate(const std::vector<CalibrationFrame>& frames, const Eigen::Isometry3d& T_base_camera);
-
   const CalibrationSettings& settings() const { return settings_; }
   const RobotModel& model() const { return *model_; }
 

@@ -241,7 +241,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
-  if (!gateReason(best, settings_, frames.size()).empty() && r.coarse_init)
+  bool best_good = gateReason(best, settings_, frames.size()).empty();
+  if (!best_good && r.coarse_init)
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     t0 = Clock::now();
@@ -257,10 +258,12 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
       Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
                                      r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
       const bool candidate_good = gateReason(candidate, settings_, frames.size()).empty();
-      const bool best_good = gateReason(best, settings_, frames.size()).empty();
       if (candidate.ok && ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
+      {
         best = std::move(candidate);
-      if (gateReason(best, settings_, frames.size()).empty() && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m)
+        best_good = candidate_good;
+      }
+      if (best_good && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m)
         break;
     }
     if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
@@ -312,22 +315,6 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   result.initial_rmse_m = sol.initial_fit.rmse_m;
   result.initial_inlier_ratio =
       sol.initial_fit.points > 0 ? static_cast<double>(sol.initial_fit.inliers) / sol.initial_fit.points : 0.0;
-  result.ms.total = msSince(start);
-  return result;
-}
-
-CalibrationResult Calibrator::evaluate(const std::vector<CalibrationFrame>& frames, const Eigen::Isometry3d& T_base_camera)
-{
-  const auto start = Clock::now();
-  CalibrationResult result;
-  result.T_base_camera = result.T_base_camera_initial = T_base_camera;
-  result.frame_count = static_cast<int>(frames.size());
-  impl_->posed.resize(frames.size());
-  for (std::size_t f = 0; f < frames.size(); ++f)
-    model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
-  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_base_camera,
-                                 settings_.preprocess.crop_margin_m, {}, 0, false, result.ms, nullptr);
-  fillResult(sol, settings_, frames.size(), result);
   result.ms.total = msSince(start);
   return result;
 }
