@@ -47,6 +47,14 @@ struct RegistrationSettings
   double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
   double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
   double trim_ratio = 0.9;  ///< keep this fraction of the closest correspondences (1 = off)
+  /// Point-to-plane stages weight each real point by the inverse variance of its residual along the normal,
+  /// from the Kinect V2 noise model (depth and incidence angle), so noisy grazing points count less.
+  bool noise_weighting = true;
+  /// Last refinement: real pixels paired with the model rendered along the same ray (organized clouds only).
+  bool projective_refinement = true;
+  int projective_iterations = 3;
+  double projective_gate_m = 0.01;  ///< a pixel whose real depth is farther than this from the model is left out
+  int projective_max_points = 5000;  ///< pixels per frame, a regular grid over the model's image
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   double rescan_translation_tolerance_m = 0.0003;
   double rescan_rotation_tolerance_rad = 0.0005;

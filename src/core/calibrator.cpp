@@ -144,6 +144,18 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       break;
   }
   auto t0 = Clock::now();
+  if (r.projective_refinement)
+  {
+    const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r);
+    // Trusted only as a refinement: a step beyond the ICP's own last correspondence distance is not one.
+    const Eigen::Isometry3d step = sol.T.inverse() * refined.T_base_camera;
+    if (refined.ok && step.translation().norm() < r.correspondence_schedule_m.back() &&
+        Eigen::AngleAxisd(step.linear()).angle() < 0.02)
+    {
+      sol.T = refined.T_base_camera;
+      sol.iterations += refined.iterations;
+    }
+  }
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
   sol.tree = tree;
   sol.agreement = depthAgreement(model, posed, frames, K, sol.T, s.quality.depth_tolerance_m);

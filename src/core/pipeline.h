@@ -93,4 +93,39 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
                                                 const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
                                                 const RegistrationSettings& settings, int count);
 
+/// Variance (mm^2) of a real point's residual along a surface normal: the Kinect V2 axial noise at depth z_m and
+/// incidence angle acos(cos_theta), projected on the normal, sub-pixel lateral noise across it, and the model's
+/// own discretisation.
+double residualVarianceMm2(double z_m, double cos_theta, double fx);
+
+/// Weighted point-to-plane least squares, linearised: accumulates pairs (source point, target point, target
+/// normal, weight), then solves for the small rigid motion that moves the sources onto the target planes,
+/// about `centre` so the system stays well scaled far from the origin.
+class PlaneFit
+{
+public:
+  explicit PlaneFit(const Eigen::Vector3d& centre) : centre_(centre) {}
+  void add(const Eigen::Vector3d& source, const Eigen::Vector3d& target, const Eigen::Vector3d& normal, double weight);
+  /// The motion, or identity when fewer than 12 pairs or a degenerate system.
+  Eigen::Isometry3d solve() const;
+
+private:
+  Eigen::Vector3d centre_;
+  Eigen::Matrix<double, 6, 6> A_ = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> b_ = Eigen::Matrix<double, 6, 1>::Zero();
+  int count_ = 0;
+};
+
+struct ProjectiveOutcome
+{
+  Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
+  int iterations = 0;
+  int points = 0;  ///< pairs in the last iteration
+  bool ok = false;
+};
+/// The final refinement from T_init: real pixels of organized clouds paired with the model rendered at full
+/// resolution along the same ray, weighted by the noise model, iterated with a re-render each time.
+ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                   const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
+                                   const Eigen::Isometry3d& T_init, const RegistrationSettings& settings);
 }  // namespace virtual_sensor_calibration

@@ -1,0 +1,197 @@
+// The last refinement on its own: the weighted point-to-plane solve against known motions, and the projective
+// refinement on the stored fixtures (test/data) against their ground truth.
+#include "../src/core/pipeline.h"
+
+#include "virtual_sensor_calibration/frame_io.h"
+
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include <random>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+const std::string kData = std::string(VSC_SOURCE_DIR) + "/test/data/";
+
+std::shared_ptr<vsc::RobotModel> sia5()
+{
+  static auto model = vsc::RobotModel::fromUrdfFile(std::string(VSC_SOURCE_DIR) + "/urdf/sia5.urdf");
+  return model;
+}
+
+vsc::CalibrationFrame frame(const std::string& stem)
+{
+  return {vsc::loadCloudPcd(kData + stem + ".pcd"), vsc::loadJointsYaml(kData + stem + ".yaml")};
+}
+
+Eigen::Isometry3d truth()
+{
+  const YAML::Node n = YAML::LoadFile(kData + "multi_truth.yaml");
+  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), "multi_truth.yaml");
+}
+
+Eigen::Isometry3d motion(const Eigen::Vector3d& t, const Eigen::Vector3d& axis, double angle)
+{
+  Eigen::Isometry3d M = Eigen::Isometry3d::Identity();
+  M.linear() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  M.translation() = t;
+  return M;
+}
+
+double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return (a.translation() - b.translation()).norm() * 1e3;
+}
+double errorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
+}
+
+// Points on planes of random orientation around `centre`, moved by M: the solve must undo M.
+struct PlanePairs
+{
+  std::vector<Eigen::Vector3d> source, target, normal;
+};
+PlanePairs planePairs(const Eigen::Isometry3d& M, const Eigen::Vector3d& centre, int count, unsigned seed)
+{
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  PlanePairs out;
+  for (int i = 0; i < count; ++i)
+  {
+    const Eigen::Vector3d q = centre + 0.3 * Eigen::Vector3d(g(rng), g(rng), g(rng));
+    const Eigen::Vector3d n = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    out.target.push_back(q);
+    out.normal.push_back(n);
+    out.source.push_back(M.inverse() * q);
+  }
+  return out;
+}
+}  // namespace
+
+TEST(PlaneFit, UndoesASmallMotionFarFromTheOrigin)
+{
+  const Eigen::Vector3d centre(2.0, -1.5, 0.8);
+  const Eigen::Isometry3d M = motion({0.004, -0.003, 0.002}, {0.3, 1.0, -0.2}, 0.004);
+  const PlanePairs p = planePairs(M, centre, 400, 3);
+  vsc::PlaneFit fit(centre);
+  for (std::size_t i = 0; i < p.source.size(); ++i)
+    fit.add(p.source[i], p.target[i], p.normal[i], 1.0);
+  const Eigen::Isometry3d solved = fit.solve();
+  // One linearised step: exact to second order in the 4 mrad turn.
+  EXPECT_LT(errorMm(solved, M), 0.05);
+  EXPECT_LT(errorDeg(solved, M), 0.002);
+}
+
+TEST(PlaneFit, WeightsDecideBetweenDisagreeingPairs)
+{
+  const Eigen::Vector3d centre(0.5, 0.2, 0.3);
+  const Eigen::Isometry3d right = motion({0.002, 0.0, 0.0}, {0, 0, 1}, 0.0);
+  const Eigen::Isometry3d wrong = motion({-0.004, 0.001, 0.0}, {0, 0, 1}, 0.0);
+  const PlanePairs a = planePairs(right, centre, 300, 5), b = planePairs(wrong, centre, 300, 6);
+  vsc::PlaneFit fit(centre);
+  for (std::size_t i = 0; i < a.source.size(); ++i)
+  {
+    fit.add(a.source[i], a.target[i], a.normal[i], 100.0);
+    fit.add(b.source[i], b.target[i], b.normal[i], 0.01);
+  }
+  EXPECT_LT(errorMm(fit.solve(), right), 0.05);
+}
+
+TEST(PlaneFit, TooFewOrDegeneratePairsGiveIdentity)
+{
+  vsc::PlaneFit few(Eigen::Vector3d::Zero());
+  for (int i = 0; i < 5; ++i)
+    few.add(Eigen::Vector3d(i, 0, 0), Eigen::Vector3d(i, 0, 0.01), Eigen::Vector3d::UnitZ(), 1.0);
+  EXPECT_TRUE(few.solve().isApprox(Eigen::Isometry3d::Identity()));
+  // One plane only: translation in the plane and turns about its normal are unobservable.
+  vsc::PlaneFit flat(Eigen::Vector3d::Zero());
+  for (int i = 0; i < 50; ++i)
+    flat.add(Eigen::Vector3d(0.01 * i, 0.02 * (i % 7), 0), Eigen::Vector3d(0.01 * i, 0.02 * (i % 7), 0.003),
+             Eigen::Vector3d::UnitZ(), 1.0);
+  const Eigen::Isometry3d solved = flat.solve();
+  EXPECT_TRUE(solved.matrix().allFinite());
+}
+
+TEST(NoiseModel, GrazingAndFarPointsHaveLargerVariance)
+{
+  const double fx = 365.5;
+  EXPECT_GT(vsc::residualVarianceMm2(2.5, 1.0, fx), vsc::residualVarianceMm2(1.0, 1.0, fx));
+  // At 1.3 rad the axial sigma is four times head-on, but only its projection on the normal counts, plus the
+  // lateral noise across it.
+  EXPECT_GT(vsc::residualVarianceMm2(1.5, std::cos(1.3), fx), 2.0 * vsc::residualVarianceMm2(1.5, 1.0, fx));
+  EXPECT_GT(vsc::residualVarianceMm2(1.5, std::cos(1.45), fx), vsc::residualVarianceMm2(1.5, std::cos(1.3), fx));
+  // Head-on at 1 m: the axial fit's 1.3 mm plus the model's 0.5 mm.
+  EXPECT_NEAR(vsc::residualVarianceMm2(1.0, 1.0, fx), 1.3 * 1.3 + 0.25, 0.01);
+}
+
+TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
+{
+  const Eigen::Isometry3d T_true = truth();
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0")};
+  std::vector<vsc::PosedRobot> posed(1);
+  sia5()->forwardKinematics(frames[0].joints, posed[0]);
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 6;
+  std::vector<Eigen::Isometry3d> results;
+  for (const auto& m : {motion({0.004, -0.002, 0.003}, {1, 0.2, 0}, 0.004), motion({-0.003, 0.004, 0}, {0, 1, 1}, -0.003)})
+  {
+    const Eigen::Isometry3d T_start = m * T_true;
+    const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s);
+    ASSERT_TRUE(out.ok);
+    EXPECT_GT(out.points, 500);
+    EXPECT_LT(errorMm(out.T_base_camera, T_true), 1.0) << "from " << errorMm(T_start, T_true) << " mm";
+    EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.03) << "from " << errorDeg(T_start, T_true) << " deg";
+    results.push_back(out.T_base_camera);
+  }
+  // Both starts end at the same optimum: what is left is the frame's own noise, not the start.
+  EXPECT_LT(errorMm(results[0], results[1]), 0.05);
+  EXPECT_LT(errorDeg(results[0], results[1]), 0.003);
+}
+
+TEST(ProjectiveRefinement, ThreeFramesRefineTogether)
+{
+  const Eigen::Isometry3d T_true = truth();
+  std::vector<vsc::CalibrationFrame> frames;
+  std::vector<vsc::PosedRobot> posed;
+  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
+  {
+    frames.push_back(frame(stem));
+    posed.push_back(sia5()->forwardKinematics(frames.back().joints));
+  }
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 6;
+  const Eigen::Isometry3d T_start = motion({0.003, 0.003, -0.003}, {0.5, -1, 0.2}, 0.005) * T_true;
+  const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s);
+  ASSERT_TRUE(out.ok);
+  EXPECT_LT(errorMm(out.T_base_camera, T_true), 0.5);
+  EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.03);
+}
+
+TEST(ProjectiveRefinement, LeavesUnorganizedCloudsAndCloudsWithoutTheRobotAlone)
+{
+  const Eigen::Isometry3d T_true = truth();
+  vsc::CalibrationFrame organized = frame("multi_0");
+  std::vector<vsc::PosedRobot> posed(1);
+  sia5()->forwardKinematics(organized.joints, posed[0]);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr finite(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const auto& p : *organized.cloud)
+    if (std::isfinite(p.z))
+      finite->push_back(p);
+  const vsc::CalibrationFrame flat{finite, organized.joints};
+  const vsc::RegistrationSettings s;
+  const vsc::ProjectiveOutcome unorganized = vsc::refineProjective(*sia5(), posed, {flat}, {}, T_true, s);
+  EXPECT_FALSE(unorganized.ok);
+  EXPECT_TRUE(unorganized.T_base_camera.isApprox(T_true));
+  const vsc::CalibrationFrame empty_cell{vsc::loadCloudPcd(kData + "norobot_0.pcd"), organized.joints};
+  const vsc::ProjectiveOutcome no_robot = vsc::refineProjective(*sia5(), posed, {empty_cell}, {}, T_true, s);
+  EXPECT_FALSE(no_robot.ok);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
