@@ -47,9 +47,6 @@ struct RegistrationSettings
   double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
   double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
   double trim_ratio = 0.9;  ///< keep this fraction of the closest correspondences (1 = off)
-  /// Point-to-plane stages weight each real point by the inverse variance of its residual along the normal,
-  /// from the Kinect V2 noise model (depth and incidence angle), so noisy grazing points count less.
-  bool noise_weighting = true;
   /// Last refinement: real pixels paired with the model rendered along the same ray (organized clouds only).
   bool projective_refinement = true;
   int projective_iterations = 3;

@@ -281,9 +281,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     p.normal_x = n.normal_x;
     p.normal_y = n.normal_y;
     p.normal_z = n.normal_z;
-    // The weight of its residual, from the noise model at its own normal.
-    p.curvature = static_cast<float>(
-        1.0 / residualVarianceMm2(p.z, p.getNormalVector3fMap().dot(p.getVector3fMap().normalized()), K.fx));
+    p.curvature = 0.0f;
     out.push_back(p);
   }
   return cropped_count;

@@ -64,53 +64,6 @@ private:
   Base::Ptr inner_;
 };
 
-// Point-to-plane least squares, linearised about the current estimate, each correspondence weighted by its
-// source point's `curvature` field, which holds the inverse variance of its residual (see preprocessReal).
-class WeightedPointToPlane : public pcl::registration::TransformationEstimation<RegPoint, RegPoint>
-{
-public:
-  void estimateRigidTransformation(const RegCloud& src, const RegCloud& tgt, Matrix4& T) const override
-  {
-    pcl::Correspondences c;
-    for (std::size_t i = 0; i < std::min(src.size(), tgt.size()); ++i)
-      c.emplace_back(static_cast<int>(i), static_cast<int>(i), 0.0f);
-    estimateRigidTransformation(src, tgt, c, T);
-  }
-  void estimateRigidTransformation(const RegCloud& src, const pcl::Indices& is, const RegCloud& tgt,
-                                   Matrix4& T) const override
-  {
-    pcl::Correspondences c;
-    for (std::size_t i = 0; i < std::min(is.size(), tgt.size()); ++i)
-      c.emplace_back(is[i], static_cast<int>(i), 0.0f);
-    estimateRigidTransformation(src, tgt, c, T);
-  }
-  void estimateRigidTransformation(const RegCloud& src, const pcl::Indices& is, const RegCloud& tgt,
-                                   const pcl::Indices& it, Matrix4& T) const override
-  {
-    pcl::Correspondences c;
-    for (std::size_t i = 0; i < std::min(is.size(), it.size()); ++i)
-      c.emplace_back(is[i], it[i], 0.0f);
-    estimateRigidTransformation(src, tgt, c, T);
-  }
-  void estimateRigidTransformation(const RegCloud& src, const RegCloud& tgt, const pcl::Correspondences& c,
-                                   Matrix4& T) const override
-  {
-    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-    for (const auto& k : c)
-      centre += src[k.index_query].getVector3fMap().cast<double>();
-    centre /= static_cast<double>(std::max<std::size_t>(1, c.size()));
-    PlaneFit fit(centre);
-    for (const auto& k : c)
-    {
-      const RegPoint& sp = src[k.index_query];
-      const RegPoint& tp = tgt[k.index_match];
-      fit.add(sp.getVector3fMap().cast<double>(), tp.getVector3fMap().cast<double>(),
-              tp.getNormalVector3fMap().cast<double>(), sp.curvature > 0.0f ? sp.curvature : 1.0);
-    }
-    T = fit.solve().matrix().cast<float>();
-  }
-};
-
 // The grid search answers within a radius set per query distance; a kd-tree needs nothing.
 void setSearchRadius(RegTree& tree, double radius_m)
 {
@@ -148,9 +101,7 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
   icp.setInputTarget(target_base);
   icp.setSearchMethodTarget(target_tree, true);
   const GuardedEstimation::Base::Ptr point_to_plane(new GuardedEstimation(
-      s.noise_weighting
-          ? GuardedEstimation::Base::Ptr(new WeightedPointToPlane)
-          : GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationPointToPlaneLLS<RegPoint, RegPoint>)));
+      GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationPointToPlaneLLS<RegPoint, RegPoint>)));
   const GuardedEstimation::Base::Ptr point_to_point(new GuardedEstimation(
       GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationSVD<RegPoint, RegPoint>)));
   if (s.max_normal_angle_rad > 0.0)

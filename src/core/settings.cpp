@@ -99,7 +99,6 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_iterations_per_stage", T::Int, "iterations", 1, 1000, "ICP iterations per schedule stage", registration.max_iterations_per_stage));
   t.push_back(VSC_NUM("transformation_epsilon", T::Double, "m^2", 0, 1, "squared translation change that ends a stage", registration.transformation_epsilon));
   t.push_back(VSC_NUM("max_normal_angle_rad", T::Double, "rad", 0, 3.1416, "reject correspondences whose normals differ more (0 = off)", registration.max_normal_angle_rad));
-  t.push_back(VSC_NUM("noise_weighting", T::Bool, "", 0, 1, "point-to-plane stages weight each real point by the inverse variance of its residual, from the Kinect V2 noise model (depth, incidence angle)", registration.noise_weighting));
   t.push_back(VSC_NUM("projective_refinement", T::Bool, "", 0, 1, "last refinement: each real pixel paired with the model rendered along the same ray, noise-weighted (organized clouds only)", registration.projective_refinement));
   t.push_back(VSC_NUM("projective_iterations", T::Int, "iterations", 1, 100, "re-renders of the last refinement", registration.projective_iterations));
   t.push_back(VSC_NUM("projective_gate_m", T::Double, "m", 0.001, 0.2, "last refinement: pixels whose real depth is farther than this from the model are left out", registration.projective_gate_m));
@@ -168,7 +167,6 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.max_iterations_per_stage = 100;
   s.registration.max_normal_angle_rad = 0.0;
   s.registration.trim_ratio = 1.0;
-  s.registration.noise_weighting = false;
   s.registration.projective_refinement = false;
   s.registration.max_rescans = 0;
   s.registration.coarse_init = false;
