@@ -12,6 +12,8 @@
   <!-- Pose of kinect2_link in base_link, "x y z roll pitch yaw" (m, rad). -->
   <arg name="ground_truth" default="1.07 0.26 0.405 0.0597 0.2857 -3.0658"/>
   <arg name="sensor_rate" default="5.0"/>
+  <!-- While the robot holds still, publish the last N rendered clouds again instead of new renders (0: off). -->
+  <arg name="replay_frames" default="0"/>
   <arg name="manager" default="vsc_manager"/>
   <!-- Seconds the robot holds each waypoint, and takes to move to the next. -->
   <arg name="hold_time" default="4.0"/>
@@ -34,6 +36,7 @@
         args="load virtual_sensor_calibration/SimSensorNodelet $(arg manager)">
     <param name="ground_truth_pose" value="$(arg ground_truth)"/>
     <param name="rate" value="$(arg sensor_rate)"/>
+    <param name="replay_frames" value="$(arg replay_frames)"/>
   </node>
 
   <node pkg="nodelet" type="nodelet" name="calibration" output="screen"

@@ -96,7 +96,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   const int Ws = Ks.width, Hs = Ks.height;
   for (int it = 0; it < s.projective_iterations; ++it)
   {
-    const Eigen::Isometry3d& T = out.T_base_camera;
+    const Eigen::Isometry3d T = out.T_base_camera;
     const Eigen::Matrix3d R = T.linear();
     // Pairs first, the fit about their centroid after.
     struct Pair

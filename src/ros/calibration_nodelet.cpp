@@ -172,6 +172,9 @@ private:
   bool stop_ = false;
   sensor_msgs::PointCloud2::ConstPtr latest_cloud_;
   std::size_t clouds_received_ = 0, clouds_used_ = 0;
+  // Age of the cloud (now - its stamp) when a tracking update on it has finished: how far behind tracking runs.
+  double update_age_last_ms_ = 0.0, update_age_max_ms_ = 0.0;
+  std::size_t tracking_updates_ = 0;
   bool reset_requested_ = false;
   std::uint64_t calibrate_requested_ = 0, calibrate_done_ = 0;
   bool calibrate_success_ = false;
@@ -511,6 +514,9 @@ void CalibrationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& s
   stat.add("estimate is calibrated", estimate_is_result_ ? "yes" : "no (initial guess)");
   stat.add("clouds received", clouds_received_);
   stat.add("clouds used", clouds_used_);
+  stat.add("tracking updates", tracking_updates_);
+  stat.add("cloud age after a tracking update, last / max (ms)",
+           fmt("%.0f / %.0f", update_age_last_ms_, update_age_max_ms_));
   stat.add("joint state messages", joint_messages);
   stat.add("last problem", problem_.empty() ? "(none)" : problem_);
   if (have_result_)
@@ -606,7 +612,16 @@ void CalibrationNodelet::workerLoop()
         }
         last_update = Clock::now();
       }
+      const bool tracking = phase_ == Phase::Tracking;
       processCloud(msg);
+      if (tracking && !msg->header.stamp.isZero())
+      {
+        const double age_ms = (ros::Time::now() - msg->header.stamp).toSec() * 1e3;
+        std::lock_guard<std::mutex> lock(mutex_);
+        update_age_last_ms_ = age_ms;
+        update_age_max_ms_ = std::max(update_age_max_ms_, age_ms);
+        ++tracking_updates_;
+      }
     }
     catch (const std::exception& e)
     {

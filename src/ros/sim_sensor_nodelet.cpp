@@ -12,7 +12,9 @@
 // change ~ground_truth_pose and call ~reload (std_srvs/Trigger).
 //
 // Rendering runs on its own thread, at ~rate, with the robot at the newest /joint_states; each cloud
-// carries the stamp of the joint state it was rendered at.
+// carries the stamp of the joint state it was rendered at. With ~replay_frames N > 0, while the robot and the
+// camera stay put, the last N rendered clouds are published again in turn with fresh stamps instead of new
+// renders: a full-rate source on a machine too slow to render 30 noisy clouds a second.
 
 #include "virtual_sensor_calibration/kinect_simulator.h"
 #include "virtual_sensor_calibration/robot_model.h"
@@ -56,6 +58,7 @@ private:
 
   std::string base_frame_, camera_frame_, rgb_frame_, frame_id_, ground_truth_frame_;
   double rate_hz_ = 10.0;
+  int replay_frames_ = 0;
   Eigen::Isometry3d T_camera_cloud_ = Eigen::Isometry3d::Identity();
   std::shared_ptr<RobotModel> model_;
   std::unique_ptr<KinectSimulator> simulator_;
@@ -102,6 +105,7 @@ void SimSensorNodelet::onInit()
     frame_id_ = readStringParam(pnh, "frame_id", "kinect2_ir_optical_frame", L);
     ground_truth_frame_ = readStringParam(pnh, "ground_truth_frame", camera_frame_ + "_ground_truth", L);
     rate_hz_ = readDoubleParam(pnh, "rate", 10.0, 0.1, 100.0, "Hz", L);
+    replay_frames_ = readIntParam(pnh, "replay_frames", 0, 0, 100, "clouds", L);
     if (!readPoseParam(pnh, "ground_truth_pose", T_base_camera))
       T_base_camera = poseFromXyzRpy(Eigen::Vector3d(1.02, 0.30, 0.36), Eigen::Vector3d(0.0, 0.175, M_PI));
     ROS_INFO_NAMED(kLogger, "ground_truth_pose = %s (%s in the base frame)", describePose(T_base_camera).c_str(),
@@ -221,6 +225,11 @@ void SimSensorNodelet::renderLoop()
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate_hz_));
   auto next = Clock::now();
   unsigned seed = 1;
+  // Clouds rendered for the current joints and camera pose, replayed once there are replay_frames_ of them.
+  std::vector<sensor_msgs::PointCloud2::ConstPtr> replay;
+  JointPositions replay_joints;
+  Eigen::Isometry3d replay_T = Eigen::Isometry3d::Identity();
+  std::size_t replay_next = 0;
   while (true)
   {
     next += period;
@@ -243,8 +252,28 @@ void SimSensorNodelet::renderLoop()
     {
       try
       {
-        const SimulatedFrame frame = simulator_->render(joints, T_base_camera * T_camera_cloud_, seed++);
-        cloud_pub_.publish(cloudToMsg(*frame.cloud, frame_id_, ros::Time(stamp_s)));
+        const bool unmoved = replay_frames_ > 0 && joints == replay_joints && T_base_camera.isApprox(replay_T, 1e-12);
+        if (!unmoved)
+        {
+          replay.clear();
+          replay_joints = joints;
+          replay_T = T_base_camera;
+        }
+        // Published as shared pointers: subscribers in the same manager get them without a copy.
+        sensor_msgs::PointCloud2::Ptr msg;
+        if (unmoved && static_cast<int>(replay.size()) >= replay_frames_)
+        {
+          msg.reset(new sensor_msgs::PointCloud2(*replay[replay_next++ % replay.size()]));
+          msg->header.stamp = ros::Time(stamp_s);
+        }
+        else
+        {
+          const SimulatedFrame frame = simulator_->render(joints, T_base_camera * T_camera_cloud_, seed++);
+          msg.reset(new sensor_msgs::PointCloud2(cloudToMsg(*frame.cloud, frame_id_, ros::Time(stamp_s))));
+          if (replay_frames_ > 0)
+            replay.push_back(msg);
+        }
+        cloud_pub_.publish(msg);
       }
       catch (const std::exception& e)
       {
