@@ -1,34 +1,20 @@
 // The calibration on the stored fixtures in test/data (written by the package's `simulate` tool with
 // Kinect V2 noise; see test/data/README.md).
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "fixtures.h"
+
 #include "virtual_sensor_calibration/tracker.h"
 
 #include <gtest/gtest.h>
-#include <yaml-cpp/yaml.h>
 
 namespace vsc = virtual_sensor_calibration;
 
 namespace
 {
-const std::string kData = std::string(VSC_SOURCE_DIR) + "/test/data/";
-
-std::shared_ptr<vsc::RobotModel> sia5()
-{
-  static auto model = vsc::RobotModel::fromUrdfFile(std::string(VSC_SOURCE_DIR) + "/urdf/sia5.urdf");
-  return model;
-}
-
-vsc::CalibrationFrame frame(const std::string& stem)
-{
-  return {vsc::loadCloudPcd(kData + stem + ".pcd"), vsc::loadJointsYaml(kData + stem + ".yaml")};
-}
-
-Eigen::Isometry3d truth(const std::string& set)
-{
-  const YAML::Node n = YAML::LoadFile(kData + set + "_truth.yaml");
-  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), set + "_truth.yaml");
-}
+using vsc_test::errorDeg;
+using vsc_test::errorMm;
+using vsc_test::frame;
+using vsc_test::sia5;
+using vsc_test::truth;
 
 // The guess: the camera centre moved by `distance_m` along `direction`, turned by `angle_rad` about `axis`.
 Eigen::Isometry3d offset(const Eigen::Isometry3d& T, const Eigen::Vector3d& direction, double distance_m,
@@ -40,14 +26,6 @@ Eigen::Isometry3d offset(const Eigen::Isometry3d& T, const Eigen::Vector3d& dire
   return out;
 }
 
-double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return (a.translation() - b.translation()).norm() * 1e3;
-}
-double errorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
-}
 }  // namespace
 
 TEST(Calibration, SingleFrameFromFiveCentimetresAndFiveDegrees)

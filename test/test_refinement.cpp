@@ -2,10 +2,9 @@
 // refinement on the stored fixtures (test/data) against their ground truth.
 #include "../src/core/pipeline.h"
 
-#include "virtual_sensor_calibration/frame_io.h"
+#include "fixtures.h"
 
 #include <gtest/gtest.h>
-#include <yaml-cpp/yaml.h>
 
 #include <random>
 
@@ -13,24 +12,12 @@ namespace vsc = virtual_sensor_calibration;
 
 namespace
 {
-const std::string kData = std::string(VSC_SOURCE_DIR) + "/test/data/";
+using vsc_test::errorDeg;
+using vsc_test::errorMm;
+using vsc_test::frame;
+using vsc_test::sia5;
 
-std::shared_ptr<vsc::RobotModel> sia5()
-{
-  static auto model = vsc::RobotModel::fromUrdfFile(std::string(VSC_SOURCE_DIR) + "/urdf/sia5.urdf");
-  return model;
-}
-
-vsc::CalibrationFrame frame(const std::string& stem)
-{
-  return {vsc::loadCloudPcd(kData + stem + ".pcd"), vsc::loadJointsYaml(kData + stem + ".yaml")};
-}
-
-Eigen::Isometry3d truth()
-{
-  const YAML::Node n = YAML::LoadFile(kData + "multi_truth.yaml");
-  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), "multi_truth.yaml");
-}
+Eigen::Isometry3d truth() { return vsc_test::truth("multi"); }
 
 Eigen::Isometry3d motion(const Eigen::Vector3d& t, const Eigen::Vector3d& axis, double angle)
 {
@@ -38,15 +25,6 @@ Eigen::Isometry3d motion(const Eigen::Vector3d& t, const Eigen::Vector3d& axis, 
   M.linear() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
   M.translation() = t;
   return M;
-}
-
-double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return (a.translation() - b.translation()).norm() * 1e3;
-}
-double errorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
 }
 
 // Points on planes of random orientation around `centre`, moved by M: the solve must undo M.
@@ -185,7 +163,7 @@ TEST(ProjectiveRefinement, LeavesUnorganizedCloudsAndCloudsWithoutTheRobotAlone)
   const vsc::ProjectiveOutcome unorganized = vsc::refineProjective(*sia5(), posed, {flat}, {}, T_true, s);
   EXPECT_FALSE(unorganized.ok);
   EXPECT_TRUE(unorganized.T_base_camera.isApprox(T_true));
-  const vsc::CalibrationFrame empty_cell{vsc::loadCloudPcd(kData + "norobot_0.pcd"), organized.joints};
+  const vsc::CalibrationFrame empty_cell{vsc::loadCloudPcd(vsc_test::dataDir() + "norobot_0.pcd"), organized.joints};
   const vsc::ProjectiveOutcome no_robot = vsc::refineProjective(*sia5(), posed, {empty_cell}, {}, T_true, s);
   EXPECT_FALSE(no_robot.ok);
 }

@@ -1,0 +1,50 @@
+// The stored fixtures in test/data (written by the package's `simulate` tool with Kinect V2 noise; see
+// test/data/README.md) and the error measures the calibration tests share.
+#pragma once
+
+#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/frame_io.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <memory>
+#include <string>
+
+namespace vsc_test
+{
+namespace vsc = virtual_sensor_calibration;
+
+inline const std::string& dataDir()
+{
+  static const std::string dir = std::string(VSC_SOURCE_DIR) + "/test/data/";
+  return dir;
+}
+
+inline std::shared_ptr<vsc::RobotModel> sia5()
+{
+  static auto model = vsc::RobotModel::fromUrdfFile(std::string(VSC_SOURCE_DIR) + "/urdf/sia5.urdf");
+  return model;
+}
+
+/// A stored frame: `stem`.pcd and its joints `stem`.yaml.
+inline vsc::CalibrationFrame frame(const std::string& stem)
+{
+  return {vsc::loadCloudPcd(dataDir() + stem + ".pcd"), vsc::loadJointsYaml(dataDir() + stem + ".yaml")};
+}
+
+/// The ground-truth T_base_camera of a fixture set, from `set`_truth.yaml.
+inline Eigen::Isometry3d truth(const std::string& set)
+{
+  const YAML::Node n = YAML::LoadFile(dataDir() + set + "_truth.yaml");
+  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), set + "_truth.yaml");
+}
+
+inline double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return (a.translation() - b.translation()).norm() * 1e3;
+}
+inline double errorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
+{
+  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
+}
+}  // namespace vsc_test
