@@ -74,9 +74,7 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
   out.height = H;
   out.depth_m.assign(static_cast<std::size_t>(W) * H, std::numeric_limits<float>::quiet_NaN());
   out.triangle.assign(static_cast<std::size_t>(W) * H, -1);
-  // depth_m holds 1 / depth while rendering (a pixel is empty while its triangle is -1); only the rows
-  // touched are converted at the end.
-  int touched_v0 = H, touched_v1 = -1;
+  std::vector<float> inv_depth(static_cast<std::size_t>(W) * H, 0.0f);
 
   const Eigen::Isometry3f T_camera_base = T_base_camera.inverse().cast<float>();
   const Eigen::Matrix3f R = T_camera_base.linear();
@@ -135,26 +133,8 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     for (int v = w0; v <= w1; ++v)
     {
       const float y = (static_cast<float>(v) - cy) / fy;
-      float* row_inv = &out.depth_m[static_cast<std::size_t>(v) * W];
-      const std::int32_t* row_tri = &out.triangle[static_cast<std::size_t>(v) * W];
-      // On this row each edge function is linear in x: the span where all three are non-negative, widened by a
-      // pixel against rounding; the exact test below still decides every pixel.
-      double xlo = -std::numeric_limits<double>::max(), xhi = std::numeric_limits<double>::max();
-      for (int k = 0; k < 3; ++k)
-      {
-        const double a = orient * e[k].x(), b = orient * (e[k].y() * y + e[k].z());
-        if (a > 0.0)
-          xlo = std::max(xlo, -b / a);
-        else if (a < 0.0)
-          xhi = std::min(xhi, -b / a);
-        else if (b < 0.0)
-          xhi = -std::numeric_limits<double>::max();
-      }
-      if (xlo > xhi)
-        continue;
-      const int span0 = xlo > -1e6 ? std::max(u0, static_cast<int>(std::floor(fx * xlo + cx)) - 1) : u0;
-      const int span1 = xhi < 1e6 ? std::min(u1, static_cast<int>(std::ceil(fx * xhi + cx)) + 1) : u1;
-      for (int u = span0; u <= span1; ++u)
+      float* row_inv = &inv_depth[static_cast<std::size_t>(v) * W];
+      for (int u = u0; u <= u1; ++u)
       {
         const float x = (static_cast<float>(u) - cx) / fx;
         const float s0 = orient * (e[0].x() * x + e[0].y() * y + e[0].z());
@@ -163,19 +143,16 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
         if (s0 < 0.0f || s1 < 0.0f || s2 < 0.0f)
           continue;
         const float iz = (n.x() * x + n.y() * y + n.z()) * inv_c;  // 1 / depth
-        if ((row_tri[u] >= 0 && iz <= row_inv[u]) || iz > 1.0f / kNearPlaneM || !(iz > 0.0f))
+        if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
           continue;
         row_inv[u] = iz;
         out.triangle[static_cast<std::size_t>(v) * W + u] = static_cast<std::int32_t>(i);
-        touched_v0 = std::min(touched_v0, v);
-        touched_v1 = std::max(touched_v1, v);
       }
     }
   }
-  for (std::size_t k = static_cast<std::size_t>(std::max(0, touched_v0)) * W;
-       k < static_cast<std::size_t>(touched_v1 + 1) * W; ++k)
+  for (std::size_t k = 0; k < inv_depth.size(); ++k)
     if (out.triangle[k] >= 0)
-      out.depth_m[k] = 1.0f / out.depth_m[k];
+      out.depth_m[k] = 1.0f / inv_depth[k];
 }
 
 VirtualSensor::VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics,
