@@ -1,7 +1,8 @@
 // Rostest of the calibration nodelet against a real master (test/nodelet.test):
 //   /fixture   in a manager, once mode: the stored PCD fixtures played as messages converge to the truth;
 //   /nojoints  standalone: clouds but no joint states; diagnostics say so and the TF stays at the guess;
-//   /robust    in the same manager: malformed and hostile input is survived and reported.
+//   /robust    in the same manager: malformed and hostile input is survived and reported;
+//   /notf      ~initial_frame without the camera's own TF: reported, and nothing is published.
 // Each instance has its own camera frames (fixA_*, nj_*, rob_*), published here as static TF.
 #include "ros_test_helpers.h"
 
@@ -198,6 +199,27 @@ TEST(CalibrationNodelet, NoJointStatesIsReportedAndTfStaysPut)
   }
   // Every sample seen must be the guess (above); a loaded machine may miss a few lookups.
   EXPECT_GE(samples, 5) << "the initial guess is not being published";
+  player.stop();
+}
+
+TEST(CalibrationNodelet, InitialFrameWithoutCameraTfIsReportedNotGuessed)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/notf/calibration/calibrate"}, 30.0));
+  const sensor_msgs::PointCloud2 cloud = toMsg(*vsc::loadCloudPcd(dataDir() + "multi_0.pcd"), "ntf_ir");
+  const vsc::JointPositions joints = vsc::loadJointsYaml(dataDir() + "multi_0.yaml");
+  Player player(nh, "/notf");
+  player.start([&](double) { return jointMsg(joints); }, [&](double) { return &cloud; });
+  std::string last;
+  EXPECT_TRUE(g_diag->waitForMessage("notf/calibration", "no TF ntf_link -> ntf_ir", 15.0, last)) << last;
+  // Neither the camera frame nor the cloud frame gets a pose from the unusable guess.
+  for (int i = 0; i < 10; ++i)
+  {
+    Eigen::Isometry3d T;
+    EXPECT_FALSE(lookup(*g_tf, "base_link", "ntf_link", T)) << "sample " << i;
+    EXPECT_FALSE(lookup(*g_tf, "base_link", "ntf_ir", T)) << "sample " << i;
+    ros::WallDuration(0.2).sleep();
+  }
   player.stop();
 }
 

@@ -646,6 +646,17 @@ bool CalibrationNodelet::resolveFrames(const std::string& cloud_frame)
       ROS_INFO_NAMED(kLogger, "[%s] %s -> %s from TF: %s", getName().c_str(), camera_frame_.c_str(),
                      cloud_frame.c_str(), describePose(T_camera_cloud).c_str());
     }
+    else if (!initial_frame_.empty())
+    {
+      // The guess is the pose of camera_frame; without the camera's own chain it cannot be turned into the
+      // pose of the cloud's frame, and taking it as that would be silently off by the optical rotation.
+      const std::string problem = "no TF " + camera_frame_ + " -> " + cloud_frame +
+                                  ": ~initial_frame gives the pose of ~camera_frame, which needs the camera's own "
+                                  "frames (kinect2_bridge publish_tf:=true), or give ~initial_pose of the cloud frame";
+      ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
+      setProblem(problem);
+      return false;
+    }
     else
       ROS_WARN_NAMED(kLogger,
                      "[%s] no TF %s -> %s after %.1f s (is the camera driver publishing its frames?): publishing %s -> %s "
