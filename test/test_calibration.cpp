@@ -146,6 +146,31 @@ TEST(Calibration, TrackingHoldsAnUnmovedCamera)
   EXPECT_LT(errorDeg(tracker.estimate(), T_true), 0.2);
 }
 
+TEST(Calibration, TrackingResumesFromAnAcceptedMultiFrameResult)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0"), frame("multi_1"), frame("multi_2")};
+  const vsc::CalibrationResult multi =
+      calibrator.calibrate(frames, offset(T_true, {0, 1, 1}, 0.03, {1, 0, 0}, 3.0 * vsc::kDegToRad));
+  ASSERT_TRUE(multi.converged) << multi.reason;
+  vsc::Tracker tracker(calibrator, offset(T_true, {1, 0, 0}, 0.05, {0, 0, 1}, 5.0 * vsc::kDegToRad));
+  tracker.resume(multi.T_base_camera);
+  EXPECT_EQ(tracker.state(), vsc::Tracker::State::Tracking);
+  EXPECT_TRUE(tracker.estimate().isApprox(multi.T_base_camera));
+  // The next frame is a tracking update from the multi-frame result, not a new calibration from a guess.
+  const vsc::CalibrationResult r = tracker.update(frames[1]);
+  EXPECT_TRUE(tracker.accepted()) << r.reason;
+  EXPECT_TRUE(tracker.stateChange().empty()) << tracker.stateChange();
+  EXPECT_TRUE(r.T_base_camera_initial.isApprox(multi.T_base_camera));
+  EXPECT_LT(errorMm(tracker.estimate(), T_true), 1.5);
+  // reset() is the way back to a guess: the next update calibrates again.
+  tracker.reset(offset(T_true, {1, 0, 0}, 0.03, {0, 0, 1}, 3.0 * vsc::kDegToRad));
+  EXPECT_EQ(tracker.state(), vsc::Tracker::State::Uncalibrated);
+  tracker.update(frames[1]);
+  EXPECT_FALSE(tracker.stateChange().empty());
+}
+
 int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);

@@ -22,7 +22,11 @@ public:
   /// Processes one frame. Returns the result of this update; `accepted()` tells whether it passed the gate.
   CalibrationResult update(const CalibrationFrame& frame, CalibrationDebug* debug = nullptr);
 
+  /// Back to the start: `T_base_camera_initial` is a guess, and the next update calibrates from it.
   void reset(const Eigen::Isometry3d& T_base_camera_initial);
+  /// Tracks on from an estimate accepted elsewhere (a multi-frame calibration): the next update is a
+  /// tracking update from it, not a new single-frame calibration.
+  void resume(const Eigen::Isometry3d& T_base_camera_accepted);
   State state() const { return state_; }
   static std::string stateName(State state);
   bool accepted() const { return last_accepted_; }

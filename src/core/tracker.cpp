@@ -17,6 +17,14 @@ void Tracker::reset(const Eigen::Isometry3d& T_base_camera_initial)
   setState(State::Uncalibrated, "reset");
 }
 
+void Tracker::resume(const Eigen::Isometry3d& T_base_camera_accepted)
+{
+  T_base_camera_ = T_base_camera_accepted;
+  high_residual_frames_ = 0;
+  last_accepted_ = true;
+  setState(State::Tracking, "accepted calibration");
+}
+
 std::string Tracker::stateName(State state)
 {
   switch (state)

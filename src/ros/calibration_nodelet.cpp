@@ -858,7 +858,7 @@ void CalibrationNodelet::runCalibration()
                    getName().c_str(), result.frame_count, result.ms.total, result.rmse_m * 1e3, result.inlier_ratio,
                    describePose(result.T_base_camera).c_str());
     if (mode_ == Mode::Continuous)
-      tracker_->reset(result.T_base_camera);
+      tracker_->resume(result.T_base_camera);
     accept(result, result.T_base_camera, "calibrated");
     phase_ = mode_ == Mode::Continuous ? Phase::Tracking : Phase::Done;
     finishRequest(true, fmt("calibrated from %d frames: RMSE %.2f mm, inlier ratio %.2f; ", result.frame_count,
