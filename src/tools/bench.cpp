@@ -365,6 +365,7 @@ int main(int argc, char** argv)
     for (const auto& p : {"paper", "default"})
       for (const auto& level : levels)
         max_total = std::max(max_total, quantile(samples[p][level.name].total, 0.5));
+    max_total /= 0.9;  // room above the tallest bar for its figure, below the legend
     int col = 0;
     for (const auto& p : {"paper", "default"})
       for (const auto& level : levels)
@@ -382,7 +383,7 @@ int main(int argc, char** argv)
         char buf[32];
         std::snprintf(buf, sizeof(buf), "%.0f", quantile(s.total, 0.5));
         bars.text(x + 5, top - 12, buf, {0, 0, 0});
-        bars.text(x, y0 + 8, std::string(p).substr(0, 5), {0, 0, 0});
+        bars.text(x, y0 + 8, p, {0, 0, 0});
         bars.text(x, y0 + 20, level.name.substr(0, 6), {0, 0, 0});
         ++col;
       }
