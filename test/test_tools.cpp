@@ -646,6 +646,27 @@ TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
   EXPECT_LE(files, 6u) << "expected result.{yaml,launch,urdf} and backups only";
 }
 
+TEST(Calibrate, ChildFrameNamesTheCloudFrameInTheOutputFiles)
+{
+  TempDir dir;
+  const std::string yaml = dir.file("named.yaml");
+  const RunResult r = calibrate(goodArgs({"--output", yaml, "--child-frame", "kinect2_ir_optical_frame"}));
+  ASSERT_EQ(r.code, 0) << r;
+  EXPECT_EQ(vsc::readResultYaml(yaml).child_frame, "kinect2_ir_optical_frame");
+  EXPECT_TRUE(contains(readText(dir.file("named.launch")), "kinect2_ir_optical_frame"));
+  EXPECT_TRUE(contains(readText(dir.file("named.urdf")), "kinect2_ir_optical_frame"));
+  for (const std::string bad : {"", "two words", "a<b"})
+  {
+    const RunResult b = calibrate(goodArgs({"--output", dir.file("bad.yaml"), "--child-frame", bad}));
+    EXPECT_EQ(b.code, 2) << "'" << bad << "': " << b;
+    EXPECT_TRUE(contains(b.err, "--child-frame")) << b;
+    EXPECT_FALSE(fs::exists(dir.file("bad.yaml")));
+  }
+  const RunResult alone = calibrate(goodArgs({"--child-frame", "kinect2_ir_optical_frame"}));
+  EXPECT_EQ(alone.code, 2) << alone;
+  EXPECT_TRUE(contains(alone.err, "--output")) << alone;
+}
+
 TEST(Calibrate, ReportWritesPngImages)
 {
   TempDir dir;

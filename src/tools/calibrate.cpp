@@ -20,12 +20,13 @@ void usage(std::ostream& out)
 {
   out << "usage: calibrate --urdf ROBOT.urdf --frame JOINTS.yaml CLOUD.pcd [--frame JOINTS2.yaml CLOUD2.pcd ...]\n"
          "                 --initial \"x y z roll pitch yaw\" [--base-frame LINK] [--params P.yaml]\n"
-         "                 [--output RESULT.yaml] [--report DIR] [--json]\n"
+         "                 [--output RESULT.yaml [--child-frame FRAME]] [--report DIR] [--json]\n"
          "  --initial   guessed pose of the clouds' frame in the base frame (m, rad, URDF roll-pitch-yaw)\n"
          "  --frame     a joint-state YAML and the cloud taken at that state; several frames are views of one\n"
          "              fixed camera with the robot in different poses, solved together\n"
          "  --params    YAML of tunables (see README); unknown keys are an error\n"
          "  --output    result YAML, plus .launch and .urdf snippets beside it\n"
+         "  --child-frame  the clouds' frame, named in the --output files (default camera_optical)\n"
          "  --report    directory for before/after residual images (PNG)\n"
          "  --json      print one JSON object on stdout\n"
          "  --list-params  print every tunable of --params (name, default, range, meaning) and exit\n"
@@ -34,7 +35,7 @@ void usage(std::ostream& out)
 
 struct Args
 {
-  std::string urdf, base_frame, params, output, report;
+  std::string urdf, base_frame, params, output, report, child_frame = "camera_optical";
   std::vector<std::pair<std::string, std::string>> frames;
   std::string initial;
   bool json = false;
@@ -43,7 +44,7 @@ struct Args
 Args parse(int argc, char** argv)
 {
   Args a;
-  bool have_initial = false;
+  bool have_initial = false, child_frame_given = false;
   for (int i = 1; i < argc; ++i)
   {
     const std::string arg = argv[i];
@@ -67,6 +68,13 @@ Args parse(int argc, char** argv)
       a.params = next();
     else if (arg == "--output")
       a.output = next();
+    else if (arg == "--child-frame")
+    {
+      a.child_frame = next();
+      child_frame_given = true;
+      if (a.child_frame.empty() || a.child_frame.find_first_of(" \t\n\"'<>&") != std::string::npos)
+        throw vsc::InputError("--child-frame '" + a.child_frame + "' is not a TF frame name");
+    }
     else if (arg == "--report")
       a.report = next();
     else if (arg == "--json")
@@ -80,6 +88,8 @@ Args parse(int argc, char** argv)
     throw vsc::InputError("at least one --frame JOINTS.yaml CLOUD.pcd is required");
   if (!have_initial)
     throw vsc::InputError("--initial \"x y z roll pitch yaw\" is required");
+  if (child_frame_given && a.output.empty())
+    throw vsc::InputError("--child-frame names the frame in the --output files: give --output too");
   return a;
 }
 
@@ -224,7 +234,7 @@ int main(int argc, char** argv)
         std::cerr << "calibrate: not converged, " << args.output << " is left as it was\n";
       else
       {
-        vsc::writeResultFiles(vsc::makeRecord(result, model->baseFrame(), "camera_optical"), args.output);
+        vsc::writeResultFiles(vsc::makeRecord(result, model->baseFrame(), args.child_frame), args.output);
         std::cerr << "calibrate: wrote " << args.output << " (+ .launch, .urdf)\n";
       }
     }
