@@ -2,7 +2,8 @@
 //   /fixture   in a manager, once mode: the stored PCD fixtures played as messages converge to the truth;
 //   /nojoints  standalone: clouds but no joint states; diagnostics say so and the TF stays at the guess;
 //   /robust    in the same manager: malformed and hostile input is survived and reported;
-//   /notf      ~initial_frame without the camera's own TF: reported, and nothing is published.
+//   /notf      ~initial_frame without the camera's own TF: reported, and nothing is published;
+//   /late      once mode whose first cloud comes after collect_timeout: the timeout counts from that cloud.
 // Each instance has its own camera frames (fixA_*, nj_*, rob_*), published here as static TF.
 #include "ros_test_helpers.h"
 
@@ -223,6 +224,29 @@ TEST(CalibrationNodelet, InitialFrameWithoutCameraTfIsReportedNotGuessed)
   player.stop();
 }
 
+TEST(CalibrationNodelet, CollectTimeoutCountsFromTheFirstFrame)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/late/calibration/calibrate"}, 30.0));
+  ros::WallDuration(5.0).sleep();  // longer than the instance's collect_timeout (4 s), and no cloud yet
+  const FixtureSet set = loadMulti("late_ir");
+  Player player(nh, "/late");
+  // One robot pose only: the collection cannot complete, so only the timeout ends it.
+  player.start([&](double) { return jointMsg(set.joints[0]); }, [&](double) { return &set.clouds[0]; });
+  std::string last;
+  ASSERT_TRUE(g_diag->waitForMessage("late/calibration", "collecting frames (1 of 3)", 15.0, last)) << last;
+  const ros::WallTime first_seen = ros::WallTime::now();
+  ros::WallDuration(2.0).sleep();
+  diagnostic_msgs::DiagnosticStatus status;
+  ASSERT_TRUE(g_diag->latest("late/calibration", status));
+  EXPECT_NE(status.message.find("collecting frames (1 of 3)"), std::string::npos)
+      << "calibrated before collect_timeout had passed since the first frame: " << status.message;
+  // Then the timeout calibrates with the one frame there is.
+  EXPECT_TRUE(g_diag->waitForMessage("late/calibration", "calibrated", 20.0, last)) << last;
+  EXPECT_GT((ros::WallTime::now() - first_seen).toSec(), 2.0);
+  player.stop();
+}
+
 TEST(CalibrationNodelet, SurvivesBadInput)
 {
   ros::NodeHandle nh;
@@ -331,6 +355,7 @@ int main(int argc, char** argv)
   add(T_camera_cloud, "fixA_link", "fixA_ir");
   add(T_camera_cloud, "nj_link", "nj_ir");
   add(T_camera_cloud, "rob_link", "rob_ir");
+  add(T_camera_cloud, "late_link", "late_ir");
   add(fixtureGuess(truth) * T_camera_cloud.inverse(), "base_link", "fixA_guess");
   static_tf.sendTransform(frames);
 

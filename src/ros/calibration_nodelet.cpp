@@ -798,6 +798,10 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
       distinct = distinct && maxJointDifference(f.joints, frame_data.joints) >= min_pose_change_rad_;
     if (distinct)
     {
+      // The collect timeout counts from the first frame, so a camera or robot that starts late still gets
+      // the whole time to show its poses.
+      if (collected_.empty())
+        collect_start_ = std::chrono::steady_clock::now();
       collected_.push_back(frame_data);
       ROS_INFO_NAMED(kLogger, "[%s] collected frame %zu of %d", getName().c_str(), collected_.size(),
                      frames_per_calibration_);
