@@ -263,7 +263,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
       hypotheses.push_back(T_h);
     result.ms.registration += msSince(t0);
     std::vector<double> wide = r.correspondence_schedule_m;
-    wide.insert(wide.begin(), 0.15);
+    if (wide.empty() || wide.front() < 0.15)
+      wide.insert(wide.begin(), 0.15);
     for (const auto& T_h : hypotheses)
     {
       ++result.hypotheses;
