@@ -78,7 +78,7 @@ TEST(PlaneFit, WeightsDecideBetweenDisagreeingPairs)
   EXPECT_LT(errorMm(fit.solve(), right), 0.05);
 }
 
-TEST(PlaneFit, TooFewOrDegeneratePairsGiveIdentity)
+TEST(PlaneFit, TooFewPairsGiveIdentityAndADegenerateSystemStaysFinite)
 {
   vsc::PlaneFit few(Eigen::Vector3d::Zero());
   for (int i = 0; i < 5; ++i)
