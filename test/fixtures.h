@@ -5,8 +5,8 @@
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/frame_io.h"
 
-#include <yaml-cpp/yaml.h>
-
+#include <algorithm>
+#include <fstream>
 #include <memory>
 #include <string>
 
@@ -14,10 +14,23 @@ namespace vsc_test
 {
 namespace vsc = virtual_sensor_calibration;
 
-inline const std::string& dataDir()
+inline std::string dataDir() { return std::string(VSC_SOURCE_DIR) + "/test/data/"; }
+
+/// The `xyz_rpy:` line of a fixture's NAME_truth.yaml: the cloud frame's pose in base_link.
+inline Eigen::Isometry3d readTruth(const std::string& path)
 {
-  static const std::string dir = std::string(VSC_SOURCE_DIR) + "/test/data/";
-  return dir;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line))
+  {
+    const std::string key = "xyz_rpy:";
+    if (line.compare(0, key.size(), key) != 0)
+      continue;
+    std::string value = line.substr(key.size());
+    value.erase(std::remove(value.begin(), value.end(), '"'), value.end());
+    return vsc::parseXyzRpy(value, path);
+  }
+  throw vsc::InputError(path + ": no xyz_rpy line");
 }
 
 inline std::shared_ptr<vsc::RobotModel> sia5()
@@ -33,11 +46,7 @@ inline vsc::CalibrationFrame frame(const std::string& stem)
 }
 
 /// The ground-truth T_base_camera of a fixture set, from `set`_truth.yaml.
-inline Eigen::Isometry3d truth(const std::string& set)
-{
-  const YAML::Node n = YAML::LoadFile(dataDir() + set + "_truth.yaml");
-  return vsc::parseXyzRpy(n["xyz_rpy"].as<std::string>(), set + "_truth.yaml");
-}
+inline Eigen::Isometry3d truth(const std::string& set) { return readTruth(dataDir() + set + "_truth.yaml"); }
 
 inline double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
 {

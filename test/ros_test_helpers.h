@@ -1,6 +1,8 @@
 // Shared pieces of the rostests: TF and diagnostics watchers, fixture loading, pose errors.
 #pragma once
 
+#include "fixtures.h"
+
 #include "virtual_sensor_calibration/common.h"
 #include "virtual_sensor_calibration/frame_io.h"
 
@@ -13,8 +15,6 @@
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
 
-#include <algorithm>
-#include <fstream>
 #include <map>
 #include <mutex>
 #include <string>
@@ -28,25 +28,6 @@ inline Eigen::Isometry3d testCameraToCloud()
 {
   return vsc::poseFromXyzRpy(Eigen::Vector3d(0.0, 0.052, 0.0), Eigen::Vector3d(-M_PI / 2, 0.0, -M_PI / 2));
 }
-
-/// The `xyz_rpy:` line of a fixture's NAME_truth.yaml: the cloud frame's pose in base_link.
-inline Eigen::Isometry3d readTruth(const std::string& path)
-{
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line))
-  {
-    const std::string key = "xyz_rpy:";
-    if (line.compare(0, key.size(), key) != 0)
-      continue;
-    std::string value = line.substr(key.size());
-    value.erase(std::remove(value.begin(), value.end(), '"'), value.end());
-    return vsc::parseXyzRpy(value, path);
-  }
-  throw vsc::InputError(path + ": no xyz_rpy line");
-}
-
-inline std::string dataDir() { return std::string(VSC_SOURCE_DIR) + "/test/data/"; }
 
 inline sensor_msgs::PointCloud2 toMsg(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& frame)
 {

@@ -1,6 +1,7 @@
 // End-to-end tests of the command-line tools: the built `calibrate` and `simulate` executables are run as
 // subprocesses on the fixtures in test/data and on files written here, and their exit codes, stdout (JSON)
 // and stderr (human messages) are checked against the contract in the design notes.
+#include "fixtures.h"
 #include "test_util.h"
 
 #include "virtual_sensor_calibration/common.h"
@@ -38,6 +39,10 @@ using vsc_test::writeFile;
 
 namespace
 {
+using vsc_test::errorDeg;
+using vsc_test::errorMm;
+using vsc_test::readTruth;
+
 const std::string kSource = VSC_SOURCE_DIR;
 const std::string kData = kSource + "/test/data";
 const std::string kUrdf = kSource + "/urdf/sia5.urdf";
@@ -431,24 +436,6 @@ std::string readText(const std::string& path)
   return ss.str();
 }
 
-// The `xyz_rpy: "x y z r p y"` line of a ground-truth file.
-Eigen::Isometry3d readTruth(const std::string& path)
-{
-  std::istringstream in(readText(path));
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("xyz_rpy:", 0) == 0)
-    {
-      std::string value = line.substr(8);
-      std::string cleaned;
-      for (char c : value)
-        if (c != '"')
-          cleaned += c;
-      return vsc::parseXyzRpy(cleaned, path);
-    }
-  throw std::runtime_error(path + ": no xyz_rpy line");
-}
-
 std::string xyzRpyText(const Eigen::Isometry3d& T)
 {
   const Eigen::Vector3d t = T.translation();
@@ -467,15 +454,6 @@ Eigen::Isometry3d perturbed(const Eigen::Isometry3d& truth, const Eigen::Vector3
   T.translation() += offset_m;
   T.linear() = truth.linear() * Eigen::AngleAxisd(angle_deg / vsc::kRadToDeg, axis.normalized()).toRotationMatrix();
   return T;
-}
-
-double translationErrorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return (a.translation() - b.translation()).norm() * 1e3;
-}
-double rotationErrorDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
-{
-  return vsc::rotationAngleRad(a.linear(), b.linear()) * vsc::kRadToDeg;
 }
 
 const Eigen::Isometry3d& multiTruth()
@@ -549,16 +527,16 @@ void expectGoodRun(const RunResult& r, int frame_count, const Eigen::Isometry3d&
   EXPECT_LT(rmse, 0.02) << "RMSE in metres";
   EXPECT_GT(inliers, 0.0);
   EXPECT_LE(inliers, 1.0);
-  EXPECT_LT(translationErrorMm(pose, truth), max_mm) << r;
-  EXPECT_LT(rotationErrorDeg(pose, truth), max_deg) << r;
+  EXPECT_LT(errorMm(pose, truth), max_mm) << r;
+  EXPECT_LT(errorDeg(pose, truth), max_deg) << r;
 }
 
 TEST(Calibrate, SingleFrameFromAFewCentimetresOff)
 {
   const Eigen::Isometry3d guess = vsc::parseXyzRpy(multiGuess(), "guess");
   // The guess really is a few cm / few deg off, so the test is not trivially passed by echoing it.
-  ASSERT_GT(translationErrorMm(guess, multiTruth()), 30.0);
-  ASSERT_GT(rotationErrorDeg(guess, multiTruth()), 2.5);
+  ASSERT_GT(errorMm(guess, multiTruth()), 30.0);
+  ASSERT_GT(errorDeg(guess, multiTruth()), 2.5);
 
   const RunResult r = calibrate(goodArgs());
   expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
@@ -622,9 +600,9 @@ TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
   EXPECT_TRUE(record.converged);
   EXPECT_EQ(record.frame_count, 1);
   EXPECT_EQ(record.parent_frame, "base_link");
-  EXPECT_LT(translationErrorMm(record.T_parent_child, json_pose), 1e-3);
-  EXPECT_LT(rotationErrorDeg(record.T_parent_child, json_pose), 1e-4);
-  EXPECT_LT(translationErrorMm(record.T_parent_child, multiTruth()), 3.0);
+  EXPECT_LT(errorMm(record.T_parent_child, json_pose), 1e-3);
+  EXPECT_LT(errorDeg(record.T_parent_child, json_pose), 1e-4);
+  EXPECT_LT(errorMm(record.T_parent_child, multiTruth()), 3.0);
 
   const std::string launch = readText(dir.file("result.launch"));
   EXPECT_TRUE(contains(launch, "static_transform_publisher")) << launch;
@@ -1038,7 +1016,7 @@ TEST(Simulate, WritesAnOrganizedCloudThatCalibrateAccepts)
   EXPECT_TRUE(contains(joint_text, "---")) << joint_text;
 
   const Eigen::Isometry3d T_truth = readTruth(truth);
-  EXPECT_LT(translationErrorMm(T_truth, multiTruth()), 1e-3) << "the same look-at as the multi fixtures";
+  EXPECT_LT(errorMm(T_truth, multiTruth()), 1e-3) << "the same look-at as the multi fixtures";
   const std::string guess = xyzRpyText(perturbed(T_truth, {-0.02, 0.03, -0.01}, 3.0, {1.0, 0.2, -0.4}));
   const RunResult cal =
       calibrate({"--urdf", kUrdf, "--frame", joints, pcd, "--initial", guess, "--json"});
