@@ -74,6 +74,7 @@ add_library(${PROJECT_NAME}_core
   src/core/tracker.cpp
   src/core/result_io.cpp
   src/core/frame_io.cpp
+  src/core/camera_info.cpp
   src/core/image_report.cpp
 )
 # GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.

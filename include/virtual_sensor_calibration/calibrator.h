@@ -47,6 +47,19 @@ struct Observability
   std::string weak_direction;  ///< e.g. "rotation about base axis (0.00, 0.00, 1.00)"
 };
 
+/// Predicted 1-sigma uncertainty of the estimate: the inverse of the information matrix of the final
+/// registration problem, scaled by the residual variance. Zero (valid = false) when not computed.
+struct PoseUncertainty
+{
+  bool valid = false;
+  /// Covariance of a small motion (rotation vector about the scene centre, rad; then translation, m),
+  /// expressed in the base frame.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  double translation_m = 0.0;  ///< 1-sigma of the camera centre, RSS of the three axes
+  double rotation_rad = 0.0;   ///< 1-sigma of the orientation, RSS of the three axes
+  double displacement_m = 0.0;  ///< 1-sigma displacement at the robot: RMS over the robot's own points
+};
+
 /// The one result type of the package.
 struct CalibrationResult
 {
@@ -70,6 +83,7 @@ struct CalibrationResult
   int source_points = 0;  ///< cropped, downsampled real points over all frames
   int target_points = 0;
   Observability observability;
+  PoseUncertainty uncertainty;
   StageTimings ms;
   std::vector<std::string> warnings;
 };
