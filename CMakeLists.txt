@@ -29,6 +29,7 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 
 catkin_package(
@@ -115,6 +116,8 @@ foreach(tool calibrate simulate bench model_info)
   target_compile_options(${tool} PRIVATE ${VSC_WARNINGS})
   target_link_libraries(${tool} ${PROJECT_NAME}_core)
 endforeach()
+target_sources(bench PRIVATE src/tools/real_bench.cpp)
+target_link_libraries(bench PNG::PNG)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
   VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
 if(NOT VSC_CORE_ONLY)

@@ -31,6 +31,7 @@
   <depend>assimp</depend>
   <depend>yaml-cpp</depend>
   <depend>zlib</depend>
+  <depend>libpng-dev</depend>
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>

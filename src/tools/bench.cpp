@@ -1,5 +1,6 @@
 // Accuracy and speed on randomised simulated trials: the original method's pipeline ("paper") and the
 // package's default, side by side on the same frames and initial guesses.
+#include "real_bench.h"
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
@@ -73,7 +74,7 @@ void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
-               "             [--plot DIR]\n";
+               "             [--plot DIR] [--real DIR ...] (recorded frames, see README; only these when given)\n";
 }
 }  // namespace
 
@@ -86,6 +87,8 @@ int main(int argc, char** argv)
   bool json = false, verbose = false;
   std::string params;
   std::string plot_dir, level_filter = "small,medium,large";
+  std::vector<std::string> real_dirs;
+  bool real_singles_only = false;
   for (int i = 1; i < argc; ++i)
   {
     const std::string a = argv[i];
@@ -113,6 +116,10 @@ int main(int argc, char** argv)
       verbose = true;
     else if (a == "--levels")
       level_filter = next();
+    else if (a == "--real")
+      real_dirs.push_back(next());
+    else if (a == "--real-singles")
+      real_singles_only = true;
     else
     {
       usage();
@@ -145,6 +152,41 @@ int main(int argc, char** argv)
   {
     std::cerr << "bench: " << e.what() << "\n";
     return 2;
+  }
+  if (!real_dirs.empty())
+  {
+    // Real recorded frames: no ground truth, figures from the data alone.
+    vsc::tools::RealBenchOptions options;
+    options.seed = seed;
+    options.verbose = verbose;
+    options.levels = level_filter;
+    options.splits_and_all = !real_singles_only;
+    Json real;
+    try
+    {
+      for (const auto& dir : real_dirs)
+      {
+        std::string name = dir;
+        while (!name.empty() && name.back() == '/')
+          name.pop_back();
+        name = name.substr(name.find_last_of('/') + 1);
+        real.add(name, vsc::tools::runRealBench(dir, tuned, options, json ? nullptr : stdout));
+      }
+    }
+    catch (const vsc::InputError& e)
+    {
+      std::cerr << "bench: " << e.what() << "\n";
+      return 2;
+    }
+    if (json)
+    {
+      Json out;
+      out.add("machine", std::string(VSC_MACHINE_DESCRIPTION)).add("real", real).add("peak_rss_mb", peakRssMb());
+      std::cout << out.str() << std::endl;
+    }
+    else
+      std::printf("peak RSS %.0f MB\n", peakRssMb());
+    return 0;
   }
   const std::map<std::string, vsc::CalibrationSettings> pipelines = {
       {"paper", vsc::CalibrationSettings::paperPipeline()}, {"default", tuned}};
