@@ -1,4 +1,5 @@
-// The last refinement on its own: the weighted point-to-plane solve against known motions, and the projective
+// The last refinement on its own: the weighted point-to-plane solve against known motions, the robust loss and
+// the depth-edge test, and the projective
 // refinement on the stored fixtures (test/data) against their ground truth.
 #include "../src/core/pipeline.h"
 
@@ -6,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 
 namespace vsc = virtual_sensor_calibration;
@@ -93,16 +95,93 @@ TEST(PlaneFit, TooFewPairsGiveIdentityAndADegenerateSystemStaysFinite)
   EXPECT_TRUE(solved.matrix().allFinite());
 }
 
-TEST(NoiseModel, GrazingAndFarPointsHaveLargerVariance)
+TEST(RobustLoss, ScaleFromTheMedianAbsoluteResidualAndTukeyWeights)
 {
-  const double fx = 365.5;
-  EXPECT_GT(vsc::residualVarianceMm2(2.5, 1.0, fx), vsc::residualVarianceMm2(1.0, 1.0, fx));
-  // At 1.3 rad the axial sigma is four times head-on, but only its projection on the normal counts, plus the
-  // lateral noise across it.
-  EXPECT_GT(vsc::residualVarianceMm2(1.5, std::cos(1.3), fx), 2.0 * vsc::residualVarianceMm2(1.5, 1.0, fx));
-  EXPECT_GT(vsc::residualVarianceMm2(1.5, std::cos(1.45), fx), vsc::residualVarianceMm2(1.5, std::cos(1.3), fx));
-  // Head-on at 1 m: the axial fit's 1.3 mm plus the model's 0.5 mm.
-  EXPECT_NEAR(vsc::residualVarianceMm2(1.0, 1.0, fx), 1.3 * 1.3 + 0.25, 0.01);
+  // 1.4826 times the median absolute residual: a Gaussian's sigma; gross outliers do not move it.
+  std::vector<double> r;
+  for (int i = 0; i < 1000; ++i)
+    r.push_back(0.002 * std::sin(0.37 * i) * 1.41421356);  // RMS 2 mm, median |r| 1.41 mm
+  const double clean = vsc::robustScale(r, 1e-4);
+  for (int i = 0; i < 300; ++i)
+    r.push_back(0.5);
+  EXPECT_NEAR(clean, 1.4826 * 0.002, 0.0006);
+  EXPECT_LT(vsc::robustScale(r, 1e-4), 2.0 * clean);
+  EXPECT_DOUBLE_EQ(vsc::robustScale({}, 0.001), 0.001);
+  EXPECT_DOUBLE_EQ(vsc::robustScale({0.0, 0.0, 0.0}, 0.001), 0.001);
+  EXPECT_DOUBLE_EQ(vsc::tukeyWeight(0.0, 0.001), 1.0);
+  EXPECT_GT(vsc::tukeyWeight(0.002, 0.001), vsc::tukeyWeight(0.004, 0.001));
+  EXPECT_DOUBLE_EQ(vsc::tukeyWeight(0.0047, 0.001), 0.0);
+  EXPECT_DOUBLE_EQ(vsc::tukeyWeight(-0.0047, 0.001), 0.0);
+}
+
+TEST(DepthEdges, DepthStepsAreEdgesFlatSurfacesAndDropoutsAreNot)
+{
+  // A plane at 1 m with a step to 1.5 m at column 20 and a hole at (5, 5).
+  pcl::PointCloud<pcl::PointXYZ> cloud(40, 30);
+  for (int v = 0; v < 30; ++v)
+    for (int u = 0; u < 40; ++u)
+      cloud(u, v).z = u < 20 ? 1.0f : 1.5f;
+  cloud(5, 5).z = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_FALSE(vsc::atDepthEdge(cloud, 10, 15, 2, 0.02));
+  EXPECT_TRUE(vsc::atDepthEdge(cloud, 18, 15, 2, 0.02));
+  EXPECT_TRUE(vsc::atDepthEdge(cloud, 21, 15, 2, 0.02));
+  EXPECT_FALSE(vsc::atDepthEdge(cloud, 23, 15, 2, 0.02));
+  EXPECT_FALSE(vsc::atDepthEdge(cloud, 6, 6, 2, 0.02)) << "a dropout alone is no edge";
+  EXPECT_TRUE(vsc::atDepthEdge(cloud, 1, 15, 2, 0.02)) << "the image border";
+  EXPECT_FALSE(vsc::atDepthEdge(cloud, 18, 15, 0, 0.02)) << "radius 0 is off";
+}
+
+TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
+{
+  // A band of the robot's pixels replaced by a surface 1.5 cm nearer the camera (a cable, a hand): the robust
+  // weights leave it out, so the estimate stays where the rest of the robot puts it.
+  const Eigen::Isometry3d T_true = truth();
+  vsc::CalibrationFrame clean = frame("multi_0");
+  std::vector<vsc::PosedRobot> posed(1);
+  sia5()->forwardKinematics(clean.joints, posed[0]);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cluttered(new pcl::PointCloud<pcl::PointXYZ>(*clean.cloud));
+  const std::vector<int> robot = vsc::robotPointIndices(*sia5(), clean.joints, *clean.cloud, T_true, 0.02);
+  ASSERT_GT(robot.size(), 2000u);
+  int moved = 0;
+  for (std::size_t i = 0; i < robot.size(); ++i)
+    if ((robot[i] / static_cast<int>(cluttered->width)) % 10 < 3)  // three rows in ten
+    {
+      auto& p = (*cluttered)[robot[i]];
+      const float k = (p.z - 0.015f) / p.z;
+      p.x *= k, p.y *= k, p.z *= k;
+      ++moved;
+    }
+  ASSERT_GT(moved, 500);
+  const vsc::RegistrationSettings s;
+  const vsc::PreprocessSettings pre;
+  const vsc::CalibrationFrame dirty{cluttered, clean.joints};
+  const vsc::ProjectiveOutcome a = vsc::refineProjective(*sia5(), posed, {clean}, {}, T_true, s, pre);
+  const vsc::ProjectiveOutcome b = vsc::refineProjective(*sia5(), posed, {dirty}, {}, T_true, s, pre);
+  ASSERT_TRUE(a.ok && b.ok);
+  EXPECT_LT(errorMm(b.T_base_camera, a.T_base_camera), 1.5);
+  EXPECT_LT(b.inliers, a.inliers) << "the clutter's pixels get no weight";
+  // An unweighted fit would have moved the camera towards the clutter by about 30 % of 15 mm.
+  vsc::RegistrationSettings plain = s;
+  plain.robust_scale_floor_m = 0.1;  // a scale this large weighs every pair alike
+  const vsc::ProjectiveOutcome c = vsc::refineProjective(*sia5(), posed, {dirty}, {}, T_true, plain, pre);
+  EXPECT_GT(errorMm(c.T_base_camera, a.T_base_camera), 2.0 * errorMm(b.T_base_camera, a.T_base_camera));
+}
+
+TEST(ProjectiveRefinement, PredictsAnUncertaintyOfTheRightSize)
+{
+  // The predicted 1-sigma is positive, and the error of the fixture's result is within a few sigma of it.
+  const Eigen::Isometry3d T_true = truth();
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0")};
+  std::vector<vsc::PosedRobot> posed(1);
+  sia5()->forwardKinematics(frames[0].joints, posed[0]);
+  const vsc::ProjectiveOutcome out =
+      vsc::refineProjective(*sia5(), posed, frames, {}, motion({0.003, 0, 0}, {0, 0, 1}, 0.003) * T_true, {}, {});
+  ASSERT_TRUE(out.ok);
+  ASSERT_TRUE(out.covariance_valid);
+  const double sigma_t_m = std::sqrt(out.covariance.bottomRightCorner<3, 3>().trace());
+  EXPECT_GT(sigma_t_m, 1e-5);
+  EXPECT_LT(sigma_t_m, 0.01);
+  EXPECT_EQ(static_cast<int>(out.robot_points_base.size()), out.inliers);
 }
 
 TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
@@ -117,7 +196,7 @@ TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
   for (const auto& m : {motion({0.004, -0.002, 0.003}, {1, 0.2, 0}, 0.004), motion({-0.003, 0.004, 0}, {0, 1, 1}, -0.003)})
   {
     const Eigen::Isometry3d T_start = m * T_true;
-    const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s);
+    const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s, {});
     ASSERT_TRUE(out.ok);
     EXPECT_GT(out.points, 500);
     EXPECT_LT(errorMm(out.T_base_camera, T_true), 1.0) << "from " << errorMm(T_start, T_true) << " mm";
@@ -142,7 +221,7 @@ TEST(ProjectiveRefinement, ThreeFramesRefineTogether)
   vsc::RegistrationSettings s;
   s.projective_iterations = 6;
   const Eigen::Isometry3d T_start = motion({0.003, 0.003, -0.003}, {0.5, -1, 0.2}, 0.005) * T_true;
-  const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s);
+  const vsc::ProjectiveOutcome out = vsc::refineProjective(*sia5(), posed, frames, {}, T_start, s, {});
   ASSERT_TRUE(out.ok);
   EXPECT_LT(errorMm(out.T_base_camera, T_true), 0.5);
   EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.03);
@@ -160,11 +239,11 @@ TEST(ProjectiveRefinement, LeavesUnorganizedCloudsAndCloudsWithoutTheRobotAlone)
       finite->push_back(p);
   const vsc::CalibrationFrame flat{finite, organized.joints};
   const vsc::RegistrationSettings s;
-  const vsc::ProjectiveOutcome unorganized = vsc::refineProjective(*sia5(), posed, {flat}, {}, T_true, s);
+  const vsc::ProjectiveOutcome unorganized = vsc::refineProjective(*sia5(), posed, {flat}, {}, T_true, s, {});
   EXPECT_FALSE(unorganized.ok);
   EXPECT_TRUE(unorganized.T_base_camera.isApprox(T_true));
   const vsc::CalibrationFrame empty_cell{vsc::loadCloudPcd(vsc_test::dataDir() + "norobot_0.pcd"), organized.joints};
-  const vsc::ProjectiveOutcome no_robot = vsc::refineProjective(*sia5(), posed, {empty_cell}, {}, T_true, s);
+  const vsc::ProjectiveOutcome no_robot = vsc::refineProjective(*sia5(), posed, {empty_cell}, {}, T_true, s, {});
   EXPECT_FALSE(no_robot.ok);
 }
 

@@ -23,6 +23,9 @@ struct PreprocessSettings
   double crop_margin_m = 0.10;  ///< around the posed robot's box, seen through the estimate
   bool remove_table_plane = true;
   double plane_distance_m = 0.012;  ///< RANSAC inlier distance of the table plane
+  /// Organized clouds: a real pixel at a depth discontinuity is left out (mixed pixels, smeared stereo edges).
+  int edge_radius_px = 2;  ///< 0 = off
+  double edge_jump_fraction = 0.02;  ///< a neighbour's depth difference, as a fraction of the depth, that is a jump
   Downsample downsample = Downsample::Voxel;
   double voxel_leaf_m = 0.01;
   int max_points = 1500;  ///< real points per frame after downsampling, random subsample, fixed seed (0 = all)
@@ -47,10 +50,12 @@ struct RegistrationSettings
   double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
   double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
   double trim_ratio = 0.9;  ///< keep this fraction of the closest correspondences (1 = off)
-  /// Last refinement: real pixels paired with the model rendered along the same ray (organized clouds only).
+  /// Last refinement: real pixels paired with the model rendered along the same ray, robustly reweighted
+  /// (organized clouds only).
   bool projective_refinement = true;
-  int projective_iterations = 3;
-  double projective_gate_m = 0.01;  ///< a pixel whose real depth is farther than this from the model is left out
+  int projective_iterations = 10;
+  double projective_gate_m = 0.03;  ///< a pixel whose real depth is farther than this from the model is left out
+  double robust_scale_floor_m = 0.0005;  ///< the robust scale of the residuals is at least this
   int projective_max_points = 5000;  ///< pixels per frame, a regular grid over the model's image
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   double rescan_translation_tolerance_m = 0.0003;
@@ -73,7 +78,7 @@ struct QualitySettings
   double min_virtual_coverage = 0.2;  ///< fraction of the virtual scan matched by real points
   double depth_tolerance_m = 0.02;  ///< depth difference that still agrees, for the two figures below
   double min_depth_match = 0.5;  ///< fraction of the robot's pixels whose real depth agrees
-  double max_see_through = 0.05;  ///< fraction of the robot's pixels where the camera sees through the model
+  double max_see_through = 0.15;  ///< fraction of the robot's pixels where the camera sees through the model
   double weak_observability_ratio = 0.01;  ///< smallest / largest information eigenvalue below this warns
 };
 

@@ -2,6 +2,7 @@
 
 #include "pipeline.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cmath>
@@ -31,10 +32,38 @@ struct Solution
   bool ok = false;
   RegCloud::Ptr source{new RegCloud};
   RegCloud::Ptr target{new RegCloud};
+  PoseUncertainty uncertainty;
 
   /// Ranks solutions of one problem: more inliers, then a lower cost.
   double score() const { return fit.inliers - 1000.0 * fit.truncated_cost; }
 };
+
+// The refinement's covariance of a small motion about its centre, as the user reads it: at the camera centre, in
+// orientation, and as the displacement of the robot's own points.
+PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Isometry3d& T_base_camera)
+{
+  PoseUncertainty u;
+  if (!refined.covariance_valid || refined.robot_points_base.empty())
+    return u;
+  u.valid = true;
+  u.covariance = refined.covariance;
+  const Eigen::Matrix3d rot = refined.covariance.topLeftCorner<3, 3>();
+  u.rotation_rad = std::sqrt(std::max(0.0, rot.trace()));
+  // A point q moves by w x (q - c) + t = [-(q - c)x, I] x.
+  auto pointVariance = [&](const Eigen::Vector3d& q) {
+    Eigen::Matrix<double, 3, 6> J;
+    const Eigen::Vector3d d = q - refined.centre_base;
+    J.leftCols<3>() << 0, d.z(), -d.y(), -d.z(), 0, d.x(), d.y(), -d.x(), 0;
+    J.rightCols<3>().setIdentity();
+    return std::max(0.0, (J * refined.covariance * J.transpose()).trace());
+  };
+  u.translation_m = std::sqrt(pointVariance(T_base_camera.translation()));
+  double sum = 0.0;
+  for (const auto& q : refined.robot_points_base)
+    sum += pointVariance(q);
+  u.displacement_m = std::sqrt(sum / static_cast<double>(refined.robot_points_base.size()));
+  return u;
+}
 
 std::string fmt(const char* format, double a, double b = 0.0)
 {
@@ -146,14 +175,19 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   auto t0 = Clock::now();
   if (r.projective_refinement)
   {
-    const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r);
-    // Trusted only as a refinement: a step beyond the ICP's own last correspondence distance is not one.
-    const Eigen::Isometry3d step = sol.T.inverse() * refined.T_base_camera;
-    if (refined.ok && step.translation().norm() < r.correspondence_schedule_m.back() &&
-        Eigen::AngleAxisd(step.linear()).angle() < 0.02)
+    const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
+    // Trusted only as a refinement: a step that moves the robot's points by more than the refinement's own gate
+    // (the median point) is not one.
+    const Eigen::Isometry3d step = refined.T_base_camera * sol.T.inverse();  // base frame motion
+    std::vector<double> moved_m;
+    for (const auto& q : refined.robot_points_base)
+      moved_m.push_back((step * q - q).norm());
+    std::nth_element(moved_m.begin(), moved_m.begin() + static_cast<std::ptrdiff_t>(moved_m.size() / 2), moved_m.end());
+    if (refined.ok && !moved_m.empty() && moved_m[moved_m.size() / 2] < r.projective_gate_m)
     {
       sol.T = refined.T_base_camera;
       sol.iterations += refined.iterations;
+      sol.uncertainty = uncertaintyAt(refined, sol.T);
     }
   }
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
@@ -209,6 +243,7 @@ void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t f
   result.observability = analyseObservability(sol.fit.information, s.quality.weak_observability_ratio);
   result.depth_match_ratio = sol.agreement.match_ratio;
   result.see_through_ratio = sol.agreement.see_through_ratio;
+  result.uncertainty = sol.uncertainty;
   result.reason = gateReason(sol, s, frames);
   result.converged = result.reason.empty();
 }

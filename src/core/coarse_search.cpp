@@ -42,15 +42,26 @@ struct Agreement
 
 // Compares a render of the robot from T with the real depth image: pixels where the real depth agrees, where the
 // camera sees through the virtual robot (real farther), and where there is no return at all.
+// `interior_only`: the model's silhouette pixels do not count, where a sub-pixel offset, a mesh slightly larger than
+// the robot, or a sensor's smeared edge decides between robot and background.
 void addAgreement(const TriangleScene& scene, const std::vector<float>& real, const CameraIntrinsics& K,
-                  const Eigen::Isometry3d& T, float tolerance_m, DepthImage& render, Agreement& a)
+                  const Eigen::Isometry3d& T, float tolerance_m, bool interior_only, DepthImage& render, Agreement& a)
 {
   renderDepth(scene, K, T, true, render);
+  const std::size_t W = static_cast<std::size_t>(K.width);
   for (std::size_t k = 0; k < render.depth_m.size(); ++k)
   {
     const float zv = render.depth_m[k];
     if (!std::isfinite(zv))
       continue;
+    if (interior_only)
+    {
+      const std::size_t u = k % W;
+      if (u == 0 || u + 1 == W || k < W || k + W >= render.depth_m.size() || !std::isfinite(render.depth_m[k - 1]) ||
+          !std::isfinite(render.depth_m[k + 1]) || !std::isfinite(render.depth_m[k - W]) ||
+          !std::isfinite(render.depth_m[k + W]))
+        continue;
+    }
     a.robot_pixels += 1.0;
     const float zr = real[k];
     if (!std::isfinite(zr))
@@ -67,9 +78,11 @@ class DepthScorer
 {
 public:
   DepthScorer(const RobotModel& model, const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
-              const CameraIntrinsics& intrinsics, double resolution_fraction = 0.125, double tolerance_m = kMatchDepthM)
+              const CameraIntrinsics& intrinsics, double resolution_fraction = 0.125, double tolerance_m = kMatchDepthM,
+              bool interior_only = false)
     : K_(intrinsics.scaled(resolution_fraction))
     , tolerance_m_(static_cast<float>(tolerance_m))
+    , interior_only_(interior_only)
     , real_(frames.size())
     , scenes_(frames.size())
   {
@@ -83,7 +96,7 @@ public:
   {
     Agreement a;
     for (std::size_t f = 0; f < scenes_.size(); ++f)
-      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, render_, a);
+      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, interior_only_, render_, a);
     return a;
   }
   double score(const Eigen::Isometry3d& T)
@@ -95,6 +108,7 @@ public:
 private:
   CameraIntrinsics K_;
   float tolerance_m_;
+  bool interior_only_;
   std::vector<std::vector<float>> real_;
   std::vector<TriangleScene> scenes_;
   DepthImage render_;
@@ -153,7 +167,7 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
                               const Eigen::Isometry3d& T_base_camera, double tolerance_m)
 {
-  const Agreement a = DepthScorer(model, posed, frames, intrinsics, 0.25, tolerance_m).agreement(T_base_camera);
+  const Agreement a = DepthScorer(model, posed, frames, intrinsics, 0.25, tolerance_m, true).agreement(T_base_camera);
   DepthAgreement out;
   if (a.robot_pixels > 0.0)
   {

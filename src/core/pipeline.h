@@ -93,10 +93,16 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
                                                 const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
                                                 const RegistrationSettings& settings, int count);
 
-/// Variance (mm^2) of a real point's residual along a surface normal: the Kinect V2 axial noise at depth z_m and
-/// incidence angle acos(cos_theta), projected on the normal, sub-pixel lateral noise across it, and the model's
-/// own discretisation.
-double residualVarianceMm2(double z_m, double cos_theta, double fx);
+/// True where an organized cloud's pixel (u, v) lies at a depth discontinuity: a neighbour within radius_px is
+/// outside the image or differs in depth by more than jump_fraction times the pixel's depth (a missing neighbour
+/// alone is not one). Mixed
+/// ("flying") pixels and the smeared edges of stereo depth are such pixels. radius_px 0: never.
+bool atDepthEdge(const pcl::PointCloud<pcl::PointXYZ>& organized, int u, int v, int radius_px, double jump_fraction);
+
+/// Robust scale of residuals: 1.4826 times the median absolute residual, at least `floor`.
+double robustScale(std::vector<double> residuals, double floor);
+/// Tukey's biweight for a residual at a robust scale (c = 4.685 scales): 1 at 0, 0 from c scales on.
+double tukeyWeight(double residual, double scale);
 
 /// Weighted point-to-plane least squares, linearised: accumulates pairs (source point, target point, target
 /// normal, weight), then solves for the small rigid motion that moves the sources onto the target planes,
@@ -121,11 +127,20 @@ struct ProjectiveOutcome
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
   int iterations = 0;
   int points = 0;  ///< pairs in the last iteration
+  int inliers = 0;  ///< pairs with a non-zero robust weight
+  double residual_scale_m = 0.0;  ///< robust scale of the last residuals
+  int stride_px = 1;
   bool ok = false;
+  /// Covariance of a small motion (rotation vector, rad; translation, m) about centre_base, base frame.
+  bool covariance_valid = false;
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Vector3d centre_base = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> robot_points_base;  ///< the model points of the inlier pairs
 };
-/// The final refinement from T_init: real pixels of organized clouds paired with the model rendered at full
-/// resolution along the same ray, weighted by the noise model, iterated with a re-render each time.
+/// The final refinement from T_init: real pixels of organized clouds paired with the model rendered along the
+/// same ray, reweighted by a Tukey biweight at the residuals' robust scale, with a re-render each iteration.
 ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                    const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
-                                   const Eigen::Isometry3d& T_init, const RegistrationSettings& settings);
+                                   const Eigen::Isometry3d& T_init, const RegistrationSettings& settings,
+                                   const PreprocessSettings& preprocess);
 }  // namespace virtual_sensor_calibration

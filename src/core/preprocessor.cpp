@@ -205,7 +205,9 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   {
     for (int v = v0; v <= v1; ++v)
       for (int u = u0; u <= u1; ++u)
-        consider(static_cast<std::size_t>(v) * cloud->width + u);
+        if (std::isfinite((*cloud)[static_cast<std::size_t>(v) * cloud->width + u].z) &&
+            !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction))
+          consider(static_cast<std::size_t>(v) * cloud->width + u);
   }
   else
     for (std::size_t i = 0; i < cloud->size(); ++i)

@@ -216,11 +216,12 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
     }
     st.information /= st.inliers;
   }
-  // Coverage: virtual points within reach of an inlier; a voxel of the virtual cloud counts once.
+  // Coverage: virtual points within reach of an inlier; a voxel of the virtual cloud counts once. A real cloud
+  // subsampled to fewer points than the virtual one can reach at most one virtual point per real point.
   int hit = 0;
   for (char h : target_hit)
     hit += h;
-  st.coverage = static_cast<double>(hit) / static_cast<double>(target_base->size());
+  st.coverage = static_cast<double>(hit) / static_cast<double>(std::min(target_base->size(), source_camera.size()));
   return st;
 }
 

@@ -76,6 +76,8 @@ std::vector<Entry> buildTable()
     };
     t.push_back(e);
   }
+  t.push_back(VSC_NUM("edge_radius_px", T::Int, "px", 0, 20, "organized clouds: a real pixel with a missing or much nearer or farther neighbour within this radius is at a depth discontinuity and left out (0 = off)", preprocess.edge_radius_px));
+  t.push_back(VSC_NUM("edge_jump_fraction", T::Double, "", 0.001, 1, "depth difference to a neighbour, as a fraction of the pixel's depth, that makes a discontinuity", preprocess.edge_jump_fraction));
   t.push_back(VSC_NUM("voxel_leaf_m", T::Double, "m", 0.001, 0.2, "leaf size of the voxel grid / uniform sampling", preprocess.voxel_leaf_m));
   t.push_back(VSC_NUM("max_points", T::Int, "points", 0, 1e7, "real points per frame after downsampling, a random subsample with a fixed seed (0 = all)", preprocess.max_points));
   t.push_back(VSC_NUM("outlier_removal", T::Bool, "", 0, 1, "statistical outlier removal on the real cloud", preprocess.outlier_removal));
@@ -99,9 +101,10 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_iterations_per_stage", T::Int, "iterations", 1, 1000, "ICP iterations per schedule stage", registration.max_iterations_per_stage));
   t.push_back(VSC_NUM("transformation_epsilon", T::Double, "m^2", 0, 1, "squared translation change that ends a stage", registration.transformation_epsilon));
   t.push_back(VSC_NUM("max_normal_angle_rad", T::Double, "rad", 0, 3.1416, "reject correspondences whose normals differ more (0 = off)", registration.max_normal_angle_rad));
-  t.push_back(VSC_NUM("projective_refinement", T::Bool, "", 0, 1, "last refinement: each real pixel paired with the model rendered along the same ray, noise-weighted (organized clouds only)", registration.projective_refinement));
+  t.push_back(VSC_NUM("projective_refinement", T::Bool, "", 0, 1, "last refinement: each real pixel paired with the model rendered along the same ray, reweighted by a Tukey biweight at the residuals' robust scale (organized clouds only)", registration.projective_refinement));
   t.push_back(VSC_NUM("projective_iterations", T::Int, "iterations", 1, 100, "re-renders of the last refinement", registration.projective_iterations));
   t.push_back(VSC_NUM("projective_gate_m", T::Double, "m", 0.001, 0.2, "last refinement: pixels whose real depth is farther than this from the model are left out", registration.projective_gate_m));
+  t.push_back(VSC_NUM("robust_scale_floor_m", T::Double, "m", 1e-5, 0.1, "last refinement: the robust scale of the residuals (1.4826 median absolute residual) is at least this", registration.robust_scale_floor_m));
   t.push_back(VSC_NUM("projective_max_points", T::Int, "points", 100, 1e6, "last refinement: pixels per frame, a regular grid over the model's image", registration.projective_max_points));
   t.push_back(VSC_NUM("trim_ratio", T::Double, "", 0.1, 1.0, "keep this fraction of the closest correspondences (1 = off)", registration.trim_ratio));
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
@@ -168,6 +171,7 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.max_normal_angle_rad = 0.0;
   s.registration.trim_ratio = 1.0;
   s.registration.projective_refinement = false;
+  s.preprocess.edge_radius_px = 0;
   s.registration.max_rescans = 0;
   s.registration.coarse_init = false;
   s.registration.start_search = false;

@@ -332,9 +332,12 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
       multi_ms.push_back(ra.ms.total);
       multi_ms.push_back(rb.ms.total);
       if (options.verbose)
-        std::fprintf(stderr, "real %s split %d: halves of %zu and %zu frames %.2f mm apart (%s, %s)\n", level.name, s,
-                     half_a.size(), half_b.size(), split_mm.back(), ra.converged ? "accepted" : "rejected",
-                     rb.converged ? "accepted" : "rejected");
+        std::fprintf(stderr,
+                     "real %s split %d: halves of %zu and %zu frames %.2f mm apart (%s, %s; %.2f and %.2f mm from %s; "
+                     "%.0f and %.0f ms)\n",
+                     level.name, s, half_a.size(), half_b.size(), split_mm.back(), ra.converged ? "accepted" : "rejected",
+                     rb.converged ? "accepted" : "rejected", displacementMm(frames, ra.T_base_camera, T_centre),
+                     displacementMm(frames, rb.T_base_camera, T_centre), centre_name.c_str(), ra.ms.total, rb.ms.total);
     }
     // Every frame at once: the result a user would keep.
     std::vector<CalibrationFrame> all;
