@@ -146,7 +146,7 @@ if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   set(VSC_TEST_DEFS VSC_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VSC_TOOL_DIR="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
   foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools
-            test_joint_state_buffer test_grid_search test_refinement)
+            test_joint_state_buffer test_grid_search test_refinement test_intrinsics)
     catkin_add_gtest(${t} test/${t}.cpp)
     target_compile_definitions(${t} PRIVATE ${VSC_TEST_DEFS})
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})

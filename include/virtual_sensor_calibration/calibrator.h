@@ -95,6 +95,8 @@ struct CalibrationDebug
   pcl::PointCloud<pcl::PointXYZ> cropped_camera;  ///< cropped real points of frame 0, camera frame
 };
 
+/// Calibrates clouds of one camera whose intrinsics are given at construction (or by setIntrinsics). An
+/// organized cloud of another size than the intrinsics' is an InputError, never a silent misfit.
 class Calibrator
 {
 public:
@@ -112,6 +114,10 @@ public:
   /// A tracking update: one frame, warm-started from the last estimate, no coarse initialisation.
   CalibrationResult track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
                           CalibrationDebug* debug = nullptr);
+
+  /// Other intrinsics from now on (the camera's camera_info arrived, or the camera changed resolution).
+  void setIntrinsics(const CameraIntrinsics& intrinsics);
+  const CameraIntrinsics& intrinsics() const;
 
   const CalibrationSettings& settings() const { return settings_; }
   const RobotModel& model() const { return *model_; }

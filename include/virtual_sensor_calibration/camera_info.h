@@ -1,5 +1,5 @@
 // Camera intrinsics for any depth camera: read from a ROS 1 camera_info YAML (camera_calibration_parsers
-// format), fitted from an organized cloud, and checked against a cloud's size.
+// format), fitted from an organized cloud, checked against a cloud's size, and chosen for a cloud.
 //
 // Pixel convention: pixel (u, v) is column u, row v; a point (x, y, z) of the optical frame projects to
 // u = fx x / z + cx, v = fy y / z + cy, with pixel centres at integer u, v (as in sensor_msgs/CameraInfo).
@@ -10,6 +10,7 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include <optional>
 #include <string>
 
 namespace virtual_sensor_calibration
@@ -17,15 +18,26 @@ namespace virtual_sensor_calibration
 /// Where a calibration's intrinsics came from, for logs and results.
 enum class IntrinsicsSource
 {
-  CameraInfo,   ///< a camera_info file or topic
+  CameraInfo,       ///< a camera_info file or topic
+  Parameters,       ///< nominal values given by hand (node parameters)
   FittedFromCloud,  ///< fitted from the organized cloud itself
-  Parameters    ///< the nominal values (parameters or the Kinect V2 defaults)
+  Default           ///< the Kinect V2 depth camera's defaults (an unorganized cloud and nothing given)
 };
+/// "camera_info", "parameters", "fitted" or "default" (the JSON value of the calibrate tool).
 std::string intrinsicsSourceName(IntrinsicsSource source);
 
-/// Reads `image_width`, `image_height` and `camera_matrix` (`data: [fx 0 cx 0 fy cy 0 0 1]`) of a ROS 1
-/// camera_info YAML. A `projection_matrix` is used for fx fy cx cy when it is present (it describes the
-/// rectified image that depth clouds are made from). Throws InputError naming the file and the key.
+/// The intrinsics of a sensor_msgs/CameraInfo-like record: the projection matrix P (12, row-major) when
+/// its focal lengths are non-zero, since a depth cloud is made from the rectified image that P describes;
+/// else the camera matrix K (9, row-major). Either pointer may be null. Throws InputError naming `what` and
+/// the matrix (`k_name`, `p_name`) when neither has focal lengths, or the one used is not of the pinhole form
+/// [fx 0 cx; 0 fy cy; 0 0 1].
+CameraIntrinsics intrinsicsFromMatrices(int width, int height, const double* K, const double* P,
+                                        const std::string& what, const std::string& k_name = "K",
+                                        const std::string& p_name = "P");
+
+/// Reads `image_width`, `image_height`, `camera_matrix` and `projection_matrix` (each `data: [...]`) of a
+/// ROS 1 camera_info YAML; P is preferred as in intrinsicsFromMatrices. Throws InputError naming the file
+/// and the key.
 CameraIntrinsics loadCameraInfoYaml(const std::string& path);
 
 /// The same check for values from any source (a topic): positive size and focal lengths, finite centre.
@@ -42,9 +54,9 @@ struct IntrinsicsFit
 };
 
 /// Fits the pinhole model from an organized cloud: every valid pixel (u, v) with its point (x, y, z)
-/// gives u = fx x/z + cx and v = fy y/z + cy, solved by least squares. Exact for an undistorted organized
-/// cloud; not ok for an unorganized cloud, too few valid pixels, or a residual above `max_rms_px`
-/// (a cloud that does not follow a pinhole camera).
+/// gives x/z = (u - cx) / fx and y/z = (v - cy) / fy, solved by least squares (the pixel indices are exact,
+/// the points carry the noise). Exact for an undistorted organized cloud; not ok for an unorganized cloud,
+/// too few valid pixels, or a residual above `max_rms_px` (a cloud that does not follow a pinhole camera).
 IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, double max_rms_px = 1.0);
 
 /// Throws InputError printing both sizes when an organized cloud's size differs from the intrinsics'.
@@ -52,7 +64,56 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
 void checkIntrinsicsMatchCloud(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                const std::string& what);
 
+/// Throws InputError printing both sizes when two views of one camera differ in size: both organized of
+/// the same width and height, or both unorganized (any number of points).
+void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std::string& first_name,
+                         const pcl::PointCloud<pcl::PointXYZ>& other, const std::string& other_name);
+
+/// Fraction of the cloud's finite points that lie outside the image of `intrinsics` (or behind the camera).
+double fractionOutsideView(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
 /// "960x540, fx 534.63 fy 534.63 cx 478.08 cy 260.99 px"
 std::string describeIntrinsics(const CameraIntrinsics& intrinsics);
+
+/// Same size and the same fx, fy, cx, cy exactly.
+bool sameIntrinsics(const CameraIntrinsics& a, const CameraIntrinsics& b);
+
+/// Intrinsics chosen for a calibration, where they came from, and the input that gave them.
+struct ResolvedIntrinsics
+{
+  CameraIntrinsics intrinsics;
+  IntrinsicsSource source = IntrinsicsSource::Default;
+  std::string origin;  ///< "camera_info 'c.yaml'", "cloud 'a.pcd'", "~fx ... parameters"
+  IntrinsicsFit fit;   ///< when fitted: its points and residual
+
+  /// "960x540, fx 534.63 ... px, fitted from cloud 'a.pcd' (0.41 px RMS over 123456 pixels)"
+  std::string summary() const;
+};
+
+/// Chooses the intrinsics for each cloud of one camera, in this order:
+///   1. the camera's camera_info, once given;
+///   2. nominal intrinsics given by hand (parameters), once given;
+///   3. fitted from the organized cloud (kept, and not fitted again, while clouds of that size come);
+///   4. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
+/// Given intrinsics that disagree with an organized cloud's size are an error, never replaced by a fit.
+class IntrinsicsResolver
+{
+public:
+  explicit IntrinsicsResolver(double max_fit_rms_px = 1.0) : max_fit_rms_px_(max_fit_rms_px) {}
+
+  /// Checked (checkIntrinsics); `origin` names the file or topic.
+  void setCameraInfo(const CameraIntrinsics& intrinsics, const std::string& origin);
+  void setNominal(const CameraIntrinsics& intrinsics, const std::string& origin);
+  bool hasCameraInfo() const { return camera_info_.has_value(); }
+
+  /// The intrinsics for `cloud` (named `cloud_name` in messages, e.g. "cloud 'a.pcd'"). Throws InputError
+  /// naming both inputs and printing both sizes on a size mismatch; naming the cloud when a fit fails or
+  /// an unorganized cloud reaches outside the default field of view (more than 1 % of its points).
+  ResolvedIntrinsics resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& cloud_name);
+
+private:
+  double max_fit_rms_px_;
+  std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_;
+};
 
 }  // namespace virtual_sensor_calibration

@@ -2,6 +2,8 @@
 
 #include "pipeline.h"
 
+#include "virtual_sensor_calibration/camera_info.h"
+
 #include <chrono>
 #include <cstdio>
 #include <cmath>
@@ -68,6 +70,14 @@ Calibrator::Calibrator(std::shared_ptr<const RobotModel> model, const Calibratio
 }
 
 Calibrator::~Calibrator() = default;
+
+void Calibrator::setIntrinsics(const CameraIntrinsics& intrinsics)
+{
+  checkIntrinsics(intrinsics, "Calibrator::setIntrinsics");
+  impl_.reset(new Impl(*model_, intrinsics, settings_.virtual_sensor));
+}
+
+const CameraIntrinsics& Calibrator::intrinsics() const { return impl_->intrinsics; }
 
 namespace
 {
@@ -230,6 +240,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   {
     if (!frames[f].cloud || frames[f].cloud->empty())
       throw InputError("frame " + std::to_string(f) + ": the cloud is empty");
+    checkIntrinsicsMatchCloud(impl_->intrinsics, *frames[f].cloud, "frame " + std::to_string(f));
     try
     {
       model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
@@ -316,6 +327,7 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   const std::vector<CalibrationFrame> frames{frame};
   if (!frame.cloud || frame.cloud->empty())
     throw InputError("tracking frame: the cloud is empty");
+  checkIntrinsicsMatchCloud(impl_->intrinsics, *frame.cloud, "tracking frame");
   auto t0 = Clock::now();
   impl_->posed.resize(1);
   model_->forwardKinematics(frame.joints, impl_->posed[0]);

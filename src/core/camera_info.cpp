@@ -8,16 +8,35 @@
 
 namespace virtual_sensor_calibration
 {
+namespace
+{
+std::string sizeText(int width, int height) { return std::to_string(width) + "x" + std::to_string(height); }
+
+std::string cloudSizeText(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  if (cloud.height <= 1)
+    return "unorganized (" + std::to_string(cloud.size()) + " points)";
+  return sizeText(static_cast<int>(cloud.width), static_cast<int>(cloud.height)) + " px";
+}
+
+bool validPoint(const pcl::PointXYZ& p)
+{
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && p.z > 1e-3f && p.z < 1e4f;
+}
+}  // namespace
+
 std::string intrinsicsSourceName(IntrinsicsSource source)
 {
   switch (source)
   {
     case IntrinsicsSource::CameraInfo:
       return "camera_info";
-    case IntrinsicsSource::FittedFromCloud:
-      return "fitted from the organized cloud";
     case IntrinsicsSource::Parameters:
-      return "nominal (parameters)";
+      return "parameters";
+    case IntrinsicsSource::FittedFromCloud:
+      return "fitted";
+    case IntrinsicsSource::Default:
+      return "default";
   }
   return "unknown";
 }
@@ -30,15 +49,81 @@ std::string describeIntrinsics(const CameraIntrinsics& K)
   return buf;
 }
 
+bool sameIntrinsics(const CameraIntrinsics& a, const CameraIntrinsics& b)
+{
+  return a.width == b.width && a.height == b.height && a.fx == b.fx && a.fy == b.fy && a.cx == b.cx && a.cy == b.cy;
+}
+
+std::string ResolvedIntrinsics::summary() const
+{
+  std::string s = describeIntrinsics(intrinsics);
+  switch (source)
+  {
+    case IntrinsicsSource::CameraInfo:
+      return s + ", from " + origin;
+    case IntrinsicsSource::Parameters:
+      return s + ", from " + origin;
+    case IntrinsicsSource::FittedFromCloud:
+    {
+      char buf[120];
+      std::snprintf(buf, sizeof(buf), " (%.2f px RMS over %d pixels)", fit.rms_px, fit.points);
+      return s + ", fitted from the organized " + origin + buf;
+    }
+    case IntrinsicsSource::Default:
+      return s + ", the Kinect V2 depth camera's defaults (" + origin + " is unorganized, so they cannot be fitted)";
+  }
+  return s;
+}
+
 void checkIntrinsics(const CameraIntrinsics& K, const std::string& what)
 {
   if (K.width <= 0 || K.height <= 0 || K.width > 20000 || K.height > 20000)
-    throw InputError(what + ": image size " + std::to_string(K.width) + "x" + std::to_string(K.height) +
-                     " is not a camera's (1 to 20000 px each)");
+    throw InputError(what + ": image size " + sizeText(K.width, K.height) + " is not a camera's (1 to 20000 px each)");
   if (!(std::isfinite(K.fx) && std::isfinite(K.fy) && K.fx > 0.0 && K.fy > 0.0 && K.fx < 1e5 && K.fy < 1e5))
     throw InputError(what + ": focal lengths must be positive and finite (" + describeIntrinsics(K) + ")");
   if (!(std::isfinite(K.cx) && std::isfinite(K.cy) && std::abs(K.cx) < 1e5 && std::abs(K.cy) < 1e5))
     throw InputError(what + ": the principal point must be finite (" + describeIntrinsics(K) + ")");
+}
+
+CameraIntrinsics intrinsicsFromMatrices(int width, int height, const double* K, const double* P,
+                                        const std::string& what, const std::string& k_name, const std::string& p_name)
+{
+  auto zero = [](double v, double scale) { return std::abs(v) <= 1e-6 * std::max(1.0, scale); };
+  CameraIntrinsics out;
+  out.width = width;
+  out.height = height;
+  // An uncalibrated camera publishes P (and often K) as all zeros; such a matrix is skipped, not used.
+  if (P && P[0] > 0.0 && P[5] > 0.0)
+  {
+    if (!zero(P[4], P[0]) || !zero(P[8], 1.0) || !zero(P[9], 1.0) || std::abs(P[10] - 1.0) > 1e-6)
+      throw InputError(what + ": '" + p_name + "' is not of the form [fx 0 cx Tx, 0 fy cy Ty, 0 0 1 0] (row-major)");
+    if (std::abs(P[1]) > 1e-3 * P[0])
+      throw InputError(what + ": '" + p_name + "' has a skew of " + std::to_string(P[1]) +
+                       " px, which the pinhole model here does not have");
+    out.fx = P[0];
+    out.cx = P[2];
+    out.fy = P[5];
+    out.cy = P[6];
+  }
+  else if (K && K[0] > 0.0 && K[4] > 0.0)
+  {
+    if (!zero(K[3], K[0]) || !zero(K[6], 1.0) || !zero(K[7], 1.0) || std::abs(K[8] - 1.0) > 1e-6)
+      throw InputError(what + ": '" + k_name + "' is not of the form [fx 0 cx, 0 fy cy, 0 0 1] (row-major)");
+    if (std::abs(K[1]) > 1e-3 * K[0])
+      throw InputError(what + ": '" + k_name + "' has a skew of " + std::to_string(K[1]) +
+                       " px, which the pinhole model here does not have");
+    out.fx = K[0];
+    out.cx = K[2];
+    out.fy = K[4];
+    out.cy = K[5];
+  }
+  else if (!K && !P)
+    throw InputError(what + ": no '" + k_name + "'");
+  else
+    throw InputError(what + ": neither '" + k_name + "' nor '" + p_name +
+                     "' has positive focal lengths (all zeros: an uncalibrated camera?)");
+  checkIntrinsics(out, what);
+  return out;
 }
 
 namespace
@@ -89,11 +174,13 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
   }
   if (!root.IsMap())
     throw InputError(what + ": expected a map with image_width, image_height and camera_matrix");
-  CameraIntrinsics K;
-  for (const char* key : {"image_width", "image_height"})
+  int size[2] = {0, 0};
+  const char* keys[2] = {"image_width", "image_height"};
+  for (int i = 0; i < 2; ++i)
   {
+    const std::string key = keys[i];
     if (!root[key])
-      throw InputError(what + ": no '" + std::string(key) + "'");
+      throw InputError(what + ": no '" + key + "'");
     long v = 0;
     try
     {
@@ -101,37 +188,17 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
     }
     catch (const YAML::Exception&)
     {
-      throw InputError(what + ": '" + std::string(key) + "' is not an integer");
+      throw InputError(what + ": '" + key + "' is not an integer");
     }
     if (v <= 0 || v > 20000)
-      throw InputError(what + ": '" + std::string(key) + "' = " + std::to_string(v) + " is not 1 to 20000 px");
-    (std::string(key) == "image_width" ? K.width : K.height) = static_cast<int>(v);
+      throw InputError(what + ": '" + key + "' = " + std::to_string(v) + " is not 1 to 20000 px");
+    size[i] = static_cast<int>(v);
   }
   const std::vector<double> camera = readMatrix(root, "camera_matrix", 9, what);
   const std::vector<double> projection = readMatrix(root, "projection_matrix", 12, what);
-  if (camera.empty() && projection.empty())
-    throw InputError(what + ": no 'camera_matrix'");
-  // A depth cloud is made from the rectified image, which the projection matrix describes; a P that is all
-  // zeros (an uncalibrated camera) is ignored.
-  const bool use_p = !projection.empty() && projection[0] > 0.0 && projection[5] > 0.0;
-  if (use_p)
-  {
-    K.fx = projection[0];
-    K.cx = projection[2];
-    K.fy = projection[5];
-    K.cy = projection[6];
-  }
-  else
-  {
-    if (camera.empty())
-      throw InputError(what + ": no 'camera_matrix', and 'projection_matrix' has no focal lengths");
-    K.fx = camera[0];
-    K.cx = camera[2];
-    K.fy = camera[4];
-    K.cy = camera[5];
-  }
-  checkIntrinsics(K, what);
-  return K;
+  return intrinsicsFromMatrices(size[0], size[1], camera.empty() ? nullptr : camera.data(),
+                                projection.empty() ? nullptr : projection.data(), what, "camera_matrix",
+                                "projection_matrix");
 }
 
 IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, double max_rms_px)
@@ -139,22 +206,22 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
   IntrinsicsFit fit;
   if (cloud.height <= 1 || cloud.width <= 1 || cloud.size() != static_cast<std::size_t>(cloud.width) * cloud.height)
   {
-    fit.reason = "the cloud is not organized (" + std::to_string(cloud.width) + "x" + std::to_string(cloud.height) +
-                 "), so its pixels are unknown";
+    fit.reason = "the cloud is not organized (" + cloudSizeText(cloud) + "), so its pixels are unknown";
     return fit;
   }
-  // Two independent lines: u = fx a + cx with a = x/z, and v = fy b + cy with b = y/z.
-  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};  // n, sum a, sum a^2, sum u, sum a u
+  // Two independent lines: a = x/z = alpha u + beta with fx = 1/alpha, cx = -beta/alpha; likewise b = y/z on v.
+  // The pixel indices are exact and the points carry the noise, so a and b are the regressands.
+  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};  // n, sum u, sum u^2, sum a, sum u a
   const int W = static_cast<int>(cloud.width), H = static_cast<int>(cloud.height);
   for (int v = 0; v < H; ++v)
     for (int u = 0; u < W; ++u)
     {
       const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
-      if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) || !(p.z > 1e-3f) || p.z > 1e4f)
+      if (!validPoint(p))
         continue;
       const double a = p.x / static_cast<double>(p.z), b = p.y / static_cast<double>(p.z);
-      su[0] += 1, su[1] += a, su[2] += a * a, su[3] += u, su[4] += a * u;
-      sv[0] += 1, sv[1] += b, sv[2] += b * b, sv[3] += v, sv[4] += b * v;
+      su[0] += 1, su[1] += u, su[2] += double(u) * u, su[3] += a, su[4] += u * a;
+      sv[0] += 1, sv[1] += v, sv[2] += double(v) * v, sv[3] += b, sv[4] += v * b;
     }
   fit.points = static_cast<int>(su[0]);
   if (fit.points < 100)
@@ -162,12 +229,17 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
     fit.reason = "only " + std::to_string(fit.points) + " valid pixels (need 100)";
     return fit;
   }
-  auto line = [](const double* s, double& slope, double& offset) {
-    const double det = s[0] * s[2] - s[1] * s[1];
-    if (!(std::abs(det) > 1e-12 * s[0] * s[0]))
+  // Returns the focal length and principal point of one axis, or false when its pixels do not span it.
+  auto line = [](const double* s, double& focal, double& centre) {
+    const double det = s[0] * s[2] - s[1] * s[1];  // n^2 var(u)
+    if (!(det > 1e-6 * s[0] * s[0]))
       return false;
-    slope = (s[0] * s[4] - s[1] * s[3]) / det;
-    offset = (s[3] - slope * s[1]) / s[0];
+    const double slope = (s[0] * s[4] - s[1] * s[3]) / det;
+    const double offset = (s[3] - slope * s[1]) / s[0];
+    if (!(slope > 0.0))
+      return false;
+    focal = 1.0 / slope;
+    centre = -offset / slope;
     return true;
   };
   CameraIntrinsics K;
@@ -175,7 +247,14 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
   K.height = H;
   if (!line(su, K.fx, K.cx) || !line(sv, K.fy, K.cy))
   {
-    fit.reason = "the valid pixels span too narrow a field of view to fit focal lengths";
+    fit.reason = "the valid pixels do not span enough rows and columns, or x/z and y/z do not grow with the pixel "
+                 "column and row (not an optical frame?)";
+    return fit;
+  }
+  fit.intrinsics = K;
+  if (!(K.fx > 1.0 && K.fy > 1.0 && K.fx < 1e5 && K.fy < 1e5 && std::abs(K.cx) < 1e5 && std::abs(K.cy) < 1e5))
+  {
+    fit.reason = "the fitted intrinsics are not a camera's (" + describeIntrinsics(K) + ")";
     return fit;
   }
   double sq = 0.0;
@@ -183,24 +262,17 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
     for (int u = 0; u < W; ++u)
     {
       const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
-      if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) || !(p.z > 1e-3f) || p.z > 1e4f)
+      if (!validPoint(p))
         continue;
       const double du = K.fx * p.x / p.z + K.cx - u, dv = K.fy * p.y / p.z + K.cy - v;
       sq += du * du + dv * dv;
     }
   fit.rms_px = std::sqrt(sq / fit.points);
-  fit.intrinsics = K;
-  if (!(K.fx > 0.0 && K.fy > 0.0 && K.fx < 1e5 && K.fy < 1e5))
-  {
-    fit.reason = "the fitted focal lengths are not a camera's (" + describeIntrinsics(K) + ")";
-    return fit;
-  }
   if (!(fit.rms_px <= max_rms_px))
   {
     char buf[200];
     std::snprintf(buf, sizeof(buf),
-                  "the pixels do not follow a pinhole camera: %.2f px RMS reprojection residual (at most %.2f px); "
-                  "give the intrinsics",
+                  "the pixels do not follow a pinhole camera: %.2f px RMS reprojection residual (at most %.2f px)",
                   fit.rms_px, max_rms_px);
     fit.reason = buf;
     return fit;
@@ -215,9 +287,87 @@ void checkIntrinsicsMatchCloud(const CameraIntrinsics& K, const pcl::PointCloud<
   if (cloud.height <= 1)
     return;
   if (static_cast<int>(cloud.width) != K.width || static_cast<int>(cloud.height) != K.height)
-    throw InputError(what + ": the intrinsics are for " + std::to_string(K.width) + "x" + std::to_string(K.height) +
-                     " px but the organized cloud is " + std::to_string(cloud.width) + "x" +
-                     std::to_string(cloud.height) + " px");
+    throw InputError(what + ": the intrinsics are for " + sizeText(K.width, K.height) +
+                     " px but the organized cloud is " + cloudSizeText(cloud));
+}
+
+void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std::string& first_name,
+                         const pcl::PointCloud<pcl::PointXYZ>& other, const std::string& other_name)
+{
+  const bool first_organized = first.height > 1, other_organized = other.height > 1;
+  if (!first_organized && !other_organized)
+    return;
+  if (first_organized == other_organized && first.width == other.width && first.height == other.height)
+    return;
+  throw InputError(other_name + " is " + cloudSizeText(other) + " but " + first_name + " is " + cloudSizeText(first) +
+                   ": the views of one camera must all be the same size");
+}
+
+double fractionOutsideView(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  std::size_t finite = 0, outside = 0;
+  for (const auto& p : cloud)
+  {
+    if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)))
+      continue;
+    ++finite;
+    if (!(p.z > 0.0f))
+    {
+      ++outside;
+      continue;
+    }
+    const double u = K.fx * p.x / p.z + K.cx, v = K.fy * p.y / p.z + K.cy;
+    if (u < -0.5 || v < -0.5 || u > K.width - 0.5 || v > K.height - 0.5)
+      ++outside;
+  }
+  return finite ? static_cast<double>(outside) / static_cast<double>(finite) : 0.0;
+}
+
+void IntrinsicsResolver::setCameraInfo(const CameraIntrinsics& intrinsics, const std::string& origin)
+{
+  checkIntrinsics(intrinsics, origin);
+  camera_info_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::CameraInfo, origin, {}};
+}
+
+void IntrinsicsResolver::setNominal(const CameraIntrinsics& intrinsics, const std::string& origin)
+{
+  checkIntrinsics(intrinsics, origin);
+  nominal_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::Parameters, origin, {}};
+}
+
+ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                                               const std::string& cloud_name)
+{
+  for (const auto* given : {&camera_info_, &nominal_})
+    if (*given)
+    {
+      checkIntrinsicsMatchCloud((*given)->intrinsics, cloud,
+                                "the intrinsics of " + (*given)->origin + " and " + cloud_name);
+      return **given;
+    }
+  if (cloud.height > 1)
+  {
+    if (fitted_ && fitted_->intrinsics.width == static_cast<int>(cloud.width) &&
+        fitted_->intrinsics.height == static_cast<int>(cloud.height))
+      return *fitted_;
+    const IntrinsicsFit fit = fitIntrinsicsFromCloud(cloud, max_fit_rms_px_);
+    if (!fit.ok)
+      throw InputError("cannot fit the camera's intrinsics from the organized " + cloud_name + ": " + fit.reason +
+                       "; give the camera's camera_info");
+    fitted_ = ResolvedIntrinsics{fit.intrinsics, IntrinsicsSource::FittedFromCloud, cloud_name, fit};
+    return *fitted_;
+  }
+  ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}};
+  const double outside = fractionOutsideView(kinect.intrinsics, cloud);
+  if (outside > 0.01)
+  {
+    char buf[96];
+    std::snprintf(buf, sizeof(buf), "%.1f %%", outside * 100.0);
+    throw InputError(cloud_name + " is unorganized, so its intrinsics cannot be fitted, and " + buf +
+                     " of its points lie outside the field of view of the default (Kinect V2 depth camera, " +
+                     describeIntrinsics(kinect.intrinsics) + "): it is from another camera; give its camera_info");
+  }
+  return kinect;
 }
 
 }  // namespace virtual_sensor_calibration

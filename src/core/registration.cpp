@@ -169,6 +169,8 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
   setSearchRadius(*target_tree, gate_m);
   std::vector<int> index(1);
   std::vector<float> dist_sq(1);
+  SearchIndices near;
+  std::vector<float> near_sq;
   std::vector<char> target_hit(target_base->size(), 0);
   double sum_sq = 0.0, cost = 0.0;
   std::vector<Eigen::Matrix<double, 6, 1>> rows;
@@ -192,7 +194,13 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
     {
       ++st.inliers;
       sum_sq += r * r;
+      // Every virtual point within the inlier distance is matched, not only the nearest: the coverage is then
+      // a fraction of the visible surface whatever the two clouds' densities (a camera of 4x the pixels renders
+      // a denser virtual scan than the real points that are kept).
       target_hit[index[0]] = 1;
+      if (target_tree->radiusSearch(p, tau, near, near_sq) > 0)
+        for (const auto i : near)
+          target_hit[static_cast<std::size_t>(i)] = 1;
       inlier_points.push_back(p.getVector3fMap().cast<double>());
       inlier_normals.push_back(n);
       centroid += inlier_points.back();
@@ -216,7 +224,7 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
     }
     st.information /= st.inliers;
   }
-  // Coverage: virtual points within reach of an inlier; a voxel of the virtual cloud counts once.
+  // Coverage: virtual points within the inlier distance of an inlier; a voxel of the virtual cloud counts once.
   int hit = 0;
   for (char h : target_hit)
     hit += h;

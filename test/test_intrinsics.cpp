@@ -1,0 +1,459 @@
+// Camera intrinsics for any camera (camera_info.h): the camera_info YAML reader, the pinhole fit from an
+// organized cloud, the size checks, the resolver's order, and the calibration of the SIA5 cell seen by a
+// Kinect V2 (SD, QHD, HD), a RealSense and a ZED, with fitted intrinsics and with a camera_info file.
+#include "fixtures.h"
+#include "test_util.h"
+
+#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/kinect_simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace vsc = virtual_sensor_calibration;
+using vsc::CameraIntrinsics;
+using vsc_test::TempDir;
+
+namespace
+{
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+CameraIntrinsics intrinsics(int width, int height, double fx, double fy, double cx, double cy)
+{
+  CameraIntrinsics K;
+  K.width = width;
+  K.height = height;
+  K.fx = fx;
+  K.fy = fy;
+  K.cx = cx;
+  K.cy = cy;
+  return K;
+}
+
+struct Camera
+{
+  const char* name;
+  CameraIntrinsics K;
+};
+
+// Nominal intrinsics of the cameras the package must work with (depth clouds in each camera's own image).
+const std::vector<Camera>& cameras()
+{
+  static const std::vector<Camera> list = {
+      {"Kinect V2 SD", CameraIntrinsics()},
+      {"Kinect V2 QHD", intrinsics(960, 540, 529.97, 529.97, 477.44, 261.87)},
+      {"Kinect V2 HD", intrinsics(1920, 1080, 1059.95, 1059.95, 954.88, 523.74)},
+      {"RealSense 1280x720", intrinsics(1280, 720, 910.4, 910.1, 643.2, 366.8)},
+      {"ZED 2i 960x540", intrinsics(960, 540, 534.6265, 534.6265, 478.0846, 260.9944)},
+  };
+  return list;
+}
+
+// camera_calibration_parsers' format, as `rosrun camera_calibration_parsers convert` and the ZED wrapper write it.
+std::string cameraInfoYaml(const CameraIntrinsics& K, const std::string& projection = "")
+{
+  std::ostringstream o;
+  o.precision(12);
+  o << "image_width: " << K.width << "\nimage_height: " << K.height << "\ncamera_name: test\n"
+    << "camera_matrix:\n  rows: 3\n  cols: 3\n  data: [" << K.fx << ", 0, " << K.cx << ", 0, " << K.fy << ", " << K.cy
+    << ", 0, 0, 1]\n"
+    << "distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n"
+    << "rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n"
+    << "projection_matrix:\n  rows: 3\n  cols: 4\n  data: ";
+  if (projection.empty())
+    o << "[" << K.fx << ", 0, " << K.cx << ", 0, 0, " << K.fy << ", " << K.cy << ", 0, 0, 0, 1, 0]\n";
+  else
+    o << projection << "\n";
+  return o.str();
+}
+
+// The `multi` fixture's view of the SIA5: the camera 1.7 m from the robot, looking at its middle.
+Eigen::Isometry3d cellCamera()
+{
+  return vsc::lookAtOptical(Eigen::Vector3d(1.55, 0.65, 0.95), Eigen::Vector3d(0.15, 0.0, 0.35));
+}
+const vsc::JointPositions& cellJoints()
+{
+  static const vsc::JointPositions q = {{"joint_s", 0.3}, {"joint_l", 0.4}, {"joint_e", 0.2}, {"joint_u", 0.6},
+                                        {"joint_r", 0.3}, {"joint_b", -0.5}, {"joint_t", 0.2}};
+  return q;
+}
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr render(const CameraIntrinsics& K, bool noise, unsigned seed = 3)
+{
+  vsc::KinectNoiseSettings n;
+  n.enabled = noise;
+  vsc::KinectSimulator sim(*vsc_test::sia5(), vsc::CellSettings(), n, K);
+  return sim.render(cellJoints(), cellCamera(), seed).cloud;
+}
+
+// The finite points of a cloud, as an unorganized cloud.
+pcl::PointCloud<pcl::PointXYZ>::Ptr unorganized(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  pcl::PointCloud<pcl::PointXYZ>::Ptr out(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const auto& p : cloud)
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))
+      out->push_back(p);
+  out->width = static_cast<std::uint32_t>(out->size());
+  out->height = 1;
+  return out;
+}
+
+void expectIntrinsicsNear(const CameraIntrinsics& a, const CameraIntrinsics& b, double tolerance_px)
+{
+  EXPECT_EQ(a.width, b.width);
+  EXPECT_EQ(a.height, b.height);
+  EXPECT_NEAR(a.fx, b.fx, tolerance_px);
+  EXPECT_NEAR(a.fy, b.fy, tolerance_px);
+  EXPECT_NEAR(a.cx, b.cx, tolerance_px);
+  EXPECT_NEAR(a.cy, b.cy, tolerance_px);
+}
+}  // namespace
+
+// ---- camera_info YAML ------------------------------------------------------------------------------------
+
+TEST(CameraInfoYaml, ReadsTheCameraCalibrationParsersFormat)
+{
+  TempDir dir;
+  const CameraIntrinsics zed = cameras()[4].K;
+  const std::string path = dir.file("zed.yaml");
+  vsc_test::writeFile(path, cameraInfoYaml(zed));
+  expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), zed, 1e-9);
+}
+
+TEST(CameraInfoYaml, PrefersTheProjectionMatrix)
+{
+  // A depth cloud comes from the rectified image, which P describes; K is the raw camera's.
+  TempDir dir;
+  const std::string path = dir.file("c.yaml");
+  vsc_test::writeFile(path, cameraInfoYaml(intrinsics(640, 480, 600, 601, 320, 240),
+                                           "[590, 0, 315, 0, 0, 591, 238, 0, 0, 0, 1, 0]"));
+  expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), intrinsics(640, 480, 590, 591, 315, 238), 1e-9);
+}
+
+TEST(CameraInfoYaml, AZeroProjectionMatrixFallsBackToTheCameraMatrix)
+{
+  TempDir dir;
+  const std::string path = dir.file("c.yaml");
+  const CameraIntrinsics K = intrinsics(640, 480, 600, 601, 320, 240);
+  vsc_test::writeFile(path, cameraInfoYaml(K, "[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"));
+  expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), K, 1e-9);
+  // And a file without any projection matrix.
+  vsc_test::writeFile(path, "image_width: 640\nimage_height: 480\n"
+                            "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 320, 0, 601, 240, 0, 0, 1]}\n");
+  expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), K, 1e-9);
+}
+
+TEST(CameraInfoYaml, BadFilesNameTheFileAndTheKey)
+{
+  const std::string k = "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 320, 0, 601, 240, 0, 0, 1]}\n";
+  const std::string size = "image_width: 640\nimage_height: 480\n";
+  struct Case
+  {
+    const char* name;
+    std::string content;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {"no width", "image_height: 480\n" + k, "'image_width'"},
+      {"no height", "image_width: 640\n" + k, "'image_height'"},
+      {"width not a number", "image_width: wide\nimage_height: 480\n" + k, "'image_width' is not an integer"},
+      {"zero height", "image_width: 640\nimage_height: 0\n" + k, "'image_height' = 0"},
+      {"no camera matrix", size, "no 'camera_matrix'"},
+      {"short camera matrix", size + "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 320, 0, 601, 240, 0, 0]}\n",
+       "'camera_matrix' needs a 'data' list of 9"},
+      {"camera matrix of text", size + "camera_matrix: {rows: 3, cols: 3, data: [600, 0, cx, 0, 601, 240, 0, 0, 1]}\n",
+       "'camera_matrix' holds a value that is not a number"},
+      {"non-finite value", size + "camera_matrix: {rows: 3, cols: 3, data: [.nan, 0, 320, 0, 601, 240, 0, 0, 1]}\n",
+       "'camera_matrix' holds a value that is not finite"},
+      {"column-major camera matrix",
+       size + "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 0, 0, 601, 0, 320, 240, 1]}\n",
+       "'camera_matrix' is not of the form"},
+      {"all zero (uncalibrated)",
+       size + "camera_matrix: {rows: 3, cols: 3, data: [0, 0, 0, 0, 0, 0, 0, 0, 0]}\n"
+              "projection_matrix: {rows: 3, cols: 4, data: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}\n",
+       "positive focal lengths"},
+      {"short projection matrix", size + k + "projection_matrix: {rows: 3, cols: 4, data: [600, 0, 320, 0]}\n",
+       "'projection_matrix' needs a 'data' list of 12"},
+      {"not a map", "- 1\n- 2\n", "expected a map"},
+      {"not YAML", "image_width: [640\n", "not valid YAML"},
+  };
+  TempDir dir;
+  for (const auto& c : cases)
+  {
+    SCOPED_TRACE(c.name);
+    const std::string path = dir.file("bad.yaml");
+    vsc_test::writeFile(path, c.content);
+    try
+    {
+      vsc::loadCameraInfoYaml(path);
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      EXPECT_TRUE(contains(e.what(), path)) << e.what();
+      EXPECT_TRUE(contains(e.what(), c.expected)) << e.what();
+    }
+  }
+  try
+  {
+    vsc::loadCameraInfoYaml(dir.file("missing.yaml"));
+    ADD_FAILURE() << "a missing file was accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_TRUE(contains(e.what(), "missing.yaml")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "not found")) << e.what();
+  }
+}
+
+TEST(CameraInfoYaml, CheckIntrinsicsRejectsWhatNoCameraHas)
+{
+  EXPECT_NO_THROW(vsc::checkIntrinsics(CameraIntrinsics(), "defaults"));
+  EXPECT_THROW(vsc::checkIntrinsics(intrinsics(0, 480, 600, 600, 320, 240), "t"), vsc::InputError);
+  EXPECT_THROW(vsc::checkIntrinsics(intrinsics(640, 480, -600, 600, 320, 240), "t"), vsc::InputError);
+  EXPECT_THROW(vsc::checkIntrinsics(intrinsics(640, 480, 600, 600, std::nan(""), 240), "t"), vsc::InputError);
+}
+
+// ---- the fit from an organized cloud ---------------------------------------------------------------------
+
+TEST(IntrinsicsFit, ExactOnANoiseFreeOrganizedCloud)
+{
+  for (const Camera& camera : {cameras()[0], cameras()[4]})
+  {
+    SCOPED_TRACE(camera.name);
+    const auto cloud = render(camera.K, false);
+    const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(*cloud);
+    ASSERT_TRUE(fit.ok) << fit.reason;
+    EXPECT_GT(fit.points, 10000);
+    EXPECT_LT(fit.rms_px, 0.01);
+    expectIntrinsicsNear(fit.intrinsics, camera.K, 0.01);
+  }
+}
+
+TEST(IntrinsicsFit, CloseOnANoisyCloud)
+{
+  // Kinect V2 noise: 0.3 px lateral jitter, flying pixels along their own rays, axial noise.
+  const CameraIntrinsics K = cameras()[3].K;
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(*render(K, true));
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  EXPECT_LT(fit.rms_px, 0.6);
+  expectIntrinsicsNear(fit.intrinsics, K, 0.1);
+}
+
+TEST(IntrinsicsFit, RefusesAnUnorganizedCloud)
+{
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(*unorganized(*render(CameraIntrinsics(), false)));
+  EXPECT_FALSE(fit.ok);
+  EXPECT_TRUE(contains(fit.reason, "not organized")) << fit.reason;
+}
+
+TEST(IntrinsicsFit, RefusesACloudThatIsNoPinholeCamera)
+{
+  // Radial distortion left in the points (a cloud from the raw, unrectified image).
+  auto cloud = render(CameraIntrinsics(), false);
+  for (auto& p : *cloud)
+  {
+    if (!std::isfinite(p.z))
+      continue;
+    const float a = p.x / p.z, b = p.y / p.z, k = 1.0f + 0.3f * (a * a + b * b);
+    p.x *= k;
+    p.y *= k;
+  }
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(*cloud);
+  EXPECT_FALSE(fit.ok);
+  EXPECT_TRUE(contains(fit.reason, "pinhole")) << fit.reason;
+}
+
+TEST(IntrinsicsFit, RefusesACloudWithTooFewPixels)
+{
+  pcl::PointCloud<pcl::PointXYZ> cloud(64, 48);
+  for (auto& p : cloud)
+    p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  for (int i = 0; i < 10; ++i)
+    cloud.at(i, i) = pcl::PointXYZ(0.0f, 0.0f, 1.0f);
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(cloud);
+  EXPECT_FALSE(fit.ok);
+  EXPECT_TRUE(contains(fit.reason, "valid pixels")) << fit.reason;
+}
+
+// ---- size checks -----------------------------------------------------------------------------------------
+
+TEST(IntrinsicsSize, MismatchPrintsBothSizesAndNamesTheInputs)
+{
+  const pcl::PointCloud<pcl::PointXYZ> cloud(512, 424);
+  try
+  {
+    vsc::checkIntrinsicsMatchCloud(cameras()[4].K, cloud, "camera_info 'zed.yaml' and cloud 'kinect.pcd'");
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    for (const char* part : {"960x540", "512x424", "zed.yaml", "kinect.pcd"})
+      EXPECT_TRUE(contains(e.what(), part)) << e.what();
+  }
+  EXPECT_NO_THROW(vsc::checkIntrinsicsMatchCloud(CameraIntrinsics(), cloud, "same size"));
+  EXPECT_NO_THROW(
+      vsc::checkIntrinsicsMatchCloud(cameras()[4].K, pcl::PointCloud<pcl::PointXYZ>(5000, 1), "unorganized"));
+}
+
+TEST(IntrinsicsSize, ViewsOfOneCameraMustHaveOneSize)
+{
+  const pcl::PointCloud<pcl::PointXYZ> sd(512, 424), qhd(960, 540), loose(3000, 1), looser(4000, 1);
+  EXPECT_NO_THROW(vsc::checkSameCameraSize(sd, "a", pcl::PointCloud<pcl::PointXYZ>(512, 424), "b"));
+  EXPECT_NO_THROW(vsc::checkSameCameraSize(loose, "a", looser, "b"));
+  try
+  {
+    vsc::checkSameCameraSize(sd, "cloud 'a.pcd'", qhd, "cloud 'b.pcd'");
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    for (const char* part : {"960x540", "512x424", "a.pcd", "b.pcd"})
+      EXPECT_TRUE(contains(e.what(), part)) << e.what();
+  }
+  EXPECT_THROW(vsc::checkSameCameraSize(sd, "a", loose, "b"), vsc::InputError);
+}
+
+// ---- the resolver's order ----------------------------------------------------------------------------------
+
+TEST(IntrinsicsResolver, CameraInfoThenParametersThenFitThenDefaults)
+{
+  const CameraIntrinsics zed = cameras()[4].K;
+  const auto cloud = render(zed, false);
+  vsc::IntrinsicsResolver resolver;
+  vsc::ResolvedIntrinsics r = resolver.resolve(*cloud, "cloud 'z.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::FittedFromCloud);
+  expectIntrinsicsNear(r.intrinsics, zed, 0.01);
+  EXPECT_TRUE(contains(r.summary(), "fitted")) << r.summary();
+  EXPECT_TRUE(contains(r.summary(), "z.pcd")) << r.summary();
+  EXPECT_EQ(vsc::intrinsicsSourceName(r.source), "fitted");
+
+  CameraIntrinsics nominal = zed;
+  nominal.fx = 540.0;
+  resolver.setNominal(nominal, "parameters");
+  r = resolver.resolve(*cloud, "cloud 'z.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::Parameters);
+  EXPECT_EQ(r.intrinsics.fx, 540.0);
+
+  resolver.setCameraInfo(zed, "camera_info 'zed.yaml'");
+  r = resolver.resolve(*cloud, "cloud 'z.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::CameraInfo);
+  EXPECT_TRUE(vsc::sameIntrinsics(r.intrinsics, zed));
+  EXPECT_EQ(vsc::intrinsicsSourceName(r.source), "camera_info");
+
+  // A camera_info of another size is an error, never replaced by the fit.
+  resolver.setCameraInfo(CameraIntrinsics(), "camera_info 'kinect.yaml'");
+  try
+  {
+    resolver.resolve(*cloud, "cloud 'z.pcd'");
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    for (const char* part : {"960x540", "512x424", "kinect.yaml", "z.pcd"})
+      EXPECT_TRUE(contains(e.what(), part)) << e.what();
+  }
+}
+
+TEST(IntrinsicsResolver, KeepsTheFitWhileTheSizeStays)
+{
+  vsc::IntrinsicsResolver resolver;
+  const vsc::ResolvedIntrinsics first = resolver.resolve(*render(CameraIntrinsics(), true, 1), "cloud 1");
+  const vsc::ResolvedIntrinsics second = resolver.resolve(*render(CameraIntrinsics(), true, 2), "cloud 2");
+  EXPECT_TRUE(vsc::sameIntrinsics(first.intrinsics, second.intrinsics));
+  EXPECT_EQ(second.origin, "cloud 1");
+  // Another size is fitted again.
+  const vsc::ResolvedIntrinsics other = resolver.resolve(*render(cameras()[1].K, false), "cloud 3");
+  EXPECT_EQ(other.intrinsics.width, 960);
+  EXPECT_EQ(other.origin, "cloud 3");
+}
+
+TEST(IntrinsicsResolver, UnorganizedCloudsGetTheKinectDefaultsOnlyWhenTheyFit)
+{
+  vsc::IntrinsicsResolver resolver;
+  const vsc::ResolvedIntrinsics r = resolver.resolve(*unorganized(*render(CameraIntrinsics(), true)), "cloud 'k.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::Default);
+  EXPECT_TRUE(vsc::sameIntrinsics(r.intrinsics, CameraIntrinsics()));
+  EXPECT_TRUE(contains(r.summary(), "unorganized")) << r.summary();
+  // A wider camera's unorganized cloud reaches outside the Kinect V2's field of view.
+  try
+  {
+    resolver.resolve(*unorganized(*render(cameras()[4].K, false)), "cloud 'z.pcd'");
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_TRUE(contains(e.what(), "z.pcd")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "field of view")) << e.what();
+  }
+}
+
+// ---- calibration with any camera -----------------------------------------------------------------------------
+
+// The SIA5 cell from a 3 cm / 3 deg guess, for each camera: with the intrinsics fitted from the noisy cloud,
+// and with the camera's camera_info file.
+TEST(AnyCamera, CalibratesWithFittedIntrinsicsAndWithCameraInfo)
+{
+  const Eigen::Isometry3d truth = cellCamera();
+  Eigen::Isometry3d guess = truth;
+  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.3, -1.0, 0.5).normalized();
+  guess.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, axis).toRotationMatrix();
+  ASSERT_NEAR(vsc_test::errorMm(guess, truth), 30.0, 1e-6);
+  ASSERT_NEAR(vsc_test::errorDeg(guess, truth), 3.0, 1e-6);
+  TempDir dir;
+  for (const Camera& camera : cameras())
+  {
+    SCOPED_TRACE(camera.name);
+    const vsc::CalibrationFrame frame{render(camera.K, true, 5), cellJoints()};
+    const std::string info = dir.file("camera_info.yaml");
+    vsc_test::writeFile(info, cameraInfoYaml(camera.K));
+    vsc::IntrinsicsResolver fitted, given;
+    given.setCameraInfo(vsc::loadCameraInfoYaml(info), "camera_info");
+    for (auto* resolver : {&fitted, &given})
+    {
+      const vsc::ResolvedIntrinsics K = resolver->resolve(*frame.cloud, "cloud");
+      SCOPED_TRACE(K.summary());
+      vsc::Calibrator calibrator(vsc_test::sia5(), vsc::CalibrationSettings(), K.intrinsics);
+      const vsc::CalibrationResult result = calibrator.calibrate({frame}, guess);
+      EXPECT_TRUE(result.converged) << result.reason;
+      EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
+      EXPECT_LT(vsc_test::errorDeg(result.T_base_camera, truth), 0.2);
+      std::string key = std::string(camera.name) + " " + vsc::intrinsicsSourceName(K.source);
+      std::replace(key.begin(), key.end(), ' ', '_');
+      RecordProperty(key + "_mm", std::to_string(vsc_test::errorMm(result.T_base_camera, truth)));
+    }
+  }
+}
+
+TEST(AnyCamera, AnIntrinsicsSizeThatDisagreesWithTheCloudIsAnInputError)
+{
+  // The Calibrator itself refuses, so no caller can get a silently wrong result.
+  vsc::Calibrator calibrator(vsc_test::sia5(), vsc::CalibrationSettings(), cameras()[4].K);
+  const vsc::CalibrationFrame frame{render(CameraIntrinsics(), false), cellJoints()};
+  try
+  {
+    calibrator.calibrate({frame}, cellCamera());
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_TRUE(contains(e.what(), "960x540")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "512x424")) << e.what();
+  }
+  EXPECT_THROW(calibrator.track(frame, cellCamera()), vsc::InputError);
+  calibrator.setIntrinsics(CameraIntrinsics());
+  EXPECT_TRUE(vsc::sameIntrinsics(calibrator.intrinsics(), CameraIntrinsics()));
+  EXPECT_NO_THROW(calibrator.track(frame, cellCamera()));
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
