@@ -5,9 +5,11 @@
 #include "test_util.h"
 
 #include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/kinect_simulator.h"
 #include "virtual_sensor_calibration/result_io.h"
 
 #include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -951,6 +953,182 @@ TEST(CalibrateBadInput, NoFrameOrNoUrdf)
   expectBadInput(
       calibrate({"--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--initial", multiGuess(), "--json"}),
       {"--urdf"});
+}
+
+// ---- intrinsics: --camera-info, the fit from the organized cloud, the defaults -----------------------------
+
+const vsc::CameraIntrinsics& zedIntrinsics()
+{
+  static const vsc::CameraIntrinsics K = [] {
+    vsc::CameraIntrinsics k;
+    k.width = 960;
+    k.height = 540;
+    k.fx = k.fy = 534.6265;
+    k.cx = 478.0846;
+    k.cy = 260.9944;
+    return k;
+  }();
+  return K;
+}
+
+std::string cameraInfoText(const vsc::CameraIntrinsics& K)
+{
+  std::ostringstream o;
+  o.precision(12);
+  o << "image_width: " << K.width << "\nimage_height: " << K.height << "\ncamera_name: test\ncamera_matrix:\n"
+    << "  rows: 3\n  cols: 3\n  data: [" << K.fx << ", 0, " << K.cx << ", 0, " << K.fy << ", " << K.cy << ", 0, 0, 1]\n"
+    << "distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n"
+    << "projection_matrix:\n  rows: 3\n  cols: 4\n  data: [" << K.fx << ", 0, " << K.cx << ", 0, 0, " << K.fy << ", "
+    << K.cy << ", 0, 0, 0, 1, 0]\n";
+  return o.str();
+}
+
+// The multi_0 scene seen by a ZED at the multi fixtures' camera pose, noise on: an organized 960x540 PCD.
+std::string writeZedCloud(const TempDir& dir)
+{
+  const std::string path = dir.file("zed_0.pcd");
+  vsc::KinectSimulator sim(*vsc_test::sia5(), vsc::CellSettings(), vsc::KinectNoiseSettings(), zedIntrinsics());
+  const vsc::SimulatedFrame frame = sim.render(vsc::loadJointsYaml(data("multi_0.yaml")), multiTruth(), 21);
+  if (pcl::io::savePCDFileBinaryCompressed(path, *frame.cloud) != 0)
+    throw std::runtime_error("cannot write " + path);
+  return path;
+}
+
+// The finite points of a PCD, written as an unorganized cloud.
+std::string writeUnorganized(const std::string& organized_pcd, const std::string& path)
+{
+  const auto cloud = vsc::loadCloudPcd(organized_pcd);
+  pcl::PointCloud<pcl::PointXYZ> out;
+  for (const auto& p : *cloud)
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))
+      out.push_back(p);
+  if (pcl::io::savePCDFileBinaryCompressed(path, out) != 0)
+    throw std::runtime_error("cannot write " + path);
+  return path;
+}
+
+const Json& intrinsicsOf(const Json& j)
+{
+  static const Json none;
+  const Json* k = j.get("intrinsics");
+  return k && k->type == Json::Type::Object ? *k : none;
+}
+
+TEST(CalibrateIntrinsics, WithoutCameraInfoTheyAreFittedFromTheOrganizedCloud)
+{
+  const RunResult r = calibrate(goodArgs());
+  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j));
+  const Json& k = intrinsicsOf(j);
+  ASSERT_TRUE(k.has("source")) << r;
+  EXPECT_EQ(k.get("source")->text, "fitted") << r;
+  EXPECT_EQ(k.get("width")->number, 512);
+  EXPECT_EQ(k.get("height")->number, 424);
+  EXPECT_NEAR(k.get("fx")->number, 365.5, 0.5);
+  EXPECT_NEAR(k.get("cy")->number, 207.5, 0.5);
+  EXPECT_LT(k.get("fit_rms_px")->number, 1.0);
+  EXPECT_TRUE(contains(r.err, "fitted from the organized cloud '" + data("multi_0.pcd") + "'")) << r;
+  EXPECT_TRUE(contains(r.err, "--camera-info")) << "the summary says how to give the intrinsics\n" << r;
+}
+
+TEST(CalibrateIntrinsics, CameraInfoFileIsUsed)
+{
+  TempDir dir;
+  const std::string info = dir.file("kinect_sd.yaml");
+  writeFile(info, cameraInfoText(vsc::CameraIntrinsics()));
+  const RunResult r = calibrate(goodArgs({"--camera-info", info}));
+  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j));
+  const Json& k = intrinsicsOf(j);
+  ASSERT_TRUE(k.has("source")) << r;
+  EXPECT_EQ(k.get("source")->text, "camera_info") << r;
+  EXPECT_TRUE(contains(k.get("origin")->text, info)) << r;
+  EXPECT_EQ(k.get("fx")->number, 365.5);
+  EXPECT_FALSE(k.has("fit_rms_px"));
+  EXPECT_TRUE(contains(r.err, info)) << r;
+}
+
+TEST(CalibrateIntrinsics, ZedCloudWithFittedIntrinsicsAndWithItsCameraInfo)
+{
+  TempDir dir;
+  const std::string pcd = writeZedCloud(dir), info = dir.file("zed.yaml");
+  writeFile(info, cameraInfoText(zedIntrinsics()));
+  for (const bool given : {false, true})
+  {
+    SCOPED_TRACE(given ? "--camera-info" : "fitted");
+    std::vector<std::string> args = {"--urdf", kUrdf, "--frame", data("multi_0.yaml"), pcd,
+                                     "--initial", multiGuess(), "--json"};
+    if (given)
+      args.insert(args.end(), {"--camera-info", info});
+    const RunResult r = calibrate(args);
+    expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+    Json j;
+    ASSERT_TRUE(parseJsonObject(r.out, j));
+    const Json& k = intrinsicsOf(j);
+    ASSERT_TRUE(k.has("source")) << r;
+    EXPECT_EQ(k.get("source")->text, given ? "camera_info" : "fitted");
+    EXPECT_EQ(k.get("width")->number, 960);
+    EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.2);
+    EXPECT_NEAR(k.get("cx")->number, zedIntrinsics().cx, 0.2);
+  }
+}
+
+TEST(CalibrateIntrinsics, UnorganizedKinectCloudUsesTheKinectDefaults)
+{
+  TempDir dir;
+  const std::string pcd = writeUnorganized(data("multi_0.pcd"), dir.file("loose.pcd"));
+  const RunResult r = calibrateCloud(pcd);
+  expectGoodRun(r, 1, multiTruth(), 5.0, 0.3);
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j));
+  ASSERT_TRUE(intrinsicsOf(j).has("source")) << r;
+  EXPECT_EQ(intrinsicsOf(j).get("source")->text, "default");
+  EXPECT_TRUE(contains(r.err, "unorganized")) << r;
+  EXPECT_TRUE(contains(r.err, "Kinect V2")) << r;
+}
+
+TEST(CalibrateBadInput, UnorganizedCloudOfAWiderCamera)
+{
+  // The Kinect V2 defaults do not cover it: an input error, not a calibration with a cropped view.
+  TempDir dir;
+  const std::string pcd = writeUnorganized(writeZedCloud(dir), dir.file("zed_loose.pcd"));
+  expectBadInput(calibrateCloud(pcd), {"zed_loose.pcd", "unorganized", "field of view", "--camera-info"});
+}
+
+TEST(CalibrateBadInput, CameraInfoSizeDisagreesWithTheCloud)
+{
+  TempDir dir;
+  const std::string info = dir.file("zed.yaml");
+  writeFile(info, cameraInfoText(zedIntrinsics()));
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})), {"960x540", "512x424", info, data("multi_0.pcd")});
+}
+
+TEST(CalibrateBadInput, BadCameraInfoFiles)
+{
+  TempDir dir;
+  const std::string info = dir.file("info.yaml");
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})), {info, "not found"});
+  writeFile(info, "image_height: 424\n"
+                  "camera_matrix: {rows: 3, cols: 3, data: [365.5, 0, 255.5, 0, 365.5, 207.5, 0, 0, 1]}\n");
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})), {info, "image_width"});
+  writeFile(info, "image_width: 512\nimage_height: 424\ncamera_matrix: {rows: 3, cols: 3, data: [365.5, 0, 255.5]}\n");
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})), {info, "camera_matrix"});
+  writeFile(info, "image_width: 512\nimage_height: 424\n"
+                  "camera_matrix: {rows: 3, cols: 3, data: [0, 0, 0, 0, 0, 0, 0, 0, 0]}\n"
+                  "projection_matrix: {rows: 3, cols: 4, data: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}\n");
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})), {info, "projection_matrix", "focal lengths"});
+  expectBadInput(calibrate(goodArgs({"--camera-info"})), {"--camera-info"});
+}
+
+TEST(CalibrateBadInput, FramesOfDifferentSizes)
+{
+  TempDir dir;
+  const std::string zed = writeZedCloud(dir);
+  expectBadInput(calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--frame",
+                            data("multi_0.yaml"), zed, "--initial", multiGuess(), "--json"}),
+                 {"960x540", "512x424", "zed_0.pcd", "multi_0.pcd"});
 }
 
 // ---- a cloud without the robot: not converged, never a confident wrong pose -----------------------------------

@@ -4,6 +4,7 @@
 
 #include <pcl/console/print.h>
 #include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/frame_io.h"
 #include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/result_io.h"
@@ -20,10 +21,13 @@ void usage(std::ostream& out)
 {
   out << "usage: calibrate --urdf ROBOT.urdf --frame JOINTS.yaml CLOUD.pcd [--frame JOINTS2.yaml CLOUD2.pcd ...]\n"
          "                 --initial \"x y z roll pitch yaw\" [--base-frame LINK] [--params P.yaml]\n"
-         "                 [--output RESULT.yaml [--child-frame FRAME]] [--report DIR] [--json]\n"
+         "                 [--camera-info CAMERA.yaml] [--output RESULT.yaml [--child-frame FRAME]] [--report DIR]\n"
+         "                 [--json]\n"
          "  --initial   guessed pose of the clouds' frame in the base frame (m, rad, URDF roll-pitch-yaw)\n"
          "  --frame     a joint-state YAML and the cloud taken at that state; several frames are views of one\n"
          "              fixed camera with the robot in different poses, solved together\n"
+         "  --camera-info  the camera's intrinsics (ROS camera_info YAML); without it they are fitted from the\n"
+         "              organized cloud, or are the Kinect V2 defaults for an unorganized one\n"
          "  --params    YAML of tunables (see README); unknown keys are an error\n"
          "  --output    result YAML, plus .launch and .urdf snippets beside it\n"
          "  --child-frame  the clouds' frame, named in the --output files (default camera_optical)\n"
@@ -35,7 +39,7 @@ void usage(std::ostream& out)
 
 struct Args
 {
-  std::string urdf, base_frame, params, output, report, child_frame = "camera_optical";
+  std::string urdf, base_frame, params, output, report, camera_info, child_frame = "camera_optical";
   std::vector<std::pair<std::string, std::string>> frames;
   std::string initial;
   bool json = false;
@@ -66,6 +70,8 @@ Args parse(int argc, char** argv)
       a.base_frame = next();
     else if (arg == "--params")
       a.params = next();
+    else if (arg == "--camera-info")
+      a.camera_info = next();
     else if (arg == "--output")
       a.output = next();
     else if (arg == "--child-frame")
@@ -93,7 +99,23 @@ Args parse(int argc, char** argv)
   return a;
 }
 
-vsc::tools::Json resultJson(const vsc::CalibrationResult& r)
+vsc::tools::Json intrinsicsJson(const vsc::ResolvedIntrinsics& r)
+{
+  vsc::tools::Json j;
+  j.add("source", vsc::intrinsicsSourceName(r.source))
+      .add("origin", r.origin)
+      .add("width", r.intrinsics.width)
+      .add("height", r.intrinsics.height)
+      .add("fx", r.intrinsics.fx)
+      .add("fy", r.intrinsics.fy)
+      .add("cx", r.intrinsics.cx)
+      .add("cy", r.intrinsics.cy);
+  if (r.source == vsc::IntrinsicsSource::FittedFromCloud)
+    j.add("fit_rms_px", r.fit.rms_px).add("fit_pixels", r.fit.points);
+  return j;
+}
+
+vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::ResolvedIntrinsics& intrinsics)
 {
   using vsc::tools::Json;
   const Eigen::Isometry3d& T = r.T_base_camera;
@@ -129,7 +151,8 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r)
       .add("initial_inlier_ratio", r.initial_inlier_ratio)
       .add("source_points", r.source_points)
       .add("target_points", r.target_points)
-      .add("observability", obs);
+      .add("observability", obs)
+      .add("intrinsics", intrinsicsJson(intrinsics));
   std::string warnings = "[";
   for (std::size_t i = 0; i < r.warnings.size(); ++i)
     warnings += (i ? ", " : "") + Json::quote(r.warnings[i]);
@@ -158,6 +181,7 @@ int main(int argc, char** argv)
   std::shared_ptr<vsc::RobotModel> model;
   vsc::CalibrationSettings settings;
   std::vector<vsc::CalibrationFrame> frames;
+  vsc::ResolvedIntrinsics intrinsics;
   Eigen::Isometry3d T_initial;
   try
   {
@@ -185,6 +209,33 @@ int main(int argc, char** argv)
       frame.cloud = vsc::loadCloudPcd(f.second);
       frames.push_back(frame);
     }
+    // One camera: every view the same size, all with the intrinsics given or fitted from the first.
+    vsc::IntrinsicsResolver resolver;
+    if (!args.camera_info.empty())
+      resolver.setCameraInfo(vsc::loadCameraInfoYaml(args.camera_info), "camera_info '" + args.camera_info + "'");
+    for (std::size_t f = 0; f < frames.size(); ++f)
+    {
+      const std::string name = "cloud '" + args.frames[f].second + "'";
+      vsc::checkSameCameraSize(*frames[0].cloud, "cloud '" + args.frames[0].second + "'", *frames[f].cloud, name);
+      vsc::ResolvedIntrinsics r;
+      try
+      {
+        r = resolver.resolve(*frames[f].cloud, name);
+      }
+      catch (const vsc::InputError& e)
+      {
+        if (!args.camera_info.empty())
+          throw;
+        throw vsc::InputError(std::string(e.what()) + " (--camera-info CAMERA.yaml)");
+      }
+      if (f == 0)
+        intrinsics = r;
+    }
+    std::cerr << "calibrate: intrinsics " << intrinsics.summary() << "\n";
+    if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud)
+      std::cerr << "  (give --camera-info CAMERA.yaml to use the camera's own calibration instead)\n";
+    if (intrinsics.source == vsc::IntrinsicsSource::Default)
+      std::cerr << "  (for another camera, give --camera-info CAMERA.yaml)\n";
     if (!args.report.empty())
     {
       mkdir(args.report.c_str(), 0755);
@@ -203,7 +254,7 @@ int main(int argc, char** argv)
   try
   {
     std::cerr << "calibrate: " << frames.size() << " frame(s), initial guess " << vsc::tools::poseText(T_initial) << "\n";
-    vsc::Calibrator calibrator(model, settings);
+    vsc::Calibrator calibrator(model, settings, intrinsics.intrinsics);
     result = calibrator.calibrate(frames, T_initial);
   }
   catch (const vsc::InputError& e)
@@ -245,10 +296,10 @@ int main(int argc, char** argv)
         const vsc::PosedRobot posed = model->forwardKinematics(frames[f].joints);
         vsc::ResidualImageStats before, after;
         const std::string stem = args.report + "/frame" + std::to_string(f);
-        vsc::writePng(stem + "_before.png", vsc::residualImage(*model, posed, *frames[f].cloud, T_initial, {},
-                                                               "BEFORE", &before));
+        vsc::writePng(stem + "_before.png", vsc::residualImage(*model, posed, *frames[f].cloud, T_initial,
+                                                               intrinsics.intrinsics, "BEFORE", &before));
         vsc::writePng(stem + "_after.png", vsc::residualImage(*model, posed, *frames[f].cloud, result.T_base_camera,
-                                                              {}, "AFTER", &after));
+                                                              intrinsics.intrinsics, "AFTER", &after));
         std::fprintf(stderr, "calibrate: report %s_{before,after}.png, median distance %.1f mm -> %.1f mm\n",
                      stem.c_str(), before.median_mm, after.median_mm);
       }
@@ -261,7 +312,7 @@ int main(int argc, char** argv)
   }
 
   if (args.json)
-    std::cout << resultJson(result).str() << std::endl;
+    std::cout << resultJson(result, intrinsics).str() << std::endl;
   else
     std::cout << "translation: [" << result.T_base_camera.translation().transpose() << "]\nrpy: ["
               << vsc::rpyFromRotation(result.T_base_camera.linear()).transpose() << "]\n";
