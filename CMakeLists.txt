@@ -162,7 +162,7 @@ if(CATKIN_ENABLE_TESTING)
   target_include_directories(test_nodelet_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   target_compile_definitions(test_nodelet_ros PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_nodelet_ros PRIVATE ${VSC_WARNINGS})
-  target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+  target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
   add_dependencies(test_nodelet_ros ${PROJECT_NAME}_nodelets)
 
   add_rostest_gtest(test_sim_cell_ros test/sim_cell.test test/test_sim_cell_ros.cpp)

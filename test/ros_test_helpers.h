@@ -104,6 +104,25 @@ public:
     return false;
   }
 
+  /// Waits until the status of `node` has `key` with a value containing `text`. Returns the last value seen.
+  bool waitForValue(const std::string& node, const std::string& key, const std::string& text, double timeout_s,
+                    std::string& last)
+  {
+    const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
+    while (ros::ok() && ros::WallTime::now() < end)
+    {
+      diagnostic_msgs::DiagnosticStatus s;
+      if (latest(node, s))
+      {
+        last = value(s, key);
+        if (last.find(text) != std::string::npos)
+          return true;
+      }
+      ros::WallDuration(0.1).sleep();
+    }
+    return false;
+  }
+
 private:
   void callback(const diagnostic_msgs::DiagnosticArray::ConstPtr& msg)
   {

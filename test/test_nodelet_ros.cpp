@@ -3,11 +3,16 @@
 //   /nojoints  standalone: clouds but no joint states; diagnostics say so and the TF stays at the guess;
 //   /robust    in the same manager: malformed and hostile input is survived and reported;
 //   /notf      ~initial_frame without the camera's own TF: reported, and nothing is published;
-//   /late      once mode whose first cloud comes after collect_timeout: the timeout counts from that cloud.
-// Each instance has its own camera frames (fixA_*, nj_*, rob_*), published here as static TF.
+//   /late      once mode whose first cloud comes after collect_timeout: the timeout counts from that cloud;
+//   /caminfo   continuous mode: intrinsics fitted until a camera_info comes, then the camera_info's; one of
+//              another size than the clouds is reported and the clouds are not used.
+// Each instance has its own camera frames (fixA_*, nj_*, rob_*, ...), published here as static TF.
 #include "ros_test_helpers.h"
 
+#include "virtual_sensor_calibration/ros/ros_conversions.h"
+
 #include <gtest/gtest.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <std_srvs/Trigger.h>
 #include <tf2_ros/static_transform_broadcaster.h>
 
@@ -247,6 +252,72 @@ TEST(CalibrationNodelet, CollectTimeoutCountsFromTheFirstFrame)
   player.stop();
 }
 
+TEST(CalibrationNodelet, CameraInfoIsUsedAndAMismatchIsReported)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/caminfo/calibration/reset"}, 30.0));
+  const std::string node = "caminfo/calibration";
+  const FixtureSet set = loadMulti("ci_ir");
+  ros::Publisher info_pub = nh.advertise<sensor_msgs::CameraInfo>("/caminfo/camera_info", 1, true);
+  Player player(nh, "/caminfo");
+  player.start([&](double) { return jointMsg(set.joints[0]); }, [&](double) { return &set.clouds[0]; });
+  std::string last;
+
+  // No camera_info yet: fitted from the organized 512x424 cloud.
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics source", "fitted", 15.0, last)) << last;
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "512x424", 1.0, last)) << last;
+
+  // The camera's own camera_info (the fixtures' Kinect V2): used, and the calibration lands on the truth.
+  info_pub.publish(vsc::cameraInfoFromIntrinsics(vsc::CameraIntrinsics(), "ci_ir", ros::Time::now()));
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics source", "camera_info", 10.0, last)) << last;
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "from camera_info on /caminfo/camera_info", 1.0, last))
+      << last;
+  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
+  PoseError error{1e9, 1e9};
+  for (int i = 0; i < 75 && (error.translation_m > 0.003 || error.rotation_deg > 0.2); ++i)
+  {
+    Eigen::Isometry3d T;
+    if (lookup(*g_tf, "base_link", "ci_link", T))
+      error = poseError(T * T_camera_cloud, set.T_base_cloud_truth);
+    ros::WallDuration(0.2).sleep();
+  }
+  EXPECT_LT(error.translation_m, 0.003);
+  EXPECT_LT(error.rotation_deg, 0.2);
+
+  // A camera_info of another size (the QHD stream's beside the SD clouds): reported with both sizes, clouds
+  // not used, nothing crashes.
+  vsc::CameraIntrinsics qhd;
+  qhd.width = 960;
+  qhd.height = 540;
+  qhd.fx = qhd.fy = 529.97;
+  qhd.cx = 477.44;
+  qhd.cy = 261.87;
+  info_pub.publish(vsc::cameraInfoFromIntrinsics(qhd, "ci_ir", ros::Time::now()));
+  ASSERT_TRUE(g_diag->waitForMessage(node, "960x540", 10.0, last)) << last;
+  EXPECT_NE(last.find("512x424"), std::string::npos) << last;
+  diagnostic_msgs::DiagnosticStatus status;
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_EQ(status.level, diagnostic_msgs::DiagnosticStatus::ERROR) << status.message;
+  const std::string used = DiagnosticsWatcher::value(status, "clouds used");
+  ros::WallDuration(2.0).sleep();
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_EQ(DiagnosticsWatcher::value(status, "clouds used"), used) << "a cloud was used with the wrong intrinsics";
+  Eigen::Isometry3d T;
+  EXPECT_TRUE(lookup(*g_tf, "base_link", "ci_link", T)) << "the estimate in force is still published";
+
+  // The right camera_info again: the clouds are used again.
+  info_pub.publish(vsc::cameraInfoFromIntrinsics(vsc::CameraIntrinsics(), "ci_ir", ros::Time::now()));
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "512x424", 10.0, last)) << last;
+  bool used_again = false;
+  for (int i = 0; i < 50 && !used_again; ++i)
+  {
+    ros::WallDuration(0.2).sleep();
+    used_again = g_diag->latest(node, status) && DiagnosticsWatcher::value(status, "clouds used") != used;
+  }
+  EXPECT_TRUE(used_again) << status.message;
+  player.stop();
+}
+
 TEST(CalibrationNodelet, SurvivesBadInput)
 {
   ros::NodeHandle nh;
@@ -356,6 +427,7 @@ int main(int argc, char** argv)
   add(T_camera_cloud, "nj_link", "nj_ir");
   add(T_camera_cloud, "rob_link", "rob_ir");
   add(T_camera_cloud, "late_link", "late_ir");
+  add(T_camera_cloud, "ci_link", "ci_ir");
   add(fixtureGuess(truth) * T_camera_cloud.inverse(), "base_link", "fixA_guess");
   static_tf.sendTransform(frames);
 

@@ -1,6 +1,7 @@
 // Rostest of continuous mode in the simulated cell (test/sim_cell.test): the calibration converges to
 // the sim sensor's ground truth, and after the camera is knocked 3 cm / 3 deg while running it
-// re-converges to the new pose without a restart.
+// re-converges to the new pose without a restart. The calibration takes its intrinsics from the sim sensor's
+// camera_info (/kinect2/sd/camera_info beside /kinect2/sd/points).
 #include "ros_test_helpers.h"
 
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
@@ -13,6 +14,7 @@ using namespace vsc_test;
 namespace
 {
 tf2_ros::Buffer* g_tf = nullptr;
+DiagnosticsWatcher* g_diag = nullptr;
 
 // Waits until base_link -> kinect2_link is within 5 mm / 0.3 deg of `truth`; returns the last error.
 bool waitForEstimate(const Eigen::Isometry3d& truth, double timeout_s, PoseError& error, double& elapsed)
@@ -48,6 +50,10 @@ TEST(SimulatedCell, ContinuousModeReconvergesAfterKnock)
   ASSERT_TRUE(waitForEstimate(truth, 45.0, error, elapsed))
       << "no convergence: " << error.translation_m * 1e3 << " mm, " << error.rotation_deg << " deg";
   RecordProperty("converged_after_s", std::to_string(elapsed));
+  std::string last;
+  EXPECT_TRUE(
+      g_diag->waitForValue("calibration", "intrinsics", "from camera_info on /kinect2/sd/camera_info", 10.0, last))
+      << last;
 
   // The knock: 3 cm sideways and 3 deg about a tilted axis through the camera.
   Eigen::Isometry3d knocked = truth;
@@ -81,7 +87,9 @@ int main(int argc, char** argv)
   spinner.start();
   tf2_ros::Buffer buffer;
   tf2_ros::TransformListener listener(buffer);
+  DiagnosticsWatcher diag(nh);
   g_tf = &buffer;
+  g_diag = &diag;
   const int result = RUN_ALL_TESTS();
   spinner.stop();
   return result;

@@ -10,11 +10,16 @@
 // When camera_frame is empty or equal to the cloud frame, or TF never offers camera_frame -> cloud frame
 // (waited for ~camera_tf_timeout), base_frame -> cloud frame is published instead, with a warning.
 //
+// Intrinsics (IntrinsicsResolver): the latest message on ~camera_info_topic, else the ~image_width ... ~cy
+// parameters when any is set, else fitted from the organized cloud, else the Kinect V2 defaults. A size that
+// disagrees with the cloud's is reported (diagnostics ERROR) and the cloud is not used.
+//
 // Threads: subscriber, timer and diagnostics callbacks run on the nodelet's single-threaded queue and
 // only copy data under a mutex. The services run on the multi-threaded queue (~calibrate waits for its
 // result). One worker thread does everything heavy, always on the newest cloud.
 
 #include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/result_io.h"
 #include "virtual_sensor_calibration/robot_model.h"
 #include "virtual_sensor_calibration/ros/joint_state_buffer.h"
@@ -26,7 +31,9 @@
 #include <pcl/common/transforms.h>
 #include <pcl/console/print.h>
 #include <pluginlib/class_list_macros.hpp>
+#include <ros/names.h>
 #include <ros/ros.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/JointState.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <std_srvs/Trigger.h>
@@ -111,6 +118,7 @@ private:
 
   void cloudCallback(const sensor_msgs::PointCloud2::ConstPtr& msg);
   void jointCallback(const sensor_msgs::JointState::ConstPtr& msg);
+  void cameraInfoCallback(const sensor_msgs::CameraInfo::ConstPtr& msg);
   void publishTimer(const ros::TimerEvent&);
   void diagnosticsTimer(const ros::TimerEvent&);
   bool calibrateService(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
@@ -121,6 +129,7 @@ private:
   void workerLoop();
   void processCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   bool resolveFrames(const std::string& cloud_frame);
+  bool applyIntrinsics(const pcl::PointCloud<pcl::PointXYZ>& cloud);
   void runCalibration();
   void finishRequest(bool success, const std::string& message);
   void accept(const CalibrationResult& result, const Eigen::Isometry3d& T_base_cloud, const std::string& how);
@@ -142,11 +151,13 @@ private:
   bool have_initial_pose_ = false;
   Eigen::Isometry3d T_base_cloud_initial_param_ = Eigen::Isometry3d::Identity();
   CalibrationSettings settings_;
-  CameraIntrinsics intrinsics_;
+  std::string camera_info_topic_;  ///< empty: no subscription
+  CameraIntrinsics nominal_intrinsics_;  ///< ~image_width ... ~cy, or the Kinect V2 defaults
+  bool have_nominal_intrinsics_ = false;  ///< any of those parameters is set
   std::shared_ptr<RobotModel> model_;
 
   // ---- ROS interfaces ----
-  ros::Subscriber cloud_sub_, joint_sub_;
+  ros::Subscriber cloud_sub_, joint_sub_, camera_info_sub_;
   ros::Publisher virtual_pub_, aligned_pub_, robot_free_pub_;
   ros::ServiceServer calibrate_srv_, reset_srv_, save_srv_;
   ros::Timer publish_timer_, diagnostics_timer_;
@@ -159,6 +170,9 @@ private:
   // ---- Worker-only state ----
   std::unique_ptr<Calibrator> calibrator_;
   std::unique_ptr<Tracker> tracker_;
+  IntrinsicsResolver intrinsics_resolver_;
+  std::uint64_t camera_info_applied_ = 0;  ///< camera_info_version_ given to the resolver
+  std::string intrinsics_logged_;
   Phase phase_ = Phase::Collecting;
   std::vector<CalibrationFrame> collected_;
   std::chrono::steady_clock::time_point collect_start_;
@@ -193,6 +207,11 @@ private:
   std::string status_ = "waiting for clouds", problem_;
   ros::WallTime problem_time_;
   std::string tracker_state_ = "uncalibrated";
+  CameraIntrinsics latest_camera_info_;
+  std::uint64_t camera_info_version_ = 0;  ///< counts changes of latest_camera_info_
+  std::size_t camera_info_received_ = 0;
+  std::string intrinsics_in_use_ = "(no cloud yet)", intrinsics_source_ = "(no cloud yet)";
+  std::string intrinsics_error_;  ///< why the last cloud could not be used with any intrinsics
 
   std::mutex joint_mutex_;
   JointStateBuffer joints_{5.0, 0.25};
@@ -222,7 +241,9 @@ void CalibrationNodelet::onInit()
   {
     readParameters();
     loadModel();
-    calibrator_.reset(new Calibrator(model_, settings_, intrinsics_));
+    calibrator_.reset(new Calibrator(model_, settings_, nominal_intrinsics_));
+    if (have_nominal_intrinsics_)
+      intrinsics_resolver_.setNominal(nominal_intrinsics_, "the ~image_width ... ~cy parameters");
   }
   catch (const std::exception& e)
   {
@@ -264,11 +285,20 @@ void CalibrationNodelet::onInit()
   diagnostics_timer_ = nh.createTimer(ros::Duration(0.5), &CalibrationNodelet::diagnosticsTimer, this);
   cloud_sub_ = nh.subscribe("points", 2, &CalibrationNodelet::cloudCallback, this);
   joint_sub_ = nh.subscribe("joint_states", 200, &CalibrationNodelet::jointCallback, this);
+  if (!camera_info_topic_.empty())
+    camera_info_sub_ = nh.subscribe(camera_info_topic_, 1, &CalibrationNodelet::cameraInfoCallback, this);
 
   ROS_INFO_NAMED(kLogger, "[%s] %s mode: calibrating %s from %s; publishing %s -> %s", getName().c_str(),
                  mode_ == Mode::Once ? "once" : "continuous", cloud_sub_.getTopic().c_str(),
                  joint_sub_.getTopic().c_str(), base_frame_.c_str(),
                  camera_frame_.empty() ? "(the cloud frame)" : camera_frame_.c_str());
+  std::string intrinsics_plan =
+      have_nominal_intrinsics_
+          ? "the ~image_width ... ~cy parameters (" + describeIntrinsics(nominal_intrinsics_) + ")"
+          : "fitted from the organized cloud";
+  if (!camera_info_topic_.empty())
+    intrinsics_plan = "camera_info on " + camera_info_sub_.getTopic() + " once it comes, until then " + intrinsics_plan;
+  ROS_INFO_NAMED(kLogger, "[%s] intrinsics: %s", getName().c_str(), intrinsics_plan.c_str());
 }
 
 void CalibrationNodelet::readParameters()
@@ -308,12 +338,25 @@ void CalibrationNodelet::readParameters()
   const std::string default_result =
       "~/.ros/virtual_sensor_calibration_" + (camera_frame_.empty() ? std::string("camera") : camera_frame_) + ".yaml";
   result_file_ = expandHome(readStringParam(pnh, "result_file", default_result, L));
-  intrinsics_.width = readIntParam(pnh, "image_width", intrinsics_.width, 1, 20000, "px", L);
-  intrinsics_.height = readIntParam(pnh, "image_height", intrinsics_.height, 1, 20000, "px", L);
-  intrinsics_.fx = readDoubleParam(pnh, "fx", intrinsics_.fx, 1.0, 1e5, "px", L);
-  intrinsics_.fy = readDoubleParam(pnh, "fy", intrinsics_.fy, 1.0, 1e5, "px", L);
-  intrinsics_.cx = readDoubleParam(pnh, "cx", intrinsics_.cx, -1e5, 1e5, "px", L);
-  intrinsics_.cy = readDoubleParam(pnh, "cy", intrinsics_.cy, -1e5, 1e5, "px", L);
+  // Beside the cloud: kinect2_bridge publishes /kinect2/sd/camera_info next to /kinect2/sd/points.
+  const std::string cloud_topic = getNodeHandle().resolveName("points");
+  camera_info_topic_ = readStringParam(
+      pnh, "camera_info_topic", ros::names::append(ros::names::parentNamespace(cloud_topic), "camera_info"), L);
+  for (const char* name : {"image_width", "image_height", "fx", "fy", "cx", "cy"})
+    have_nominal_intrinsics_ = have_nominal_intrinsics_ || pnh.hasParam(name);
+  if (have_nominal_intrinsics_)
+  {
+    CameraIntrinsics& K = nominal_intrinsics_;
+    K.width = readIntParam(pnh, "image_width", K.width, 1, 20000, "px", L);
+    K.height = readIntParam(pnh, "image_height", K.height, 1, 20000, "px", L);
+    K.fx = readDoubleParam(pnh, "fx", K.fx, 1.0, 1e5, "px", L);
+    K.fy = readDoubleParam(pnh, "fy", K.fy, 1.0, 1e5, "px", L);
+    K.cx = readDoubleParam(pnh, "cx", K.cx, -1e5, 1e5, "px", L);
+    K.cy = readDoubleParam(pnh, "cy", K.cy, -1e5, 1e5, "px", L);
+  }
+  else
+    ROS_INFO_NAMED(kLogger, "image_width, image_height, fx, fy, cx, cy: not set (the intrinsics come from camera_info "
+                            "or are fitted from the organized cloud)");
   readCoreParameters(pnh, settings_, L);
   joints_ = JointStateBuffer(5.0, joint_hold_s_);
   warnUnknownParams(pnh,
@@ -321,8 +364,8 @@ void CalibrationNodelet::readParameters()
                      "mode", "rate", "max_update_rate", "max_joint_velocity", "joint_velocity_window",
                      "joint_state_tolerance", "frames_per_calibration", "min_pose_change", "collect_timeout",
                      "camera_tf_timeout", "robot_free_distance", "publish_initial_guess", "calibrate_on_start",
-                     "save_on_success", "result_file", "image_width", "image_height", "fx", "fy", "cx", "cy",
-                     "diagnostic_period"},
+                     "save_on_success", "result_file", "camera_info_topic", "image_width", "image_height", "fx", "fy",
+                     "cx", "cy", "diagnostic_period"},
                     L);
 }
 
@@ -364,6 +407,28 @@ void CalibrationNodelet::jointCallback(const sensor_msgs::JointState::ConstPtr& 
   {
     ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] joint state ignored: %s", getName().c_str(), error.c_str());
     setProblem("joint state ignored: " + error);
+  }
+}
+
+void CalibrationNodelet::cameraInfoCallback(const sensor_msgs::CameraInfo::ConstPtr& msg)
+{
+  CameraIntrinsics K;
+  try
+  {
+    K = intrinsicsFromCameraInfo(*msg, "camera_info on " + camera_info_sub_.getTopic());
+  }
+  catch (const InputError& e)
+  {
+    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] camera_info ignored: %s", getName().c_str(), e.what());
+    setProblem(std::string("camera_info ignored: ") + e.what());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++camera_info_received_;
+  if (camera_info_version_ == 0 || !sameIntrinsics(K, latest_camera_info_))
+  {
+    latest_camera_info_ = K;
+    ++camera_info_version_;
   }
 }
 
@@ -497,6 +562,8 @@ void CalibrationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& s
     stat.summary(DiagnosticStatus::WARN, fmt("no joint states for %.1f s on %s", joint_age, joint_sub_.getTopic().c_str()));
   else if (clouds_received_ == 0)
     stat.summary(DiagnosticStatus::WARN, "no clouds received on " + cloud_sub_.getTopic());
+  else if (!intrinsics_error_.empty())
+    stat.summary(DiagnosticStatus::ERROR, "clouds not used: " + intrinsics_error_);
   else if (recent_problem)
     stat.summary(DiagnosticStatus::WARN, status_ + "; " + problem_);
   else if (!have_good_result_)
@@ -518,6 +585,10 @@ void CalibrationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& s
   stat.add("cloud age after a tracking update, last / max (ms)",
            fmt("%.0f / %.0f", update_age_last_ms_, update_age_max_ms_));
   stat.add("joint state messages", joint_messages);
+  stat.add("intrinsics", intrinsics_in_use_);
+  stat.add("intrinsics source", intrinsics_source_);
+  stat.add("camera_info topic", camera_info_topic_.empty() ? "(off)" : camera_info_sub_.getTopic());
+  stat.add("camera_info messages", camera_info_received_);
   stat.add("last problem", problem_.empty() ? "(none)" : problem_);
   if (have_result_)
   {
@@ -781,6 +852,8 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
     setProblem(problem);
     return;
   }
+  if (!applyIntrinsics(*cloud))
+    return;
   frame_data.cloud = cloud;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -835,6 +908,57 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
   }
   if (want_debug)
     publishDebug(debug, result.T_base_camera, msg->header.stamp);
+}
+
+bool CalibrationNodelet::applyIntrinsics(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  std::uint64_t version;
+  CameraIntrinsics camera_info;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    version = camera_info_version_;
+    camera_info = latest_camera_info_;
+  }
+  ResolvedIntrinsics resolved;
+  try
+  {
+    if (version != camera_info_applied_)
+    {
+      intrinsics_resolver_.setCameraInfo(camera_info, "camera_info on " + camera_info_sub_.getTopic());
+      camera_info_applied_ = version;
+    }
+    resolved = intrinsics_resolver_.resolve(cloud, "cloud on " + cloud_sub_.getTopic());
+  }
+  catch (const InputError& e)
+  {
+    ROS_ERROR_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud not used: %s", getName().c_str(), e.what());
+    setProblem(std::string("cloud not used: ") + e.what());
+    std::lock_guard<std::mutex> lock(mutex_);
+    intrinsics_error_ = e.what();
+    return false;
+  }
+  const CameraIntrinsics& K = resolved.intrinsics;
+  if (!sameIntrinsics(K, calibrator_->intrinsics()))
+  {
+    // Frames of another size cannot be solved with these intrinsics; the tracker keeps its estimate.
+    if (K.width != calibrator_->intrinsics().width || K.height != calibrator_->intrinsics().height)
+      collected_.clear();
+    calibrator_->setIntrinsics(K);
+  }
+  const std::string summary = resolved.summary();
+  if (summary != intrinsics_logged_)
+  {
+    ROS_INFO_NAMED(kLogger, "[%s] intrinsics in use: %s%s", getName().c_str(), summary.c_str(),
+                   resolved.source == IntrinsicsSource::FittedFromCloud && !camera_info_topic_.empty()
+                       ? (" (no camera_info on " + camera_info_sub_.getTopic() + " yet)").c_str()
+                       : "");
+    intrinsics_logged_ = summary;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  intrinsics_in_use_ = summary;
+  intrinsics_source_ = intrinsicsSourceName(resolved.source);
+  intrinsics_error_.clear();
+  return true;
 }
 
 void CalibrationNodelet::runCalibration()
@@ -938,7 +1062,8 @@ void CalibrationNodelet::publishRobotFree(const CalibrationFrame& frame, const s
     T_base_cloud = T_base_cloud_;
   }
   const std::vector<int> robot =
-      robotPointIndices(*model_, frame.joints, *frame.cloud, T_base_cloud, robot_free_distance_m_, intrinsics_);
+      robotPointIndices(*model_, frame.joints, *frame.cloud, T_base_cloud, robot_free_distance_m_,
+                        calibrator_->intrinsics());
   pcl::PointCloud<pcl::PointXYZ> out = *frame.cloud;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (int i : robot)

@@ -1,4 +1,5 @@
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
+#include "virtual_sensor_calibration/camera_info.h"
 
 #include <ros/package.h>
 
@@ -118,6 +119,56 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2&
     }
   }
   return cloud;
+}
+
+CameraIntrinsics intrinsicsFromCameraInfo(const sensor_msgs::CameraInfo& msg, const std::string& what)
+{
+  if (msg.width == 0 || msg.height == 0 || msg.width > 20000 || msg.height > 20000)
+    throw InputError(what + ": image size " + std::to_string(msg.width) + "x" + std::to_string(msg.height) +
+                     " is not a camera's (1 to 20000 px each)");
+  CameraIntrinsics K = intrinsicsFromMatrices(static_cast<int>(msg.width), static_cast<int>(msg.height), msg.K.data(),
+                                              msg.P.data(), what, "K", "P");
+  // K and P are for the full sensor; a region of interest and binning shift and shrink the published image.
+  const auto& roi = msg.roi;
+  const bool full_roi = roi.x_offset == 0 && roi.y_offset == 0 && (roi.width == 0 || roi.width == msg.width) &&
+                        (roi.height == 0 || roi.height == msg.height);
+  if (!full_roi)
+  {
+    if (roi.width == 0 || roi.height == 0 || roi.x_offset + roi.width > msg.width ||
+        roi.y_offset + roi.height > msg.height)
+      throw InputError(what + ": the region of interest does not lie inside the " + std::to_string(msg.width) + "x" +
+                       std::to_string(msg.height) + " image");
+    K.width = static_cast<int>(roi.width);
+    K.height = static_cast<int>(roi.height);
+    K.cx -= roi.x_offset;
+    K.cy -= roi.y_offset;
+  }
+  const int bx = std::max<int>(1, static_cast<int>(msg.binning_x));
+  const int by = std::max<int>(1, static_cast<int>(msg.binning_y));
+  K.width /= bx;
+  K.height /= by;
+  K.fx /= bx;
+  K.cx /= bx;
+  K.fy /= by;
+  K.cy /= by;
+  checkIntrinsics(K, what);
+  return K;
+}
+
+sensor_msgs::CameraInfo cameraInfoFromIntrinsics(const CameraIntrinsics& K, const std::string& frame_id,
+                                                 const ros::Time& stamp)
+{
+  sensor_msgs::CameraInfo msg;
+  msg.header.frame_id = frame_id;
+  msg.header.stamp = stamp;
+  msg.width = static_cast<std::uint32_t>(K.width);
+  msg.height = static_cast<std::uint32_t>(K.height);
+  msg.distortion_model = "plumb_bob";
+  msg.D.assign(5, 0.0);
+  msg.K = {K.fx, 0.0, K.cx, 0.0, K.fy, K.cy, 0.0, 0.0, 1.0};
+  msg.R = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+  msg.P = {K.fx, 0.0, K.cx, 0.0, 0.0, K.fy, K.cy, 0.0, 0.0, 0.0, 1.0, 0.0};
+  return msg;
 }
 
 std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud)

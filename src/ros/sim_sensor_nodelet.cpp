@@ -12,9 +12,11 @@
 // change ~ground_truth_pose and call ~reload (std_srvs/Trigger).
 //
 // Rendering runs on its own thread, at ~rate, with the robot at the newest /joint_states; each cloud
-// carries the stamp of the joint state it was rendered at. With ~replay_frames N > 0, while the robot and the
-// camera stay put, the last N rendered clouds are published again in turn with fresh stamps instead of new
-// renders: a full-rate source on a machine too slow to render 30 noisy clouds a second.
+// carries the stamp of the joint state it was rendered at, and goes out with a matching camera_info
+// (kinect2/sd/camera_info, like kinect2_bridge) unless ~publish_camera_info is false. With ~replay_frames
+// N > 0, while the robot and the camera stay put, the last N rendered clouds are published again in turn with
+// fresh stamps instead of new renders: a full-rate source on a machine too slow to render 30 noisy clouds a
+// second.
 
 #include "virtual_sensor_calibration/kinect_simulator.h"
 #include "virtual_sensor_calibration/robot_model.h"
@@ -26,6 +28,7 @@
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 #include <ros/ros.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/JointState.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <std_srvs/Trigger.h>
@@ -59,11 +62,12 @@ private:
   std::string base_frame_, camera_frame_, rgb_frame_, frame_id_, ground_truth_frame_;
   double rate_hz_ = 10.0;
   int replay_frames_ = 0;
+  bool publish_camera_info_ = true;
   Eigen::Isometry3d T_camera_cloud_ = Eigen::Isometry3d::Identity();
   std::shared_ptr<RobotModel> model_;
   std::unique_ptr<KinectSimulator> simulator_;
 
-  ros::Publisher cloud_pub_, ground_truth_pub_;
+  ros::Publisher cloud_pub_, camera_info_pub_, ground_truth_pub_;
   ros::Subscriber joint_sub_, set_ground_truth_sub_;
   ros::ServiceServer reload_srv_;
   std::unique_ptr<tf2_ros::StaticTransformBroadcaster> static_broadcaster_;
@@ -119,6 +123,7 @@ void SimSensorNodelet::onInit()
       rgb_frame_.clear();
     ROS_INFO_NAMED(kLogger, "camera_to_cloud_pose = %s", describePose(T_camera_cloud_).c_str());
     const bool publish_camera_tf = readBoolParam(pnh, "publish_camera_tf", true, L);
+    publish_camera_info_ = readBoolParam(pnh, "publish_camera_info", true, L);
     noise.enabled = readBoolParam(pnh, "noise", true, L);
     cell.table = readBoolParam(pnh, "table", true, L);
     cell.floor = readBoolParam(pnh, "floor", true, L);
@@ -151,6 +156,8 @@ void SimSensorNodelet::onInit()
   }
 
   cloud_pub_ = nh.advertise<sensor_msgs::PointCloud2>("kinect2/sd/points", 2);
+  if (publish_camera_info_)
+    camera_info_pub_ = nh.advertise<sensor_msgs::CameraInfo>("kinect2/sd/camera_info", 2);
   ground_truth_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth", 1, true);
   setGroundTruth(T_base_camera, "start");
   joint_sub_ = nh.subscribe("joint_states", 100, &SimSensorNodelet::jointCallback, this);
@@ -273,6 +280,8 @@ void SimSensorNodelet::renderLoop()
           if (replay_frames_ > 0)
             replay.push_back(msg);
         }
+        if (publish_camera_info_)
+          camera_info_pub_.publish(cameraInfoFromIntrinsics(simulator_->intrinsics(), frame_id_, msg->header.stamp));
         cloud_pub_.publish(msg);
       }
       catch (const std::exception& e)

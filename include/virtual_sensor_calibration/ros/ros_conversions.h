@@ -8,6 +8,7 @@
 #include "virtual_sensor_calibration/common.h"
 #include "virtual_sensor_calibration/robot_model.h"
 #include "virtual_sensor_calibration/settings.h"
+#include "virtual_sensor_calibration/virtual_sensor.h"
 
 #include <geometry_msgs/Pose.h>
 #include <geometry_msgs/Transform.h>
@@ -16,6 +17,7 @@
 #include <pcl/point_types.h>
 #include <ros/node_handle.h>
 #include <ros/time.h>
+#include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/PointCloud2.h>
 
 #include <string>
@@ -37,6 +39,17 @@ std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
 template <typename PointT>
 sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<PointT>& cloud, const std::string& frame_id,
                                     const ros::Time& stamp);
+
+// ---- Camera intrinsics ---------------------------------------------------------------------------------
+
+/// The intrinsics of the images a camera_info describes: P when calibrated (else K), for the binned
+/// region of interest that the camera publishes. Throws InputError naming `what` on an uncalibrated
+/// (all-zero) or malformed message.
+CameraIntrinsics intrinsicsFromCameraInfo(const sensor_msgs::CameraInfo& msg, const std::string& what);
+
+/// An undistorted camera's camera_info (plumb_bob with zero coefficients, P = [K | 0]).
+sensor_msgs::CameraInfo cameraInfoFromIntrinsics(const CameraIntrinsics& intrinsics, const std::string& frame_id,
+                                                 const ros::Time& stamp);
 
 // ---- Transforms ----------------------------------------------------------------------------------------
 
