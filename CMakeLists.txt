@@ -91,6 +91,16 @@ target_link_libraries(${PROJECT_NAME}_core
   ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
   ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES} ${ZLIB_LIBRARIES})
 
+# ---- Realistic world: a simulated cell that differs from the model, for the bench and its test -----------
+# Not part of the core: the nodelets and the calibration never link it.
+add_library(${PROJECT_NAME}_sim STATIC
+  src/sim/ray_caster.cpp
+  src/sim/realistic_world.cpp
+)
+target_include_directories(${PROJECT_NAME}_sim PUBLIC src)
+target_compile_options(${PROJECT_NAME}_sim PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
+
 option(VSC_CORE_ONLY "Build only the core library and tools (no nodelets, no rostest)" OFF)
 
 # ---- ROS layer: nodelets (wiring only) -------------------------------------------------------------------
@@ -115,6 +125,7 @@ foreach(tool calibrate simulate bench model_info)
   target_compile_options(${tool} PRIVATE ${VSC_WARNINGS})
   target_link_libraries(${tool} ${PROJECT_NAME}_core)
 endforeach()
+target_link_libraries(bench ${PROJECT_NAME}_sim)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
   VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
 if(NOT VSC_CORE_ONLY)
@@ -152,6 +163,10 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
     target_link_libraries(${t} ${PROJECT_NAME}_core)
   endforeach()
+  catkin_add_gtest(test_realistic_world test/test_realistic_world.cpp)
+  target_compile_definitions(test_realistic_world PRIVATE ${VSC_TEST_DEFS})
+  target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})
+  target_link_libraries(test_realistic_world ${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
   add_dependencies(test_tools calibrate simulate)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
   set_source_files_properties(test/test_grid_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

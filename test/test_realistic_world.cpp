@@ -1,0 +1,343 @@
+// Tests of the realistic world and its ray caster: the ray caster against the virtual sensor's z-buffer
+// raster on a noise-free scene, the world robot's detail and its bounded, crack-free surface offset,
+// flying pixels at depth edges (and none on flat interiors), the depth offset and the true intrinsics
+// in the output, the encoder offsets, and determinism for a seed.
+#include "sim/realistic_world.h"
+
+#include "virtual_sensor_calibration/camera_info.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <vector>
+
+using namespace virtual_sensor_calibration;
+using namespace virtual_sensor_calibration::sim;
+
+namespace
+{
+std::shared_ptr<const RobotModel> sia5()
+{
+  static const std::shared_ptr<const RobotModel> model = RobotModel::fromUrdfFile(VSC_SOURCE_DIR "/urdf/sia5.urdf");
+  return model;
+}
+
+/// One world for the tests that need its defaults (building it takes a fraction of a second).
+const RealisticWorld& defaultWorld()
+{
+  static const RealisticWorld world(sia5(), RealisticWorldSettings{}, 11);
+  return world;
+}
+
+JointPositions armPose()
+{
+  return {{"joint_s", 0.4}, {"joint_l", 0.3}, {"joint_e", -0.2}, {"joint_u", 0.5},
+          {"joint_r", 0.3}, {"joint_b", -0.6}, {"joint_t", 0.2}};
+}
+
+const Eigen::Isometry3d kCamera = lookAtOptical({1.5, 0.5, 0.7}, {0.15, 0.0, 0.35});
+
+/// Closest distance from p to the triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
+double pointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                             const Eigen::Vector3d& c)
+{
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0)
+    return (p - a).norm();
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3)
+    return (p - b).norm();
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0)
+    return (p - (a + ab * (d1 / (d1 - d3)))).norm();
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6)
+    return (p - c).norm();
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0)
+    return (p - (a + ac * (d2 / (d2 - d6)))).norm();
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return (p - (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))))).norm();
+  const double denom = 1.0 / (va + vb + vc);
+  return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
+}
+
+/// Pixels whose exact depth has a step above `step_m` to a neighbour within `radius` pixels.
+std::vector<bool> nearStep(const RealisticFrame& f, int W, int H, int radius, double step_m)
+{
+  std::vector<bool> out(f.exact_depth_m.size(), false);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u)
+    {
+      const float z = f.exact_depth_m[static_cast<std::size_t>(v) * W + u];
+      if (!std::isfinite(z))
+        continue;
+      for (int dv = -radius; dv <= radius; ++dv)
+        for (int du = -radius; du <= radius; ++du)
+        {
+          const int uu = u + du, vv = v + dv;
+          if (uu < 0 || vv < 0 || uu >= W || vv >= H)
+            continue;
+          const float zn = f.exact_depth_m[static_cast<std::size_t>(vv) * W + uu];
+          if (std::isfinite(zn) && std::abs(zn - z) > step_m)
+            out[static_cast<std::size_t>(v) * W + u] = true;
+        }
+    }
+  return out;
+}
+}  // namespace
+
+TEST(RayCaster, AgreesWithTheZBufferRasterOnANoiseFreeScene)
+{
+  const auto model = sia5();
+  const PosedRobot posed = model->forwardKinematics(armPose());
+  TriangleMesh table = makeBox({1.12, 0.68, 0.51});
+  const Eigen::Isometry3f T_base_table(Eigen::Translation3f(0.25f, 0.0f, -0.255f));
+
+  TriangleScene raster_scene;
+  raster_scene.addRobot(*model, posed);
+  raster_scene.add(table, T_base_table, -1);
+  RayScene ray_scene;
+  for (std::size_t g = 0; g < model->geometry().size(); ++g)
+    ray_scene.add(std::make_shared<const MeshBvh>(model->geometry()[g].mesh), posed.T_base_geometry[g], 0);
+  ray_scene.add(std::make_shared<const MeshBvh>(table), T_base_table, -1);
+
+  const CameraIntrinsics K;
+  DepthImage raster;
+  renderDepth(raster_scene, K, kCamera, true, raster);
+  RayCastImage cast;
+  rayCastDepth(ray_scene, K, kCamera, true, cast);
+
+  int both = 0, close = 0, only_one = 0, robot = 0, silhouette = 0;
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+    {
+      const std::size_t k = static_cast<std::size_t>(v) * K.width + u;
+      const bool a = raster.triangle[k] >= 0, b = cast.instance[k] >= 0;
+      if (a && raster_scene.tag[static_cast<std::size_t>(raster.triangle[k])] >= 0)
+        ++robot;
+      if (a != b)
+        ++only_one;
+      if (u + 1 < K.width && (raster.triangle[k] >= 0) != (raster.triangle[k + 1] >= 0))
+        ++silhouette;
+      if (a && b)
+      {
+        ++both;
+        close += std::abs(raster.depth_m[k] - cast.depth_m[k]) < 1e-4f ? 1 : 0;
+      }
+    }
+  ASSERT_GT(robot, 5000) << "the robot should fill a good part of the image";
+  ASSERT_GT(silhouette, 100);
+  // Hits differ only on pixels whose centre lies on a silhouette edge; a shift of a fraction of a pixel in
+  // either renderer moves whole silhouettes and fails this.
+  EXPECT_LT(only_one, silhouette / 20) << "pixels hit by one renderer only, of " << silhouette << " silhouette pixels";
+  // Depths differ only where the two pick different triangles at a depth step.
+  EXPECT_GT(close, both - std::max(20, both / 500)) << close << " of " << both << " within 0.1 mm";
+}
+
+TEST(RayCaster, ExactDepthOfAPlaneAndBackFaceCulling)
+{
+  TriangleMesh box = makeBox({4.0, 4.0, 0.2});  // front face at z = -0.1 of its frame, facing -z
+  RayScene scene;
+  scene.add(std::make_shared<const MeshBvh>(box), Eigen::Isometry3f(Eigen::Translation3f(0.0f, 0.0f, 2.1f)), 3);
+  CameraIntrinsics K;
+  RayCastImage img;
+  rayCastDepth(scene, K, Eigen::Isometry3d::Identity(), true, img);
+  for (std::size_t k = 0; k < img.depth_m.size(); k += 97)
+  {
+    ASSERT_GE(img.instance[k], 0);
+    EXPECT_NEAR(img.depth_m[k], 2.0, 1e-5);
+  }
+  EXPECT_EQ(scene.tag(0), 3);
+  // From inside the box, only back faces are in front of the camera: culled, nothing is hit.
+  rayCastDepth(scene, K, Eigen::Isometry3d(Eigen::Translation3d(0.0, 0.0, 2.1)), true, img);
+  EXPECT_TRUE(std::all_of(img.instance.begin(), img.instance.end(), [](int i) { return i < 0; }));
+  rayCastDepth(scene, K, Eigen::Isometry3d(Eigen::Translation3d(0.0, 0.0, 2.1)), false, img);
+  EXPECT_NEAR(img.depth_m[static_cast<std::size_t>(212) * 512 + 256], 0.1, 1e-5);
+}
+
+TEST(RealisticWorld, RobotIsDetailedCrackFreeAndOffsetWithinTheSetting)
+{
+  const RealisticWorld& world = defaultWorld();
+  const double bound_m = world.settings().surface_offset_max_m;
+  EXPECT_GE(world.robotTriangleCount(), 100000u);
+  EXPECT_LT(world.robotTriangleCount(), 400000u);
+
+  const auto& model_geometry = sia5()->geometry();
+  ASSERT_EQ(world.robotGeometry().size(), model_geometry.size());
+  double max_offset = 0.0, sum_offset = 0.0;
+  int samples = 0;
+  for (std::size_t g = 0; g < model_geometry.size(); ++g)
+  {
+    const TriangleMesh& w = world.robotGeometry()[g].mesh;
+    const TriangleMesh& m = model_geometry[g].mesh;
+    // Watertight by position: every edge is shared by exactly two triangles (a crack leaves edges used once).
+    std::map<std::pair<std::array<float, 3>, std::array<float, 3>>, int> edges;
+    for (const auto& t : w.triangles)
+      for (int c = 0; c < 3; ++c)
+      {
+        const Eigen::Vector3f& p = w.vertices[t[c]];
+        const Eigen::Vector3f& q = w.vertices[t[(c + 1) % 3]];
+        std::array<float, 3> a{p.x(), p.y(), p.z()}, b{q.x(), q.y(), q.z()};
+        if (b < a)
+          std::swap(a, b);
+        ++edges[{a, b}];
+      }
+    int open = 0;
+    for (const auto& e : edges)
+      open += e.second != 2 ? 1 : 0;
+    EXPECT_EQ(open, 0) << "link geometry " << g << " has edges not shared by two triangles";
+
+    for (std::size_t i = 0; i < w.vertices.size(); i += 23)
+    {
+      double d = std::numeric_limits<double>::max();
+      for (const auto& t : m.triangles)
+        d = std::min(d, pointTriangleDistance(w.vertices[i].cast<double>(), m.vertices[t[0]].cast<double>(),
+                                              m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
+      max_offset = std::max(max_offset, d);
+      sum_offset += d;
+      ++samples;
+    }
+  }
+  EXPECT_LE(max_offset, bound_m + 1e-5);
+  EXPECT_GT(max_offset, 0.7 * bound_m) << "the offset should reach near its bound somewhere";
+  EXPECT_GT(sum_offset / samples, 0.2 * bound_m) << "the surface should be offset, not only here and there";
+}
+
+TEST(RealisticWorld, FlyingPixelsAtDepthEdgesAndNoneOnFlatInteriors)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticScene scene = world.drawScene(3);
+  const RealisticFrame f = world.render(scene, armPose(), kCamera, 5);
+  const int W = scene.intrinsics.width, H = scene.intrinsics.height;
+  const std::vector<bool> edge = nearStep(f, W, H, 1, 0.10), near_any = nearStep(f, W, H, 3, 0.01);
+  int edge_n = 0, edge_mixed = 0, flat_n = 0, flat_mixed = 0;
+  for (std::size_t k = 0; k < f.exact_depth_m.size(); ++k)
+  {
+    const auto& p = f.cloud->points[k];
+    if (!std::isfinite(p.z))
+      continue;
+    const bool mixed = std::abs(p.z - f.exact_depth_m[k]) > 0.02;
+    if (edge[k])
+    {
+      ++edge_n;
+      edge_mixed += mixed ? 1 : 0;
+    }
+    else if (!near_any[k] && f.part[k] == static_cast<std::uint8_t>(WorldPart::Environment) && p.z < 2.0f)
+    {
+      ++flat_n;
+      flat_mixed += mixed ? 1 : 0;
+    }
+  }
+  ASSERT_GT(edge_n, 500);
+  ASSERT_GT(flat_n, 5000);
+  EXPECT_GT(static_cast<double>(edge_mixed) / edge_n, 0.5) << edge_mixed << " of " << edge_n << " edge pixels";
+  EXPECT_LT(static_cast<double>(flat_mixed) / flat_n, 0.002) << flat_mixed << " of " << flat_n << " flat pixels";
+  // The flags agree: no flying pixel away from a depth step.
+  const std::vector<bool> step = nearStep(f, W, H, 2, world.settings().sensor.flying_edge_m);
+  for (std::size_t k = 0; k < f.flying.size(); ++k)
+  {
+    if (f.flying[k])
+      ASSERT_TRUE(step[k]) << "pixel " << k;
+  }
+}
+
+TEST(RealisticWorld, DepthOffsetIntrinsicsAndEncoderOffsetsAreInTheOutput)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticWorldSettings& s = world.settings();
+  for (unsigned seed : {1u, 2u, 3u})
+  {
+    RealisticScene scene = world.drawScene(seed);
+    EXPECT_GE(std::abs(scene.depth_offset_m), s.sensor.depth_offset_min_m);
+    EXPECT_LE(std::abs(scene.depth_offset_m), s.sensor.depth_offset_max_m);
+    const CameraIntrinsics nominal;
+    EXPECT_LE(std::abs(scene.intrinsics.fx / nominal.fx - 1.0), s.focal_error_max);
+    EXPECT_LE(std::abs(scene.intrinsics.cy - nominal.cy), s.principal_point_error_max_px);
+    EXPECT_GT(std::abs(scene.intrinsics.fx - nominal.fx) + std::abs(scene.intrinsics.cx - nominal.cx), 1e-3);
+    for (const auto& j : scene.joint_offsets_rad)
+    {
+      EXPECT_GE(std::abs(j.second), s.joint_offset_min_rad - 1e-12) << j.first;
+      EXPECT_LE(std::abs(j.second), s.joint_offset_max_rad + 1e-12) << j.first;
+    }
+    if (seed == 1)
+      scene.depth_offset_m = 0.003;
+    const RealisticFrame f = world.render(scene, armPose(), kCamera, 7);
+    for (const auto& j : armPose())
+      EXPECT_DOUBLE_EQ(f.world_joints.at(j.first), j.second + scene.joint_offsets_rad.at(j.first));
+
+    // The offset: the median depth change over flat interior pixels, where only noise adds to it.
+    const int W = scene.intrinsics.width, H = scene.intrinsics.height;
+    const std::vector<bool> near_any = nearStep(f, W, H, 3, 0.01);
+    std::vector<double> change;
+    for (std::size_t k = 0; k < f.exact_depth_m.size(); ++k)
+      if (std::isfinite(f.cloud->points[k].z) && !near_any[k] && !f.flying[k])
+        change.push_back(f.cloud->points[k].z - f.exact_depth_m[k]);
+    ASSERT_GT(change.size(), 20000u);
+    std::nth_element(change.begin(), change.begin() + change.size() / 2, change.end());
+    EXPECT_NEAR(change[change.size() / 2], scene.depth_offset_m, 0.0004) << "seed " << seed;
+
+    // The cloud follows the true pinhole exactly: the fit finds the true intrinsics, not the nominal ones.
+    const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
+    ASSERT_TRUE(fit.ok) << fit.reason;
+    EXPECT_NEAR(fit.intrinsics.fx, scene.intrinsics.fx, 0.01);
+    EXPECT_NEAR(fit.intrinsics.fy, scene.intrinsics.fy, 0.01);
+    EXPECT_NEAR(fit.intrinsics.cx, scene.intrinsics.cx, 0.01);
+    EXPECT_NEAR(fit.intrinsics.cy, scene.intrinsics.cy, 0.01);
+  }
+}
+
+TEST(RealisticWorld, GeometryTheModelLacksIsSeen)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticScene scene = world.drawScene(4);
+  const RealisticFrame f = world.render(scene, armPose(), kCamera, 1);
+  std::map<WorldPart, int> count;
+  for (auto p : f.part)
+    ++count[static_cast<WorldPart>(p)];
+  EXPECT_GT(count[WorldPart::Robot], 5000);
+  EXPECT_GT(count[WorldPart::Cable], 100);
+  EXPECT_GT(count[WorldPart::Tool], 100);
+  EXPECT_GT(count[WorldPart::Environment], 50000);
+  int mask = 0;
+  for (std::size_t k = 0; k < f.robot_mask.size(); ++k)
+    if (f.robot_mask[k])
+    {
+      ++mask;
+      ASSERT_EQ(f.part[k], static_cast<std::uint8_t>(WorldPart::Robot));
+      ASSERT_FALSE(f.flying[k]);
+    }
+  EXPECT_GT(mask, count[WorldPart::Robot] / 2);
+}
+
+TEST(RealisticWorld, DeterministicForASeed)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticWorld again(sia5(), RealisticWorldSettings{}, 11);
+  ASSERT_EQ(again.robotTriangleCount(), world.robotTriangleCount());
+  EXPECT_EQ(again.robotGeometry()[3].mesh.vertices[100], world.robotGeometry()[3].mesh.vertices[100]);
+
+  const RealisticScene scene = world.drawScene(9), scene_again = again.drawScene(9);
+  EXPECT_EQ(scene.depth_offset_m, scene_again.depth_offset_m);
+  const RealisticFrame a = world.render(scene, armPose(), kCamera, 21);
+  const RealisticFrame b = again.render(scene_again, armPose(), kCamera, 21);
+  const RealisticFrame c = world.render(scene, armPose(), kCamera, 22);
+  const std::size_t bytes = a.cloud->points.size() * sizeof(pcl::PointXYZ);
+  ASSERT_EQ(b.cloud->points.size(), a.cloud->points.size());
+  EXPECT_EQ(std::memcmp(a.cloud->points.data(), b.cloud->points.data(), bytes), 0);
+  EXPECT_NE(std::memcmp(a.cloud->points.data(), c.cloud->points.data(), bytes), 0);
+  EXPECT_EQ(a.robot_mask, b.robot_mask);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
