@@ -1,9 +1,15 @@
 // Accuracy and speed on randomised simulated trials: the original method's pipeline ("paper") and the
-// package's default, side by side on the same frames and initial guesses.
+// package's default, side by side on the same frames and initial guesses. Three suites:
+// - ideal: the package's own Kinect simulator, from the same model and noise model the calibrator assumes;
+// - realistic: a world that differs from the model (sim/realistic_world.h), rendered by a ray caster, with
+//   intrinsics fitted from each cloud as the calibrate tool does;
+// - multi: groups of five frames of one fixed camera in the realistic world, solved jointly and one by one.
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
+#include "sim/realistic_world.h"
 #include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
 
@@ -15,6 +21,8 @@
 #include <iostream>
 #include <map>
 #include <random>
+#include <set>
+#include <sstream>
 
 namespace vsc = virtual_sensor_calibration;
 using vsc::tools::Json;
@@ -28,10 +36,49 @@ struct Level
   double angle_rad;
 };
 
+constexpr double kSuccessMm = 5.0;
+constexpr double kSuccessDeg = 0.5;
+
+struct Errors
+{
+  double t_mm = 0.0;
+  double r_deg = 0.0;
+  bool success() const { return t_mm < kSuccessMm && r_deg < kSuccessDeg; }
+};
+
+Errors poseErrors(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true)
+{
+  return {(T_est.translation() - T_true.translation()).norm() * 1e3,
+          vsc::rotationAngleRad(T_est.linear(), T_true.linear()) * vsc::kRadToDeg};
+}
+
+/// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet
+/// kSuccessMm or kSuccessDeg or more off.
 struct Samples
 {
   std::vector<double> t_mm, r_deg, total, fk, scan, pre, reg;
-  int success = 0;
+  std::vector<double> actual_over_predicted;  ///< translation error / predicted 1-sigma, where valid
+  int success = 0, accepted = 0, wrongly_accepted = 0;
+
+  Errors add(const vsc::CalibrationResult& r, const Eigen::Isometry3d& T_true)
+  {
+    const Errors e = poseErrors(r.T_base_camera, T_true);
+    t_mm.push_back(e.t_mm);
+    r_deg.push_back(e.r_deg);
+    total.push_back(r.ms.total);
+    fk.push_back(r.ms.forward_kinematics);
+    scan.push_back(r.ms.virtual_scan);
+    pre.push_back(r.ms.preprocess);
+    reg.push_back(r.ms.registration);
+    success += e.success() ? 1 : 0;
+    accepted += r.converged ? 1 : 0;
+    wrongly_accepted += (r.converged && !e.success()) ? 1 : 0;
+    if (r.uncertainty.valid && r.uncertainty.translation_m > 0.0)
+      actual_over_predicted.push_back(e.t_mm * 1e-3 / r.uncertainty.translation_m);
+    return e;
+  }
+  int n() const { return static_cast<int>(t_mm.size()); }
+  double rate(int count) const { return n() ? static_cast<double>(count) / n() : 0.0; }
 };
 
 double quantile(std::vector<double> v, double q)
@@ -62,6 +109,111 @@ Eigen::Isometry3d perturb(const Eigen::Isometry3d& T, double distance, double an
   return out;
 }
 
+const std::map<std::string, std::pair<double, double>> kJointRanges = {
+    {"joint_s", {-1.5, 1.5}}, {"joint_l", {-0.6, 0.7}}, {"joint_e", {-1.5, 1.5}}, {"joint_u", {-0.6, 1.2}},
+    {"joint_r", {-1.5, 1.5}}, {"joint_b", {-1.2, 1.2}}, {"joint_t", {-1.5, 1.5}}};
+
+/// A random pose of the arm, above the table (other robots' joints: +-0.5 rad).
+vsc::JointPositions randomJoints(const std::vector<std::string>& names, std::mt19937& rng)
+{
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  vsc::JointPositions joints;
+  for (const auto& n : names)
+  {
+    const auto it = kJointRanges.find(n);
+    const auto r = it == kJointRanges.end() ? std::make_pair(-0.5, 0.5) : it->second;
+    joints[n] = r.first + (r.second - r.first) * unit(rng);
+  }
+  return joints;
+}
+
+/// The camera 1.0 to 2.5 m from the robot, in front of it, looking at it (its optical frame in the base frame).
+Eigen::Isometry3d randomCamera(std::mt19937& rng, double& distance)
+{
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  distance = 1.0 + 1.5 * unit(rng);
+  const double azimuth = (-60.0 + 120.0 * unit(rng)) * vsc::kDegToRad;
+  const double elevation = (5.0 + 30.0 * unit(rng)) * vsc::kDegToRad;
+  const Eigen::Vector3d target(0.15, 0.0, 0.35);
+  const Eigen::Vector3d eye = target + distance * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
+                                                                  std::cos(elevation) * std::sin(azimuth),
+                                                                  std::sin(elevation));
+  return vsc::lookAtOptical(eye, target);
+}
+
+/// The paper's mount, base_link -> kinect2_link at xyz (1.02, 0.30, 0.36), rpy (0, 0.175, pi): about 1 m in
+/// front of the robot, facing it from above, tilted 10 deg down; moved by up to 5 cm and 3 deg, as a user
+/// would place it.
+Eigen::Isometry3d paperMountCamera(std::mt19937& rng, double& distance)
+{
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Eigen::Vector3d xyz(1.02 + 0.05 * u(rng), 0.30 + 0.05 * u(rng), 0.36 + 0.05 * u(rng));
+  const Eigen::Vector3d rpy(0.0, 0.175 + 3.0 * vsc::kDegToRad * u(rng), M_PI + 3.0 * vsc::kDegToRad * u(rng));
+  const Eigen::Isometry3d T = vsc::poseFromXyzRpy(xyz, rpy) * vsc::tools::T_body_optical();
+  distance = (T.translation() - Eigen::Vector3d(0.15, 0.0, 0.35)).norm();
+  return T;
+}
+
+/// The pinhole model fitted from the organized cloud, as the calibrate tool does without --camera-info; the
+/// nominal Kinect V2 intrinsics when the fit fails (counted in `failures`).
+vsc::CameraIntrinsics intrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, int& failures)
+{
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(cloud);
+  if (fit.ok)
+    return fit.intrinsics;
+  ++failures;
+  return vsc::CameraIntrinsics{};
+}
+
+/// Turns off the named parts of the realistic world (--realistic-off), to see what each one costs.
+bool switchOff(const std::string& list, vsc::sim::RealisticWorldSettings& w)
+{
+  std::stringstream ss(list);
+  std::string name;
+  while (std::getline(ss, name, ','))
+  {
+    auto& s = w.sensor;
+    if (name == "detail")
+    {
+      w.min_robot_triangles = 0;
+      w.surface_offset_max_m = 0.0;
+    }
+    else if (name == "cable")
+      w.cable = false;
+    else if (name == "tool")
+      w.tool = false;
+    else if (name == "second_robot")
+      w.second_robot = false;
+    else if (name == "base_clutter")
+      w.base_clutter_boxes = 0;
+    else if (name == "encoder")
+      w.joint_offset_min_rad = w.joint_offset_max_rad = 0.0;
+    else if (name == "intrinsics")
+      w.focal_error_max = w.principal_point_error_max_px = 0.0;
+    else if (name == "flying")
+      s.flying_pixels = false;
+    else if (name == "multipath")
+      s.multipath = false;
+    else if (name == "depth_offset")
+      s.depth_offset_min_m = s.depth_offset_max_m = 0.0;
+    else if (name == "noise")
+    {
+      s.axial_sigma_base_m = s.axial_sigma_quadratic_m = s.fixed_pattern_sigma_m = s.lateral_sigma_px = 0.0;
+      s.depth_quantum_m = 0.0;
+    }
+    else if (name == "dropouts")
+    {
+      s.random_dropout = 0.0;
+      s.grazing_start_rad = s.grazing_full_rad = M_PI;
+    }
+    else if (name == "sensor")
+      s.enabled = false;
+    else if (!name.empty())
+      return false;
+  }
+  return true;
+}
+
 double peakRssMb()
 {
   struct rusage usage;
@@ -72,8 +224,10 @@ double peakRssMb()
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
+               "             [--suite ideal,realistic,multi] [--groups N] (multi-frame groups of 5 frames)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
-               "             [--plot DIR]\n";
+               "             [--plot DIR] [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
+               "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n";
 }
 }  // namespace
 
@@ -81,11 +235,11 @@ int main(int argc, char** argv)
 {
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // PCL's own notes are not for this tool's user
   std::string urdf = std::string(VSC_DEFAULT_URDF);
-  int trials = 20;
+  int trials = 20, groups = 10;
   unsigned seed = 2026;
   bool json = false, verbose = false;
   std::string params;
-  std::string plot_dir, level_filter = "small,medium,large";
+  std::string plot_dir, level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   for (int i = 1; i < argc; ++i)
   {
     const std::string a = argv[i];
@@ -101,6 +255,8 @@ int main(int argc, char** argv)
       urdf = next();
     else if (a == "--trials")
       trials = std::stoi(next());
+    else if (a == "--groups")
+      groups = std::stoi(next());
     else if (a == "--seed")
       seed = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--json")
@@ -113,11 +269,41 @@ int main(int argc, char** argv)
       verbose = true;
     else if (a == "--levels")
       level_filter = next();
+    else if (a == "--suite")
+      suite_filter = next();
+    else if (a == "--realistic-off")
+      realistic_off = next();
     else
     {
       usage();
       return a == "--help" ? 0 : 2;
     }
+  }
+  std::set<std::string> suites;
+  {
+    std::stringstream ss(suite_filter);
+    std::string name;
+    while (std::getline(ss, name, ','))
+    {
+      if (name != "ideal" && name != "realistic" && name != "multi")
+      {
+        std::cerr << "bench: --suite: unknown suite '" << name << "' (ideal, realistic, multi)\n";
+        return 2;
+      }
+      suites.insert(name);
+    }
+  }
+  if (trials < 0 || groups < 0)
+  {
+    std::cerr << "bench: --trials and --groups must be 0 or more\n";
+    return 2;
+  }
+  vsc::sim::RealisticWorldSettings world_settings;
+  if (!switchOff(realistic_off, world_settings))
+  {
+    std::cerr << "bench: --realistic-off: unknown part in '" << realistic_off << "'\n";
+    usage();
+    return 2;
   }
   std::shared_ptr<vsc::RobotModel> model;
   try
@@ -152,6 +338,8 @@ int main(int argc, char** argv)
   for (const auto& p : pipelines)
     calibrators[p.first].reset(new vsc::Calibrator(model, p.second));
   vsc::KinectSimulator sim(*model);
+  using Clock = std::chrono::steady_clock;
+  auto msSince = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
 
   // Components on their own, one core: posing the robot, a visible scan at the sensor's full 512 x 424,
   // and a 20k-point surface scan after precomputation.
@@ -170,7 +358,6 @@ int main(int argc, char** argv)
     surf.surface_points = 20000;
     vsc::VirtualSensor surface(*model, {}, surf);
     vsc::VirtualScan scan;
-    using Clock = std::chrono::steady_clock;
     for (int i = 0; i < 200; ++i)
     {
       joints[model->activeJointNames().front()] = 0.001 * i;
@@ -181,16 +368,14 @@ int main(int argc, char** argv)
         continue;
       t0 = Clock::now();
       visible.scan(posed, T_cam, scan);
-      visible_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      visible_ms.push_back(msSince(t0));
       t0 = Clock::now();
       surface.scan(posed, T_cam, scan);
-      surface_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      surface_ms.push_back(msSince(t0));
     }
   }
 
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::map<std::string, std::map<std::string, Samples>> samples;
+  std::map<std::string, std::map<std::string, Samples>> samples;  // the ideal suite
   std::vector<double> tracking_ms;
   struct Point
   {
@@ -200,29 +385,15 @@ int main(int argc, char** argv)
   };
   std::vector<Point> scatter;
   const auto& names = model->activeJointNames();
+  const auto bench_start = Clock::now();
 
-  for (int trial = 0; trial < trials; ++trial)
+  // ---- Ideal suite: the world is the model -------------------------------------------------------------
+  std::mt19937 rng(seed);
+  for (int trial = 0; suites.count("ideal") && trial < trials; ++trial)
   {
-    // A random pose of the arm, above the table.
-    vsc::JointPositions joints;
-    const std::map<std::string, std::pair<double, double>> ranges = {
-        {"joint_s", {-1.5, 1.5}}, {"joint_l", {-0.6, 0.7}}, {"joint_e", {-1.5, 1.5}}, {"joint_u", {-0.6, 1.2}},
-        {"joint_r", {-1.5, 1.5}}, {"joint_b", {-1.2, 1.2}}, {"joint_t", {-1.5, 1.5}}};
-    for (const auto& n : names)
-    {
-      const auto it = ranges.find(n);
-      const auto r = it == ranges.end() ? std::make_pair(-0.5, 0.5) : it->second;
-      joints[n] = r.first + (r.second - r.first) * unit(rng);
-    }
-    // The camera 1.0 to 2.5 m from the robot, in front of it, looking at it.
-    const double distance = 1.0 + 1.5 * unit(rng);
-    const double azimuth = (-60.0 + 120.0 * unit(rng)) * vsc::kDegToRad;
-    const double elevation = (5.0 + 30.0 * unit(rng)) * vsc::kDegToRad;
-    const Eigen::Vector3d target(0.15, 0.0, 0.35);
-    const Eigen::Vector3d eye = target + distance * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
-                                                                    std::cos(elevation) * std::sin(azimuth),
-                                                                    std::sin(elevation));
-    const Eigen::Isometry3d T_true = vsc::lookAtOptical(eye, target);
+    const vsc::JointPositions joints = randomJoints(names, rng);
+    double distance = 0.0;
+    const Eigen::Isometry3d T_true = randomCamera(rng, distance);
     const vsc::SimulatedFrame sim_frame = sim.render(joints, T_true, seed + 100 + static_cast<unsigned>(trial));
     const vsc::CalibrationFrame frame{sim_frame.cloud, joints};
 
@@ -232,22 +403,12 @@ int main(int argc, char** argv)
       for (auto& c : calibrators)
       {
         const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
-        Samples& s = samples[c.first][level.name];
-        const double t_mm = (r.T_base_camera.translation() - T_true.translation()).norm() * 1e3;
-        const double r_deg = vsc::rotationAngleRad(r.T_base_camera.linear(), T_true.linear()) * vsc::kRadToDeg;
-        s.t_mm.push_back(t_mm);
-        s.r_deg.push_back(r_deg);
-        s.total.push_back(r.ms.total);
-        s.fk.push_back(r.ms.forward_kinematics);
-        s.scan.push_back(r.ms.virtual_scan);
-        s.pre.push_back(r.ms.preprocess);
-        s.reg.push_back(r.ms.registration);
-        s.success += (t_mm < 5.0 && r_deg < 0.5) ? 1 : 0;
-        scatter.push_back({c.first, level.distance_m, t_mm});
+        const Errors e = samples[c.first][level.name].add(r, T_true);
+        scatter.push_back({c.first, level.distance_m, e.t_mm});
         if (verbose)
-          std::fprintf(stderr, "trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg %s %s\n", trial, c.first.c_str(),
-                       level.name.c_str(), distance, t_mm, r_deg, r.converged ? "converged" : "rejected:",
-                       r.reason.c_str());
+          std::fprintf(stderr, "ideal trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg %s %s\n", trial,
+                       c.first.c_str(), level.name.c_str(), distance, e.t_mm, e.r_deg,
+                       r.converged ? "converged" : "rejected:", r.reason.c_str());
         if (c.first == "default" && &level == &levels.front())
         {
           // A continuous-tracking update from the last estimate, camera unmoved.
@@ -256,10 +417,124 @@ int main(int argc, char** argv)
         }
       }
     }
-    std::cerr << "bench: trial " << trial + 1 << "/" << trials << "\r" << std::flush;
+    std::cerr << "bench: ideal trial " << trial + 1 << "/" << trials << "\r" << std::flush;
   }
-  std::cerr << "\n";
+  const double ideal_s = msSince(bench_start) * 1e-3;
+  if (suites.count("ideal"))
+    std::cerr << "\n";
 
+  // ---- Realistic suite: a world that differs from the model ------------------------------------------------
+  std::unique_ptr<vsc::sim::RealisticWorld> world;
+  double world_build_ms = 0.0;
+  if (suites.count("realistic") || suites.count("multi"))
+  {
+    const auto t0 = Clock::now();
+    world.reset(new vsc::sim::RealisticWorld(model, world_settings, seed));
+    world_build_ms = msSince(t0);
+  }
+  std::map<std::string, std::map<std::string, Samples>> realistic;
+  std::vector<double> render_ms;
+  int paper_mount_trials = 0, fit_failures = 0;
+  const auto realistic_start = Clock::now();
+  std::mt19937 rng_real(seed + 1);
+  for (int trial = 0; suites.count("realistic") && trial < trials; ++trial)
+  {
+    const vsc::JointPositions joints = randomJoints(names, rng_real);
+    const bool paper_mount = trial % 4 == 3;  // a quarter of the trials
+    double distance = 0.0;
+    const Eigen::Isometry3d T_true = paper_mount ? paperMountCamera(rng_real, distance) : randomCamera(rng_real, distance);
+    paper_mount_trials += paper_mount ? 1 : 0;
+    const vsc::sim::RealisticScene scene = world->drawScene(seed * 131u + 7u + static_cast<unsigned>(trial));
+    auto t0 = Clock::now();
+    const vsc::sim::RealisticFrame rendered = world->render(scene, joints, T_true, seed + 5000 + static_cast<unsigned>(trial));
+    render_ms.push_back(msSince(t0));
+    const vsc::CameraIntrinsics K = intrinsicsFromCloud(*rendered.cloud, fit_failures);
+    std::map<std::string, std::unique_ptr<vsc::Calibrator>> fitted;
+    for (const auto& p : pipelines)
+      fitted[p.first].reset(new vsc::Calibrator(model, p.second, K));
+    const vsc::CalibrationFrame frame{rendered.cloud, joints};  // the nominal joints, not the world's
+    for (const auto& level : levels)
+    {
+      const Eigen::Isometry3d T_guess = perturb(T_true, level.distance_m, level.angle_rad, rng_real);
+      for (auto& c : fitted)
+      {
+        const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
+        const Errors e = realistic[c.first][level.name].add(r, T_true);
+        if (verbose)
+          std::fprintf(stderr, "realistic trial %d %-7s %-6s camera %.2f m%s: %8.2f mm %7.3f deg %s %s\n", trial,
+                       c.first.c_str(), level.name.c_str(), distance, paper_mount ? " (paper mount)" : "", e.t_mm,
+                       e.r_deg, r.converged ? "converged" : "rejected:", r.reason.c_str());
+      }
+    }
+    std::cerr << "bench: realistic trial " << trial + 1 << "/" << trials << "\r" << std::flush;
+  }
+  const double realistic_s = msSince(realistic_start) * 1e-3;
+  if (suites.count("realistic"))
+    std::cerr << "\n";
+
+  // ---- Multi-frame: groups of 5 frames of one fixed camera, robot in 5 poses -----------------------------
+  const int kFramesPerGroup = 5;
+  const Level multi_level{"medium", 0.10, 10 * vsc::kDegToRad};
+  Samples multi, single_all;
+  std::vector<double> best_single_t, best_single_r, median_single_t, median_single_r;
+  const auto multi_start = Clock::now();
+  std::mt19937 rng_multi(seed + 2);
+  for (int g = 0; suites.count("multi") && g < groups; ++g)
+  {
+    const bool paper_mount = g % 4 == 3;
+    double distance = 0.0;
+    const Eigen::Isometry3d T_true = paper_mount ? paperMountCamera(rng_multi, distance) : randomCamera(rng_multi, distance);
+    const vsc::sim::RealisticScene scene = world->drawScene(seed * 137u + 100003u + static_cast<unsigned>(g));
+    std::vector<vsc::CalibrationFrame> frames;
+    for (int f = 0; f < kFramesPerGroup; ++f)
+    {
+      const vsc::JointPositions joints = randomJoints(names, rng_multi);
+      auto t0 = Clock::now();
+      const vsc::sim::RealisticFrame rendered =
+          world->render(scene, joints, T_true, seed + 9000 + static_cast<unsigned>(g * kFramesPerGroup + f));
+      render_ms.push_back(msSince(t0));
+      frames.push_back({rendered.cloud, joints});
+    }
+    const vsc::CameraIntrinsics K = intrinsicsFromCloud(*frames.front().cloud, fit_failures);
+    vsc::Calibrator calibrator(model, pipelines.at("default"), K);
+    const Eigen::Isometry3d T_guess = perturb(T_true, multi_level.distance_m, multi_level.angle_rad, rng_multi);
+    const vsc::CalibrationResult r = calibrator.calibrate(frames, T_guess);
+    const Errors e = multi.add(r, T_true);
+    std::vector<Errors> singles;
+    for (const auto& frame : frames)
+      singles.push_back(single_all.add(calibrator.calibrate({frame}, T_guess), T_true));
+    const auto best = std::min_element(singles.begin(), singles.end(),
+                                       [](const Errors& a, const Errors& b) { return a.t_mm < b.t_mm; });
+    best_single_t.push_back(best->t_mm);
+    best_single_r.push_back(best->r_deg);
+    std::vector<double> t, rd;
+    for (const auto& x : singles)
+    {
+      t.push_back(x.t_mm);
+      rd.push_back(x.r_deg);
+    }
+    median_single_t.push_back(quantile(t, 0.5));
+    median_single_r.push_back(quantile(rd, 0.5));
+    if (verbose)
+    {
+      std::fprintf(stderr, "multi group %d camera %.2f m%s: joint %8.2f mm %7.3f deg %s %s; single frames (mm):", g,
+                   distance, paper_mount ? " (paper mount)" : "", e.t_mm, e.r_deg,
+                   r.converged ? "converged" : "rejected:", r.reason.c_str());
+      for (const auto& x : singles)
+        std::fprintf(stderr, " %.2f", x.t_mm);
+      std::fprintf(stderr, "\n");
+    }
+    std::cerr << "bench: multi-frame group " << g + 1 << "/" << groups << "\r" << std::flush;
+  }
+  const double multi_s = msSince(multi_start) * 1e-3;
+  if (suites.count("multi"))
+    std::cerr << "\n";
+
+  auto medianP95 = [](const std::vector<double>& v) {
+    Json j;
+    j.add("median", quantile(v, 0.5)).add("p95", quantile(v, 0.95));
+    return j;
+  };
   auto levelJson = [&](const Samples& s) {
     Json ms;
     ms.add("total", quantile(s.total, 0.5))
@@ -267,28 +542,38 @@ int main(int argc, char** argv)
         .add("virtual_scan", quantile(s.scan, 0.5))
         .add("preprocess", quantile(s.pre, 0.5))
         .add("registration", quantile(s.reg, 0.5));
-    Json t, r, l;
-    t.add("median", quantile(s.t_mm, 0.5)).add("p95", quantile(s.t_mm, 0.95));
-    r.add("median", quantile(s.r_deg, 0.5)).add("p95", quantile(s.r_deg, 0.95));
-    const int n = static_cast<int>(s.t_mm.size());
-    l.add("trials", n)
-        .add("success_rate", n ? static_cast<double>(s.success) / n : 0.0)
-        .add("translation_mm", t)
-        .add("rotation_deg", r)
-        .add("ms", ms);
+    Json l;
+    l.add("trials", s.n())
+        .add("success_rate", s.rate(s.success))
+        .add("translation_mm", medianP95(s.t_mm))
+        .add("rotation_deg", medianP95(s.r_deg))
+        .add("ms", ms)
+        .add("accepted_rate", s.rate(s.accepted))
+        .add("wrongly_accepted_rate", s.rate(s.wrongly_accepted));
+    if (!s.actual_over_predicted.empty())
+      l.add("actual_over_predicted", medianP95(s.actual_over_predicted));
     return l;
   };
-
-  if (json)
-  {
+  auto pipelinesJson = [&](std::map<std::string, std::map<std::string, Samples>>& suite) {
     Json pipes;
     for (const auto& p : {"paper", "default"})
     {
       Json lv;
       for (const auto& level : levels)
-        lv.add(level.name, levelJson(samples[p][level.name]));
+        lv.add(level.name, levelJson(suite[p][level.name]));
       pipes.add(p, lv);
     }
+    return pipes;
+  };
+  const std::string world_text =
+      world ? "world robot " + std::to_string(world->robotTriangleCount()) + " triangles (model " +
+                  std::to_string(model->triangleCount()) + "), surface offset up to " +
+                  std::to_string(world_settings.surface_offset_max_m * 1e3).substr(0, 4) + " mm" +
+                  (realistic_off.empty() ? std::string() : ", off: " + realistic_off)
+            : std::string();
+
+  if (json)
+  {
     Json track;
     track.add("median", quantile(tracking_ms, 0.5)).add("p95", quantile(tracking_ms, 0.95));
     Json components;
@@ -298,28 +583,100 @@ int main(int argc, char** argv)
     Json out;
     out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
         .add("trials_per_level", trials)
-        .add("pipelines", pipes)
+        .add("pipelines", pipelinesJson(samples))
         .add("tracking_update_ms", track)
         .add("peak_rss_mb", peakRssMb())
         .add("components_median", components);
+    if (world)
+    {
+      Json w;
+      w.add("robot_triangles", static_cast<int>(world->robotTriangleCount()))
+          .add("model_triangles", static_cast<int>(model->triangleCount()))
+          .add("surface_offset_max_mm", world_settings.surface_offset_max_m * 1e3)
+          .add("effects_off", realistic_off)
+          .add("build_ms", world_build_ms)
+          .add("render_ms", medianP95(render_ms))
+          .add("intrinsics_fit_failures", fit_failures);
+      out.add("world", w);
+    }
+    if (suites.count("realistic"))
+    {
+      Json r;
+      r.add("trials_per_level", trials).add("paper_mount_trials", paper_mount_trials).add("pipelines", pipelinesJson(realistic));
+      out.add("realistic", r);
+    }
+    if (suites.count("multi"))
+    {
+      Json m = levelJson(multi);
+      Json best, med;
+      best.add("translation_mm", medianP95(best_single_t)).add("rotation_deg", medianP95(best_single_r));
+      med.add("translation_mm", medianP95(median_single_t)).add("rotation_deg", medianP95(median_single_r));
+      Json rm;
+      rm.add("groups", multi.n())
+          .add("frames", kFramesPerGroup)
+          .add("pipeline", "default")
+          .add("level", multi_level.name)
+          .add("multi", m)
+          .add("best_single", best)
+          .add("median_single", med)
+          .add("single", levelJson(single_all));
+      out.add("realistic_multi", rm);
+    }
+    Json secs;
+    secs.add("ideal", ideal_s).add("realistic", realistic_s).add("multi", multi_s);
+    out.add("suite_seconds", secs);
     std::cout << out.str() << std::endl;
   }
   else
   {
-    std::printf("%-8s %-7s %6s %8s %10s %10s %10s %10s %9s %7s %7s %7s %7s\n", "pipeline", "level", "trials", "success",
-                "t_med_mm", "t_p95_mm", "r_med_deg", "r_p95_deg", "total_ms", "fk_ms", "scan_ms", "prep_ms", "reg_ms");
-    for (const auto& p : {"paper", "default"})
-      for (const auto& level : levels)
-      {
-        const Samples& s = samples[p][level.name];
-        const int n = static_cast<int>(s.t_mm.size());
-        std::printf("%-8s %-7s %6d %7.0f%% %10.2f %10.2f %10.3f %10.3f %9.1f %7.3f %7.2f %7.2f %7.2f\n", p,
-                    level.name.c_str(), n, n ? 100.0 * s.success / n : 0.0, quantile(s.t_mm, 0.5),
-                    quantile(s.t_mm, 0.95), quantile(s.r_deg, 0.5), quantile(s.r_deg, 0.95), quantile(s.total, 0.5),
-                    quantile(s.fk, 0.5), quantile(s.scan, 0.5), quantile(s.pre, 0.5), quantile(s.reg, 0.5));
-      }
-    std::printf("tracking update: median %.1f ms, p95 %.1f ms\npeak RSS %.0f MB\n", quantile(tracking_ms, 0.5),
-                quantile(tracking_ms, 0.95), peakRssMb());
+    auto header = [](const char* title) {
+      std::printf("%s\n%-8s %-7s %6s %8s %9s %10s %10s %10s %10s %9s %7s %7s %7s %7s\n", title, "pipeline", "level",
+                  "trials", "success", "wrong_acc", "t_med_mm", "t_p95_mm", "r_med_deg", "r_p95_deg", "total_ms",
+                  "fk_ms", "scan_ms", "prep_ms", "reg_ms");
+    };
+    auto row = [](const std::string& pipeline, const std::string& level, const Samples& s) {
+      std::printf("%-8s %-7s %6d %7.0f%% %8.0f%% %10.2f %10.2f %10.3f %10.3f %9.1f %7.3f %7.2f %7.2f %7.2f\n",
+                  pipeline.c_str(), level.c_str(), s.n(), 100.0 * s.rate(s.success), 100.0 * s.rate(s.wrongly_accepted),
+                  quantile(s.t_mm, 0.5), quantile(s.t_mm, 0.95), quantile(s.r_deg, 0.5), quantile(s.r_deg, 0.95),
+                  quantile(s.total, 0.5), quantile(s.fk, 0.5), quantile(s.scan, 0.5), quantile(s.pre, 0.5),
+                  quantile(s.reg, 0.5));
+    };
+    if (suites.count("ideal"))
+    {
+      header("ideal suite (the world is the model)");
+      for (const auto& p : {"paper", "default"})
+        for (const auto& level : levels)
+          row(p, level.name, samples[p][level.name]);
+      std::printf("tracking update: median %.1f ms, p95 %.1f ms\n", quantile(tracking_ms, 0.5),
+                  quantile(tracking_ms, 0.95));
+    }
+    if (suites.count("realistic"))
+    {
+      std::printf("\n");
+      header(("realistic suite (" + world_text + "; " + std::to_string(paper_mount_trials) +
+              " trials at the paper's mount)").c_str());
+      for (const auto& p : {"paper", "default"})
+        for (const auto& level : levels)
+          row(p, level.name, realistic[p][level.name]);
+    }
+    if (suites.count("multi"))
+    {
+      std::printf("\n");
+      header(("realistic multi-frame (" + std::to_string(multi.n()) + " groups of " + std::to_string(kFramesPerGroup) +
+              " frames, one camera each, default pipeline, medium guess; per group: best and median single frame)")
+                 .c_str());
+      row("joint", "medium", multi);
+      row("single", "medium", single_all);
+      std::printf("best single frame per group: translation median %.2f mm (p95 %.2f), rotation median %.3f deg\n"
+                  "median single frame per group: translation median %.2f mm (p95 %.2f), rotation median %.3f deg\n",
+                  quantile(best_single_t, 0.5), quantile(best_single_t, 0.95), quantile(best_single_r, 0.5),
+                  quantile(median_single_t, 0.5), quantile(median_single_t, 0.95), quantile(median_single_r, 0.5));
+    }
+    if (world)
+      std::printf("\nrealistic world: %s; built in %.0f ms, render median %.0f ms; intrinsics fit failures %d\n",
+                  world_text.c_str(), world_build_ms, quantile(render_ms, 0.5), fit_failures);
+    std::printf("peak RSS %.0f MB; time: ideal %.0f s, realistic %.0f s, multi %.0f s\n", peakRssMb(), ideal_s,
+                realistic_s, multi_s);
     std::printf("components (median): forward kinematics + posing %.1f us, visible scan 512x424 %.2f ms, surface scan "
                 "20k points %.2f ms\n",
                 quantile(fk_us, 0.5), quantile(visible_ms, 0.5), quantile(surface_ms, 0.5));
