@@ -243,10 +243,7 @@ TEST(RealisticWorld, FlyingPixelsAtDepthEdgesAndNoneOnFlatInteriors)
   // The flags agree: no flying pixel away from a depth step.
   const std::vector<bool> step = nearStep(f, W, H, 2, world.settings().sensor.flying_edge_m);
   for (std::size_t k = 0; k < f.flying.size(); ++k)
-  {
-    if (f.flying[k])
-      ASSERT_TRUE(step[k]) << "pixel " << k;
-  }
+    ASSERT_TRUE(!f.flying[k] || step[k]) << "pixel " << k;
 }
 
 TEST(RealisticWorld, DepthOffsetIntrinsicsAndEncoderOffsetsAreInTheOutput)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <set>
@@ -65,14 +66,17 @@ struct SurfaceField
   std::vector<double> phase;
   double amplitude = 0.0;
 
-  SurfaceField(double amplitude_m, double wavelength_m, std::uint64_t seed, int waves = 6) : amplitude(amplitude_m)
+  SurfaceField(double amplitude_m, double wavelength_min_m, double wavelength_max_m, std::uint64_t seed, int waves = 8)
+    : amplitude(amplitude_m)
   {
     Rng rng(seed);
+    const double lo = std::log(std::max(1e-4, wavelength_min_m));
+    const double hi = std::log(std::max(wavelength_min_m, wavelength_max_m));
     for (int i = 0; i < waves; ++i)
     {
       Eigen::Vector3d dir(rng.gaussian(), rng.gaussian(), rng.gaussian());
       dir.normalize();
-      const double lambda = wavelength_m * rng.uniform(1.0, 2.0);
+      const double lambda = std::exp(rng.uniform(lo, hi));
       wave.push_back(dir * (2.0 * M_PI / lambda));
       phase.push_back(rng.uniform(0.0, 2.0 * M_PI));
     }
@@ -114,6 +118,81 @@ TriangleMesh weld(const TriangleMesh& mesh)
       out.triangles.push_back(r);
   }
   return out;
+}
+
+// Splits every edge longer than `max_edge_m` at its midpoint, in passes, until none is: a triangle with one,
+// two or three long edges becomes two, three or four. Midpoints are shared, so the mesh stays conforming.
+TriangleMesh splitLongEdges(const TriangleMesh& mesh, double max_edge_m)
+{
+  TriangleMesh cur = mesh;
+  const float max2 = static_cast<float>(max_edge_m * max_edge_m);
+  for (int pass = 0; pass < 32; ++pass)
+  {
+    std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> mid;
+    auto isLong = [&](std::uint32_t a, std::uint32_t b) { return (cur.vertices[a] - cur.vertices[b]).squaredNorm() > max2; };
+    auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
+      const auto key = std::make_pair(std::min(a, b), std::max(a, b));
+      auto it = mid.find(key);
+      if (it == mid.end())
+      {
+        it = mid.emplace(key, static_cast<std::uint32_t>(cur.vertices.size())).first;
+        const Eigen::Vector3f p = 0.5f * (cur.vertices[key.first] + cur.vertices[key.second]);
+        cur.vertices.push_back(p);
+      }
+      return it->second;
+    };
+    std::vector<std::array<std::uint32_t, 3>> out;
+    out.reserve(cur.triangles.size() * 2);
+    bool split = false;
+    for (auto t : cur.triangles)
+    {
+      bool l[3];
+      int count = 0;
+      for (int e = 0; e < 3; ++e)
+        count += (l[e] = isLong(t[e], t[(e + 1) % 3])) ? 1 : 0;
+      if (count == 0)
+      {
+        out.push_back(t);
+        continue;
+      }
+      split = true;
+      // Rotate the corners (the winding stays) so that edge 0 (t0 t1) is long and, with two, edge 1 too.
+      for (int r = 0; r < 3 && !(l[0] && (count != 2 || l[1])); ++r)
+      {
+        t = {t[1], t[2], t[0]};
+        const bool l0 = l[0];
+        l[0] = l[1];
+        l[1] = l[2];
+        l[2] = l0;
+      }
+      const std::uint32_t a = t[0], b = t[1], c = t[2];
+      const std::uint32_t m_ab = midpoint(a, b);
+      if (count == 1)
+      {
+        out.push_back({a, m_ab, c});
+        out.push_back({m_ab, b, c});
+      }
+      else if (count == 2)
+      {
+        const std::uint32_t m_bc = midpoint(b, c);
+        out.push_back({m_ab, b, m_bc});
+        out.push_back({a, m_ab, m_bc});
+        out.push_back({a, m_bc, c});
+      }
+      else
+      {
+        const std::uint32_t m_bc = midpoint(b, c), m_ca = midpoint(c, a);
+        out.push_back({a, m_ab, m_ca});
+        out.push_back({m_ab, b, m_bc});
+        out.push_back({m_ca, m_bc, c});
+        out.push_back({m_ab, m_bc, m_ca});
+      }
+    }
+    cur.triangles.swap(out);
+    if (!split)
+      break;
+  }
+  return cur;
 }
 
 // k x k split of every triangle; points on a shared edge are made once, so neighbours share them.
@@ -246,27 +325,25 @@ bool samePose(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
 {
   return (a.matrix() - b.matrix()).cwiseAbs().maxCoeff() < 1e-9;
 }
-}  // namespace
 
-TriangleMesh subdivideAndDisplace(const TriangleMesh& mesh, int k,
-                                  const std::function<double(const Eigen::Vector3f&)>& offset_m)
+// Moves every vertex along its (area-weighted) normal by offset_m(position).
+void displaceAlongNormals(TriangleMesh& mesh, const std::function<double(const Eigen::Vector3f&)>& offset_m)
 {
-  TriangleMesh out = subdivide(weld(mesh), k);
-  std::vector<Eigen::Vector3f> normal(out.vertices.size(), Eigen::Vector3f::Zero());
-  for (const auto& t : out.triangles)
+  std::vector<Eigen::Vector3f> normal(mesh.vertices.size(), Eigen::Vector3f::Zero());
+  for (const auto& t : mesh.triangles)
   {
-    const Eigen::Vector3f n = (out.vertices[t[1]] - out.vertices[t[0]]).cross(out.vertices[t[2]] - out.vertices[t[0]]);
+    const Eigen::Vector3f n = (mesh.vertices[t[1]] - mesh.vertices[t[0]]).cross(mesh.vertices[t[2]] - mesh.vertices[t[0]]);
     for (int c = 0; c < 3; ++c)
-      normal[t[c]] += n;  // area-weighted
+      normal[t[c]] += n;
   }
-  for (std::size_t i = 0; i < out.vertices.size(); ++i)
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i)
   {
     const float len = normal[i].norm();
     if (len > 0.0f)
-      out.vertices[i] += static_cast<float>(offset_m(out.vertices[i])) * (normal[i] / len);
+      mesh.vertices[i] += static_cast<float>(offset_m(mesh.vertices[i])) * (normal[i] / len);
   }
-  return out;
 }
+}  // namespace
 
 RealisticWorld::RealisticWorld(std::shared_ptr<const RobotModel> model, const RealisticWorldSettings& settings,
                                unsigned seed)
@@ -276,21 +353,27 @@ RealisticWorld::RealisticWorld(std::shared_ptr<const RobotModel> model, const Re
   if (geometry.empty())
     throw InputError("realistic world: the robot model '" + model_->name() + "' has no geometry");
 
-  // The world robot: each link's share of the triangles follows its share of the surface area.
+  // The world robot: long edges split to a third of the shortest wavelength first (primitive meshes have
+  // long, thin faces), then each link's share of the triangles follows its share of the surface area.
   double total_area = 0.0;
   for (const auto& g : geometry)
     total_area += g.mesh.surfaceArea();
+  const double max_edge_m = std::max(0.002, settings_.surface_offset_wavelength_min_m / 3.0);
   for (std::size_t g = 0; g < geometry.size(); ++g)
   {
     const TriangleMesh& mesh = geometry[g].mesh;
+    LinkGeometry world = geometry[g];
+    world.mesh = weld(mesh);
+    if (settings_.min_robot_triangles > 0)
+      world.mesh = splitLongEdges(world.mesh, max_edge_m);
     const double share = total_area > 0.0 ? mesh.surfaceArea() / total_area : 1.0 / geometry.size();
     const double wanted = std::max(0, settings_.min_robot_triangles) * share;
-    const int k = mesh.triangles.empty() ? 1
-                                         : std::max(1, static_cast<int>(std::ceil(std::sqrt(wanted / mesh.triangles.size()))));
-    const SurfaceField field(settings_.surface_offset_max_m, settings_.surface_offset_wavelength_m,
-                             hashPair(seed_, 1000 + g));
-    LinkGeometry world = geometry[g];
-    world.mesh = subdivideAndDisplace(mesh, k, [&](const Eigen::Vector3f& p) { return field(p); });
+    const std::size_t n = world.mesh.triangles.size();
+    const int k = n == 0 ? 1 : std::max(1, static_cast<int>(std::ceil(std::sqrt(wanted / n))));
+    world.mesh = subdivide(world.mesh, k);
+    const SurfaceField field(settings_.surface_offset_max_m, settings_.surface_offset_wavelength_min_m,
+                             settings_.surface_offset_wavelength_max_m, hashPair(seed_, 1000 + g));
+    displaceAlongNormals(world.mesh, [&](const Eigen::Vector3f& p) { return field(p); });
     robot_bvh_.push_back(std::make_shared<const MeshBvh>(world.mesh));
     robot_geometry_.push_back(std::move(world));
   }

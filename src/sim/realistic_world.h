@@ -26,7 +26,6 @@
 #include <pcl/point_types.h>
 
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -79,8 +78,10 @@ struct RealisticWorldSettings
   int min_robot_triangles = 100000;
   /// Its surface offset from the model's along the normal: at most this (a smooth field, mostly 1-2 mm).
   double surface_offset_max_m = 0.0025;
-  /// The field's shortest wavelength (the longest is twice it), in each link's frame.
-  double surface_offset_wavelength_m = 0.08;
+  /// The field's wavelengths, log-uniform between these, in each link's frame: from part-scale detail
+  /// (fillets, seams) to link-scale shape error (a cover or casting a little off all over).
+  double surface_offset_wavelength_min_m = 0.03;
+  double surface_offset_wavelength_max_m = 0.16;
 
   bool cable = true;  ///< a tube along the arm's links, on their outside, bending at the joints
   double cable_diameter_m = 0.015;
@@ -179,11 +180,6 @@ private:
   std::vector<CablePoint> cable_points_;
   Eigen::AlignedBox3d base_box_;  ///< the base link's geometry, base frame
 };
-
-/// The world robot's mesh of one link: `mesh` welded by position, each triangle split into k x k, every
-/// vertex moved along its normal by `offset_m(position)` (|offset| is the caller's bound).
-TriangleMesh subdivideAndDisplace(const TriangleMesh& mesh, int k,
-                                  const std::function<double(const Eigen::Vector3f&)>& offset_m);
 
 }  // namespace sim
 }  // namespace virtual_sensor_calibration
