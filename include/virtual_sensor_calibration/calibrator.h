@@ -60,6 +60,28 @@ struct PoseUncertainty
   double displacement_m = 0.0;  ///< 1-sigma displacement at the robot: RMS over the robot's own points
 };
 
+/// One joint's encoder offset: the position to add to the reported joint position so that the model matches the
+/// data. Held at 0 (estimated = false) when the frames do not observe it.
+struct JointOffsetEstimate
+{
+  std::string joint;
+  bool estimated = false;
+  double offset_rad = 0.0;  ///< rad (m for a prismatic joint)
+  double sigma_rad = 0.0;   ///< 1-sigma; for a joint held at 0, the sigma the frames would have given it
+};
+
+/// What the model gets wrong, estimated beside the camera pose by the last refinement (see settings.h:
+/// estimate_depth_offset, estimate_depth_scale, estimate_joint_offsets). Each depth z of the cloud is taken as
+/// depth_scale * z + depth_offset_m.
+struct ModelCorrections
+{
+  bool depth_offset_estimated = false;
+  double depth_offset_m = 0.0, depth_offset_sigma_m = 0.0;
+  bool depth_scale_estimated = false;
+  double depth_scale = 1.0, depth_scale_sigma = 0.0;
+  std::vector<JointOffsetEstimate> joints;  ///< every active joint, in the model's order (empty: not estimated)
+};
+
 /// The one result type of the package.
 struct CalibrationResult
 {
@@ -84,6 +106,7 @@ struct CalibrationResult
   int target_points = 0;
   Observability observability;
   PoseUncertainty uncertainty;
+  ModelCorrections corrections;
   StageTimings ms;
   std::vector<std::string> warnings;
 };

@@ -51,6 +51,17 @@ struct PosedRobot
   TriangleMesh mergedMesh(const std::vector<LinkGeometry>& geometry) const;
 };
 
+/// An active joint as the base frame sees it at one configuration: what the derivative of the posed geometry
+/// with respect to the joint's position needs.
+struct JointAxis
+{
+  std::string name;
+  bool revolute = true;  ///< else prismatic
+  Eigen::Vector3d origin_base = Eigen::Vector3d::Zero();  ///< a point on the axis, base frame
+  Eigen::Vector3d axis_base = Eigen::Vector3d::UnitZ();  ///< unit direction, base frame
+  std::vector<char> moves_link;  ///< indexed like RobotModel::linkNames(): 1 where the joint moves the link
+};
+
 class RobotModel
 {
 public:
@@ -77,6 +88,10 @@ public:
   PosedRobot forwardKinematics(const JointPositions& positions) const;
   /// Same, reusing `out`'s storage (for per-frame use).
   void forwardKinematics(const JointPositions& positions, PosedRobot& out) const;
+
+  /// Every active joint (activeJointNames() order) at `posed`. A joint upstream of the base frame (when the
+  /// base is not the root) moves no link here.
+  std::vector<JointAxis> jointAxes(const PosedRobot& posed) const;
 
   /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found.
   static std::string resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options);

@@ -24,7 +24,7 @@ struct PreprocessSettings
   bool remove_table_plane = true;
   double plane_distance_m = 0.012;  ///< RANSAC inlier distance of the table plane
   /// Organized clouds: a real pixel at a depth discontinuity is left out (mixed pixels, smeared stereo edges).
-  int edge_radius_px = 2;  ///< 0 = off
+  int edge_radius_px = 0;  ///< 0 = off (on the benchmarks it did not help: see docs/BENCHMARKS.md)
   double edge_jump_fraction = 0.02;  ///< a neighbour's depth difference, as a fraction of the depth, that is a jump
   Downsample downsample = Downsample::Voxel;
   double voxel_leaf_m = 0.01;
@@ -56,6 +56,14 @@ struct RegistrationSettings
   int projective_iterations = 10;
   double projective_gate_m = 0.03;  ///< a pixel whose real depth is farther than this from the model is left out
   double robust_scale_floor_m = 0.0005;  ///< the robust scale of the residuals is at least this
+  /// What the last refinement estimates beside the pose, each with a zero-mean prior of the given 1-sigma. A
+  /// joint's offset is estimated only where the frames tell it better than its prior; otherwise it is held at 0.
+  bool estimate_depth_offset = false;
+  double depth_offset_prior_m = 0.005;
+  bool estimate_depth_scale = false;
+  double depth_scale_prior = 0.005;  ///< of (scale - 1)
+  bool estimate_joint_offsets = false;
+  double joint_offset_prior_rad = 0.005;
   int projective_max_points = 5000;  ///< pixels per frame, a regular grid over the model's image
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   double rescan_translation_tolerance_m = 0.0003;
@@ -80,6 +88,10 @@ struct QualitySettings
   double min_depth_match = 0.5;  ///< fraction of the robot's pixels whose real depth agrees
   double max_see_through = 0.15;  ///< fraction of the robot's pixels where the camera sees through the model
   double weak_observability_ratio = 0.01;  ///< smallest / largest information eigenvalue below this warns
+  /// A result whose predicted 1-sigma uncertainty (organized clouds) is above either of these is not trusted:
+  /// the views do not pin the pose down to the accuracy asked of a calibration (5 mm, 0.5 deg at 2.5 sigma).
+  double max_predicted_translation_m = 0.002;  ///< at the camera centre
+  double max_predicted_rotation_rad = 0.0035;
 };
 
 struct TrackingSettings

@@ -35,6 +35,7 @@ struct Solution
   RegCloud::Ptr source{new RegCloud};
   RegCloud::Ptr target{new RegCloud};
   PoseUncertainty uncertainty;
+  ModelCorrections corrections;
 
   /// Ranks solutions of one problem: more inliers, then a lower cost.
   double score() const { return fit.inliers - 1000.0 * fit.truncated_cost; }
@@ -198,6 +199,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       sol.T = refined.T_base_camera;
       sol.iterations += refined.iterations;
       sol.uncertainty = uncertaintyAt(refined, sol.T);
+      sol.corrections = refined.corrections;
     }
   }
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
@@ -208,8 +210,10 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   return sol;
 }
 
-// The quality gate: why a solution is not to be trusted, or empty.
-std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::size_t frames)
+// The quality gate: why a solution is not to be trusted, or empty. `with_uncertainty`: also its predicted
+// uncertainty, which says how well the views pin the pose down, not whether the search found the right basin (so
+// it does not send the search on to other start hypotheses).
+std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::size_t frames, bool with_uncertainty = true)
 {
   const auto& q = s.quality;
   if (!sol.ok)
@@ -236,6 +240,14 @@ std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::s
   if (sol.agreement.see_through_ratio > q.max_see_through)
     return fmt("the camera sees through the model at %.0f %% of the robot's pixels (at most %.0f %%): the pose is off",
                sol.agreement.see_through_ratio * 100.0, q.max_see_through * 100.0);
+  if (with_uncertainty && sol.uncertainty.valid && (sol.uncertainty.translation_m > q.max_predicted_translation_m ||
+                                 sol.uncertainty.rotation_rad > q.max_predicted_rotation_rad))
+    return fmt("the predicted uncertainty (1-sigma) is %.2f mm at the camera centre", sol.uncertainty.translation_m * 1e3) +
+           fmt(" and %.3f deg, above max_predicted_translation_m %.2f mm", sol.uncertainty.rotation_rad * kRadToDeg,
+               q.max_predicted_translation_m * 1e3) +
+           fmt(" or max_predicted_rotation_rad %.3f deg: the views do not pin the pose down (the robot's links "
+               "disagree); add frames with the robot in other poses",
+               q.max_predicted_rotation_rad * kRadToDeg);
   return "";
 }
 
@@ -254,6 +266,7 @@ void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t f
   result.depth_match_ratio = sol.agreement.match_ratio;
   result.see_through_ratio = sol.agreement.see_through_ratio;
   result.uncertainty = sol.uncertainty;
+  result.corrections = sol.corrections;
   result.reason = gateReason(sol, s, frames);
   result.converged = result.reason.empty();
 }
@@ -299,7 +312,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
-  bool best_good = gateReason(best, settings_, frames.size()).empty();
+  bool best_good = gateReason(best, settings_, frames.size(), false).empty();
   if (!best_good && r.coarse_init)
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
@@ -316,7 +329,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
       ++result.hypotheses;
       Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
                                      r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
-      const bool candidate_good = gateReason(candidate, settings_, frames.size()).empty();
+      const bool candidate_good = gateReason(candidate, settings_, frames.size(), false).empty();
       if (candidate.ok && ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
       {
         best = std::move(candidate);
@@ -324,6 +337,44 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
       }
       if (best_good && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m)
         break;
+    }
+    if (!best_good && frames.size() > 1)
+    {
+      // Views solved together from a guess that fails: each view alone first (linear in the views), then the
+      // joint problem from each view's accepted result, best first. One view that cannot be solved (the robot
+      // out of its sight, say) then does not spoil the others.
+      struct Start
+      {
+        Eigen::Isometry3d T;
+        double score;
+      };
+      std::vector<Start> starts;
+      for (const auto& f : frames)
+      {
+        const CalibrationResult single = calibrate({f}, T_base_camera_guess);
+        result.ms.virtual_scan += single.ms.virtual_scan;
+        result.ms.preprocess += single.ms.preprocess;
+        result.ms.registration += single.ms.registration;
+        if (single.converged || single.reason.rfind("the predicted uncertainty", 0) == 0)
+          starts.push_back({single.T_base_camera, single.inlier_ratio - single.rmse_m / settings_.quality.max_rmse_m});
+      }
+      impl_->posed.resize(frames.size());
+      for (std::size_t f = 0; f < frames.size(); ++f)
+        model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
+      std::sort(starts.begin(), starts.end(), [](const Start& a, const Start& b) { return a.score > b.score; });
+      for (const auto& start : starts)
+      {
+        ++result.hypotheses;
+        Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+                                       impl_->intrinsics, start.T, settings_.preprocess.crop_margin_m,
+                                       {r.correspondence_schedule_m.back()}, r.max_rescans, false, result.ms, debug);
+        if (candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty())
+        {
+          best = std::move(candidate);
+          best_good = true;
+          break;
+        }
+      }
     }
     if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
       solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, best.T,

@@ -136,9 +136,12 @@ struct ProjectiveOutcome
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Vector3d centre_base = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> robot_points_base;  ///< the model points of the inlier pairs
+  ModelCorrections corrections;  ///< the depth and joint corrections found beside the pose
 };
 /// The final refinement from T_init: real pixels of organized clouds paired with the model rendered along the
 /// same ray, reweighted by a Tukey biweight at the residuals' robust scale, with a re-render each iteration.
+/// Beside the pose it estimates, as the settings ask, the depth offset and scale and the observable joint offsets
+/// (each with a zero-mean prior), re-posing the model with the offsets found so far.
 ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                    const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
                                    const Eigen::Isometry3d& T_init, const RegistrationSettings& settings,

@@ -24,44 +24,49 @@ struct Pair
 {
   Eigen::Vector3d source, target, normal;
   double residual;
-  long group;  ///< frame and link
+  long group;  ///< the link, over all frames: its mesh error and its joints' encoder errors are the same in each
   double depth_m, incidence;  ///< along the ray; |cos| of the angle between the ray and the normal
   double scale_m;  ///< the robust scale of pairs like this one
 };
 
 // The scale of the residuals is taken from the residuals themselves, per class of pair: the noise of every depth
 // sensor grows with the depth and changes with the incidence, by laws that differ from sensor to sensor. The
-// pairs are binned by incidence (three bins) and by depth (terciles); a bin with too few pairs takes the overall
-// scale. Returns the overall scale.
+// pairs are binned by incidence (four bins of |cos|) and by depth (quintiles); a bin with too few pairs takes the
+// overall scale. Returns the overall scale.
 double assignScales(std::vector<Pair>& pairs, double floor_m)
 {
+  constexpr int kIncidenceBins = 4, kDepthBins = 5, kMinPerBin = 100;
   std::vector<double> all(pairs.size()), depths(pairs.size());
   for (std::size_t i = 0; i < pairs.size(); ++i)
     all[i] = pairs[i].residual, depths[i] = pairs[i].depth_m;
   const double overall = robustScale(all, floor_m);
   std::sort(depths.begin(), depths.end());
-  const double z1 = depths[depths.size() / 3], z2 = depths[2 * depths.size() / 3];
+  std::array<double, kDepthBins - 1> z_split;
+  for (int b = 1; b < kDepthBins; ++b)
+    z_split[b - 1] = depths[depths.size() * b / kDepthBins];
   auto bin = [&](const Pair& q) {
-    const int b_inc = q.incidence > 0.7 ? 0 : q.incidence > 0.4 ? 1 : 2;
-    const int b_z = q.depth_m < z1 ? 0 : q.depth_m < z2 ? 1 : 2;
-    return 3 * b_inc + b_z;
+    const int b_inc = std::min(kIncidenceBins - 1, static_cast<int>((1.0 - q.incidence) * kIncidenceBins));
+    int b_z = 0;
+    while (b_z < kDepthBins - 1 && q.depth_m >= z_split[b_z])
+      ++b_z;
+    return kDepthBins * b_inc + b_z;
   };
-  std::vector<std::vector<double>> binned(9);
+  std::vector<std::vector<double>> binned(kIncidenceBins * kDepthBins);
   for (const auto& q : pairs)
     binned[bin(q)].push_back(q.residual);
-  std::array<double, 9> scale;
-  for (int b = 0; b < 9; ++b)
-    scale[b] = binned[b].size() >= 100 ? robustScale(binned[b], floor_m) : overall;
+  std::vector<double> scale(binned.size());
+  for (std::size_t b = 0; b < binned.size(); ++b)
+    scale[b] = binned[b].size() >= kMinPerBin ? robustScale(binned[b], floor_m) : overall;
   for (auto& q : pairs)
     q.scale_m = scale[bin(q)];
   return overall;
 }
 
-// Tukey's biweight at the pair's own scale, times its inverse variance relative to the overall scale.
-double pairWeight(const Pair& q, double overall_scale_m)
+// Tukey's biweight at the pair's own scale, times its inverse variance (1/m^2): the weighted squares are then in
+// units of the noise, and priors on the other unknowns weigh against them in the same units.
+double pairWeight(const Pair& q)
 {
-  const double ratio = overall_scale_m / q.scale_m;
-  return tukeyWeight(q.residual, q.scale_m) * ratio * ratio;
+  return tukeyWeight(q.residual, q.scale_m) / (q.scale_m * q.scale_m);
 }
 }  // namespace
 
@@ -133,15 +138,19 @@ Eigen::Isometry3d PlaneFit::solve() const
   return T;
 }
 
-ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed,
+ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed_nominal,
                                    const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& K,
                                    const Eigen::Isometry3d& T_init, const RegistrationSettings& s,
                                    const PreprocessSettings& pre)
 {
+  using MatX = Eigen::MatrixXd;
+  using VecX = Eigen::VectorXd;
   ProjectiveOutcome out;
   out.T_base_camera = T_init;
-  std::vector<TriangleScene> scenes(frames.size());
-  for (std::size_t f = 0; f < frames.size(); ++f)
+  const std::size_t F = frames.size();
+  std::vector<PosedRobot> posed = posed_nominal;
+  std::vector<TriangleScene> scenes(F);
+  for (std::size_t f = 0; f < F; ++f)
     scenes[f].addRobot(model, posed[f]);
   DepthImage render;
   const int W = K.width, H = K.height;
@@ -159,25 +168,63 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     return k;
   };
   int model_pixels = 0;
-  for (std::size_t f = 0; f < frames.size(); ++f)
+  for (std::size_t f = 0; f < F; ++f)
   {
     renderDepth(scenes[f], strided(4), T_init, true, render);
     for (const int tri : render.triangle)
       model_pixels += tri >= 0 ? 16 : 0;
   }
-  const double per_frame = static_cast<double>(model_pixels) / static_cast<double>(std::max<std::size_t>(1, frames.size()));
+  const double per_frame = static_cast<double>(model_pixels) / static_cast<double>(std::max<std::size_t>(1, F));
   const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(per_frame / s.projective_max_points))));
   const CameraIntrinsics Ks = strided(stride);
   const int Ws = Ks.width, Hs = Ks.height;
   // The model's silhouette and depth steps, dilated: pairing along the ray is ambiguous there.
   const int border = std::max(1, (pre.edge_radius_px + stride - 1) / stride);
+
+  // The state beyond the pose: [depth offset, depth scale - 1, one offset per active joint]. Indices 0..5 of the
+  // linear system are the pose (rotation vector about the pairs' centre, translation), the rest follow.
+  const std::vector<std::string>& joint_names = model.activeJointNames();
+  const int J = s.estimate_joint_offsets ? static_cast<int>(joint_names.size()) : 0;
+  const int N = 6 + 2 + J;
+  VecX extra = VecX::Zero(2 + J);
+  VecX prior = VecX::Zero(N);  // inverse prior variances; 0 = no prior (the pose), a huge value = held at 0
+  constexpr double kHeld = 1e12;
+  prior(6) = s.estimate_depth_offset ? 1.0 / (s.depth_offset_prior_m * s.depth_offset_prior_m) : kHeld;
+  prior(7) = s.estimate_depth_scale ? 1.0 / (s.depth_scale_prior * s.depth_scale_prior) : kHeld;
+  for (int j = 0; j < J; ++j)
+    prior(8 + j) = 1.0 / (s.joint_offset_prior_rad * s.joint_offset_prior_rad);
+  std::vector<char> joint_observed(J, 0);
+  VecX data_sigma = VecX::Zero(N);
+
   std::vector<Pair> pairs;
+  std::vector<VecX> rows;
   double scale_m = 0.0;
+  MatX A(N, N), B(N, N);
+  VecX g(N);
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   for (int it = 0; it < s.projective_iterations; ++it)
   {
     const Eigen::Isometry3d T = out.T_base_camera;
+    const Eigen::Matrix3d R = T.linear();
+    // Re-pose the model with the joint offsets found so far.
+    std::vector<std::vector<JointAxis>> axes(F);
+    for (std::size_t f = 0; f < F; ++f)
+    {
+      if (J > 0 && extra.tail(J).cwiseAbs().maxCoeff() > 0.0)
+      {
+        JointPositions q = frames[f].joints;
+        for (int j = 0; j < J; ++j)
+          q[joint_names[j]] += extra(2 + j);
+        model.forwardKinematics(q, posed[f]);
+        scenes[f].clear();
+        scenes[f].addRobot(model, posed[f]);
+      }
+      if (J > 0)
+        axes[f] = model.jointAxes(posed[f]);
+    }
     pairs.clear();
-    for (std::size_t f = 0; f < frames.size(); ++f)
+    rows.clear();
+    for (std::size_t f = 0; f < F; ++f)
     {
       const auto& cloud = *frames[f].cloud;
       if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
@@ -203,109 +250,203 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             continue;
           const int u = us * stride, v = vs * stride;
           const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
-          if (!std::isfinite(p.z) || std::abs(p.z - zr) > s.projective_gate_m ||
+          if (!std::isfinite(p.z) || !(p.z > 0.0f) ||
               atDepthEdge(cloud, u, v, pre.edge_radius_px, pre.edge_jump_fraction))
+            continue;
+          // The corrected depth: z' = (1 + s) z + b, along the pixel's ray.
+          const Eigen::Vector3d p_raw = p.getVector3fMap().cast<double>();
+          const double factor = 1.0 + extra(1) + extra(0) / p_raw.z();
+          const Eigen::Vector3d p_cam = factor * p_raw;
+          if (std::abs(p_cam.z() - zr) > s.projective_gate_m)
             continue;
           const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
           const Eigen::Vector3d n = scenes[f].normal[tri].cast<double>();
-          const Eigen::Vector3d source = T * p.getVector3fMap().cast<double>(), target = T * (ray * zr);
-          const double incidence = std::abs(n.dot(T.linear() * ray.normalized()));
-          pairs.push_back({source, target, n, n.dot(source - target), static_cast<long>(f) * 100000 + scenes[f].tag[tri],
-                           zr, incidence, 0.0});
+          const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
+          const double incidence = std::abs(n.dot(R * ray.normalized()));
+          const int link = scenes[f].tag[tri];
+          pairs.push_back({source, target, n, n.dot(source - target), link, zr,
+                           incidence, 0.0});
+          VecX row = VecX::Zero(N);
+          row.segment<3>(3) = n;  // the pose part is completed about the centre below
+          row(6) = n.dot(R * (p_raw / p_raw.z()));
+          row(7) = n.dot(R * p_raw);
+          for (int j = 0; j < J; ++j)
+          {
+            const JointAxis& a = axes[f][static_cast<std::size_t>(j)];
+            if (link < 0 || !a.moves_link[static_cast<std::size_t>(link)])
+              continue;
+            // The model point moves by a x (m - o) per radian (a per metre for a prismatic joint).
+            const Eigen::Vector3d dm = a.revolute ? Eigen::Vector3d(a.axis_base.cross(target - a.origin_base)) : a.axis_base;
+            row(8 + j) = -n.dot(dm);
+          }
+          rows.push_back(std::move(row));
         }
     }
     out.points = static_cast<int>(pairs.size());
     if (pairs.size() < 50)
       return out;
     scale_m = assignScales(pairs, s.robust_scale_floor_m);
-    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    centre.setZero();
     for (const auto& q : pairs)
       centre += q.source;
     centre /= static_cast<double>(pairs.size());
-    PlaneFit fit(centre);
-    for (const auto& q : pairs)
+    A.setZero();
+    B.setZero();
+    g.setZero();
+    for (std::size_t i = 0; i < pairs.size(); ++i)
     {
-      const double w = pairWeight(q, scale_m);
-      if (w > 0.0)
-        fit.add(q.source, q.target, q.normal, w);
+      const Pair& q = pairs[i];
+      rows[i].head<3>() = (q.source - centre).cross(q.normal);
+      const double w = pairWeight(q);
+      if (!(w > 0.0))
+        continue;
+      A.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
+      g.noalias() += (w * q.residual) * rows[i];
     }
-    const Eigen::Isometry3d delta = fit.solve();
+    {
+      const MatX full = A.selfadjointView<Eigen::Lower>();
+      A = full;
+    }
+    // A joint offset is estimated only where the frames tell it better than its prior: its data-only sigma,
+    // marginal over everything else, is below the prior's.
+    {
+      MatX data = A;
+      for (int k = 6; k < 8; ++k)
+        data(k, k) += prior(k) >= kHeld ? kHeld : 0.0;
+      for (int j = 0; j < J; ++j)
+        data(8 + j, 8 + j) += 1e-12 * (1.0 + data(8 + j, 8 + j));
+      const Eigen::LDLT<MatX> ldlt(data);
+      const MatX cov = ldlt.solve(MatX::Identity(N, N));
+      for (int k = 0; k < N; ++k)
+        data_sigma(k) = cov(k, k) > 0.0 && std::isfinite(cov(k, k)) ? std::sqrt(cov(k, k)) : 1e9;
+      for (int j = 0; j < J; ++j)
+        joint_observed[j] = data_sigma(8 + j) < s.joint_offset_prior_rad ? 1 : 0;
+    }
+    MatX M = A;
+    VecX rhs = -g;
+    for (int k = 6; k < N; ++k)
+    {
+      const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
+      const double lambda = held ? kHeld : prior(k);
+      M(k, k) += lambda;
+      rhs(k) -= lambda * extra(k - 6);
+    }
+    const Eigen::LDLT<MatX> solver(M);
+    VecX x = solver.solve(rhs);
+    if (solver.info() != Eigen::Success || !x.allFinite())
+      return out;
+    Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+    const Eigen::Vector3d w = x.head<3>();
+    if (w.norm() > 0.0)
+      delta.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+    delta.translation() = centre + x.segment<3>(3) - delta.linear() * centre;
     out.T_base_camera = delta * T;
     out.T_base_camera.linear() = Eigen::Quaterniond(out.T_base_camera.linear()).normalized().toRotationMatrix();
+    for (int k = 6; k < N; ++k)
+    {
+      const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
+      extra(k - 6) = held ? 0.0 : extra(k - 6) + x(k);
+    }
     ++out.iterations;
     out.ok = true;
-    if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5)
+    if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
+        (x.tail(N - 6).cwiseAbs().maxCoeff() < 1e-6))
       break;
   }
-  // The uncertainty of the result, from the last association, for a small motion x = (rotation vector, translation)
-  // about the robot's centre: the larger of two estimates.
-  // - The sandwich A^-1 B A^-1 of the reweighted least squares (A = sum w J J^T, B = sum w^2 r^2 J J^T): the
-  //   pixels' own scatter, as if independent.
-  // - A delete-one-group jackknife, the groups being the links of each frame: model error (a link's mesh, its
-  //   joint's encoder) moves a whole link's pixels together, which no per-pixel figure sees.
+
+  // The uncertainty of the result, from the last association, for the whole state (the pose as a small motion
+  // about the robot's centre): the larger of two estimates.
+  // - The sandwich M^-1 B M^-1 of the reweighted least squares (M = sum w J J^T + priors, B = sum w^2 r^2 J J^T):
+  //   the pixels' own scatter, as if independent.
+  // - A delete-one-group jackknife, the groups being the links (over all frames): model error (a link's mesh, its
+  //   joints' encoders) moves a whole link's pixels together, in every frame alike, which no per-pixel figure sees.
   out.centre_base = Eigen::Vector3d::Zero();
   for (const auto& q : pairs)
     out.centre_base += q.target;
   out.centre_base /= static_cast<double>(std::max<std::size_t>(1, pairs.size()));
-  using Mat6 = Eigen::Matrix<double, 6, 6>;
-  using Vec6 = Eigen::Matrix<double, 6, 1>;
-  Mat6 A = Mat6::Zero(), B = Mat6::Zero();
-  Vec6 b = Vec6::Zero();
-  std::map<long, std::pair<Mat6, Vec6>> groups;
+  A.setZero();
+  B.setZero();
+  g.setZero();
+  std::map<long, std::pair<MatX, VecX>> groups;
   out.robot_points_base.clear();
-  for (const auto& q : pairs)
+  for (std::size_t i = 0; i < pairs.size(); ++i)
   {
-    const double w = pairWeight(q, scale_m);
+    const Pair& q = pairs[i];
+    const double w = pairWeight(q);
     if (!(w > 0.0))
       continue;
-    Vec6 J;
-    J.head<3>() = (q.target - out.centre_base).cross(q.normal);
-    J.tail<3>() = q.normal;
-    const Mat6 JJ = J * J.transpose();
+    VecX row = rows[i];
+    row.head<3>() = (q.target - out.centre_base).cross(q.normal);
+    const MatX JJ = row * row.transpose();
     A.noalias() += w * JJ;
-    B.noalias() += w * w * q.residual * q.residual * JJ;
-    b.noalias() -= w * q.residual * J;
-    auto& g = groups.emplace(q.group, std::make_pair(Mat6::Zero(), Vec6::Zero())).first->second;
-    g.first.noalias() += w * JJ;
-    g.second.noalias() -= w * q.residual * J;
+    B.noalias() += (w * w * q.residual * q.residual) * JJ;
+    g.noalias() += (w * q.residual) * row;
+    auto& grp = groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+    grp.first.noalias() += w * JJ;
+    grp.second.noalias() += (w * q.residual) * row;
     out.robot_points_base.push_back(q.target);
   }
+  VecX lambda = VecX::Zero(N);
+  for (int k = 6; k < N; ++k)
+    lambda(k) = (prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8])) ? kHeld : prior(k);
+  const MatX M = A + MatX(lambda.asDiagonal());
+  VecX prior_pull = VecX::Zero(N);
+  for (int k = 6; k < N; ++k)
+    prior_pull(k) = lambda(k) * extra(k - 6);
   out.inliers = static_cast<int>(out.robot_points_base.size());
   out.residual_scale_m = scale_m;
-  out.covariance.setZero();
-  const Eigen::LDLT<Mat6> ldlt(A);
+  MatX covariance = MatX::Zero(N, N);
+  const Eigen::LDLT<MatX> ldlt(M);
   if (out.inliers >= 50 && ldlt.info() == Eigen::Success)
   {
-    const Mat6 A_inv = ldlt.solve(Mat6::Identity());
-    Mat6 sandwich = A_inv * B * A_inv;
-    Mat6 jackknife = Mat6::Zero();
+    const MatX M_inv = ldlt.solve(MatX::Identity(N, N));
+    const MatX sandwich = M_inv * B * M_inv;
+    MatX jackknife = MatX::Zero(N, N);
     const double G = static_cast<double>(groups.size());
     if (groups.size() >= 3)
     {
-      std::vector<Vec6> x;
-      Vec6 mean = Vec6::Zero();
-      for (const auto& g : groups)
+      std::vector<VecX> xs;
+      VecX mean = VecX::Zero(N);
+      for (const auto& grp : groups)
       {
-        const Eigen::LDLT<Mat6> part(A - g.second.first);
+        const Eigen::LDLT<MatX> part(M - grp.second.first);
         if (part.info() != Eigen::Success)
           continue;
-        x.push_back(part.solve(b - g.second.second));
-        if (!x.back().allFinite())
-          x.pop_back();
-        else
-          mean += x.back();
+        const VecX xi = part.solve(-(g - grp.second.second) - prior_pull);
+        if (!xi.allFinite())
+          continue;
+        xs.push_back(xi);
+        mean += xi;
       }
-      if (x.size() >= 3)
+      if (xs.size() >= 3)
       {
-        mean /= static_cast<double>(x.size());
-        for (const auto& xi : x)
+        mean /= static_cast<double>(xs.size());
+        for (const auto& xi : xs)
           jackknife.noalias() += (xi - mean) * (xi - mean).transpose();
         jackknife *= (G - 1.0) / G;
       }
     }
-    // Elementwise larger, per direction: compare the traces of the rotation and the translation blocks.
-    out.covariance = jackknife.trace() > sandwich.trace() ? jackknife : sandwich;
+    covariance = jackknife.topLeftCorner<6, 6>().trace() > sandwich.topLeftCorner<6, 6>().trace() ? jackknife : sandwich;
+    out.covariance = covariance.topLeftCorner<6, 6>();
     out.covariance_valid = out.covariance.allFinite();
+  }
+  auto sigma = [&](int k) { return covariance(k, k) > 0.0 ? std::sqrt(covariance(k, k)) : 0.0; };
+  ModelCorrections& c = out.corrections;
+  c.depth_offset_estimated = s.estimate_depth_offset;
+  c.depth_offset_m = extra(0);
+  c.depth_offset_sigma_m = s.estimate_depth_offset ? sigma(6) : 0.0;
+  c.depth_scale_estimated = s.estimate_depth_scale;
+  c.depth_scale = 1.0 + extra(1);
+  c.depth_scale_sigma = s.estimate_depth_scale ? sigma(7) : 0.0;
+  c.joints.clear();
+  for (int j = 0; j < J; ++j)
+  {
+    JointOffsetEstimate e;
+    e.joint = joint_names[j];
+    e.estimated = joint_observed[j] != 0;
+    e.offset_rad = extra(2 + j);
+    e.sigma_rad = e.estimated ? sigma(8 + j) : data_sigma(8 + j);
+    c.joints.push_back(e);
   }
   out.stride_px = stride;
   return out;

@@ -394,6 +394,33 @@ PosedRobot RobotModel::forwardKinematics(const JointPositions& positions) const
   return out;
 }
 
+std::vector<JointAxis> RobotModel::jointAxes(const PosedRobot& posed) const
+{
+  std::vector<JointAxis> out;
+  for (const auto& name : active_joints_)
+  {
+    const auto it = std::find_if(joints_.begin(), joints_.end(), [&](const Joint& j) { return j.name == name; });
+    if (it == joints_.end() || it->type == JointType::Fixed)
+      continue;
+    JointAxis a;
+    a.name = name;
+    a.revolute = it->type == JointType::Revolute;
+    const Eigen::Isometry3d T_base_joint = posed.T_base_link[it->parent_link] * it->T_parent_joint;
+    a.origin_base = T_base_joint.translation();
+    a.axis_base = (T_base_joint.linear() * it->axis).normalized();
+    // The joint's child and everything downstream of it (joints_ is in topological order).
+    a.moves_link.assign(link_names_.size(), 0);
+    a.moves_link[it->child_link] = 1;
+    for (const auto& j : joints_)
+      if (a.moves_link[j.parent_link])
+        a.moves_link[j.child_link] = 1;
+    if (a.moves_link[base_link_index_])  // the base itself moves with it: seen from the base, nothing does
+      a.moves_link.assign(link_names_.size(), 0);
+    out.push_back(std::move(a));
+  }
+  return out;
+}
+
 void RobotModel::forwardKinematics(const JointPositions& positions, PosedRobot& out) const
 {
   std::string missing;

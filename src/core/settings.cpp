@@ -105,6 +105,12 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("projective_iterations", T::Int, "iterations", 1, 100, "re-renders of the last refinement", registration.projective_iterations));
   t.push_back(VSC_NUM("projective_gate_m", T::Double, "m", 0.001, 0.2, "last refinement: pixels whose real depth is farther than this from the model are left out", registration.projective_gate_m));
   t.push_back(VSC_NUM("robust_scale_floor_m", T::Double, "m", 1e-5, 0.1, "last refinement: the robust scale of the residuals (1.4826 median absolute residual) is at least this", registration.robust_scale_floor_m));
+  t.push_back(VSC_NUM("estimate_depth_offset", T::Bool, "", 0, 1, "last refinement: estimate the sensor's depth offset b (each depth z taken as s z + b)", registration.estimate_depth_offset));
+  t.push_back(VSC_NUM("depth_offset_prior_m", T::Double, "m", 1e-5, 1, "1-sigma of the zero-mean prior of the depth offset", registration.depth_offset_prior_m));
+  t.push_back(VSC_NUM("estimate_depth_scale", T::Bool, "", 0, 1, "last refinement: estimate the sensor's depth scale s", registration.estimate_depth_scale));
+  t.push_back(VSC_NUM("depth_scale_prior", T::Double, "", 1e-6, 0.5, "1-sigma of the prior of s - 1", registration.depth_scale_prior));
+  t.push_back(VSC_NUM("estimate_joint_offsets", T::Bool, "", 0, 1, "last refinement: estimate each observable joint's encoder offset", registration.estimate_joint_offsets));
+  t.push_back(VSC_NUM("joint_offset_prior_rad", T::Double, "rad", 1e-6, 0.5, "1-sigma of the zero-mean prior of a joint offset; a joint the frames tell less well than this is held at 0", registration.joint_offset_prior_rad));
   t.push_back(VSC_NUM("projective_max_points", T::Int, "points", 100, 1e6, "last refinement: pixels per frame, a regular grid over the model's image", registration.projective_max_points));
   t.push_back(VSC_NUM("trim_ratio", T::Double, "", 0.1, 1.0, "keep this fraction of the closest correspondences (1 = off)", registration.trim_ratio));
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
@@ -126,6 +132,8 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels (rendered at the result) whose real depth agrees within depth_tolerance_m", quality.min_depth_match));
   t.push_back(VSC_NUM("max_see_through", T::Double, "", 0, 1, "quality gate: largest fraction of the robot's pixels where the camera sees through the model", quality.max_see_through));
   t.push_back(VSC_NUM("weak_observability_ratio", T::Double, "", 0, 1, "warn when the smallest / largest information eigenvalue is below this", quality.weak_observability_ratio));
+  t.push_back(VSC_NUM("max_predicted_translation_m", T::Double, "m", 1e-6, 10, "quality gate: largest accepted predicted 1-sigma uncertainty of the camera centre (organized clouds)", quality.max_predicted_translation_m));
+  t.push_back(VSC_NUM("max_predicted_rotation_rad", T::Double, "rad", 1e-6, 3.1416, "quality gate: largest accepted predicted 1-sigma uncertainty of the orientation (organized clouds)", quality.max_predicted_rotation_rad));
   t.push_back(VSC_NUM("tracking_smoothing", T::Double, "", 0.01, 1.0, "weight of a new tracking estimate", tracking.smoothing));
   t.push_back(VSC_NUM("bump_rmse_m", T::Double, "m", 0.0005, 0.5, "tracking residual that counts as a jump (camera knocked)", tracking.bump_rmse_m));
   t.push_back(VSC_NUM("bump_frames", T::Int, "frames", 1, 1000, "frames above bump_rmse_m before re-calibrating", tracking.bump_frames));
@@ -172,6 +180,8 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.trim_ratio = 1.0;
   s.registration.projective_refinement = false;
   s.preprocess.edge_radius_px = 0;
+  s.registration.estimate_depth_offset = false;
+  s.registration.estimate_joint_offsets = false;
   s.registration.max_rescans = 0;
   s.registration.coarse_init = false;
   s.registration.start_search = false;

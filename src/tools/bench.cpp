@@ -425,8 +425,9 @@ int main(int argc, char** argv)
         const Errors e = samples[c.first][level.name].add(r, T_true);
         scatter.push_back({c.first, level.distance_m, e.t_mm});
         if (verbose)
-          std::fprintf(stderr, "ideal trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg %s %s\n", trial,
-                       c.first.c_str(), level.name.c_str(), distance, e.t_mm, e.r_deg,
+          std::fprintf(stderr, "ideal trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg (predicted %.2f mm %.3f deg) %s %s\n",
+                       trial, c.first.c_str(), level.name.c_str(), distance, e.t_mm, e.r_deg,
+                       r.uncertainty.translation_m * 1e3, r.uncertainty.rotation_rad * vsc::kRadToDeg,
                        r.converged ? "converged" : "rejected:", r.reason.c_str());
         if (c.first == "default" && &level == &levels.front())
         {
@@ -480,9 +481,11 @@ int main(int argc, char** argv)
         const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
         const Errors e = realistic[c.first][level.name].add(r, T_true);
         if (verbose)
-          std::fprintf(stderr, "realistic trial %d %-7s %-6s camera %.2f m%s: %8.2f mm %7.3f deg %s %s\n", trial,
-                       c.first.c_str(), level.name.c_str(), distance, paper_mount ? " (paper mount)" : "", e.t_mm,
-                       e.r_deg, r.converged ? "converged" : "rejected:", r.reason.c_str());
+          std::fprintf(stderr,
+                       "realistic trial %d %-7s %-6s camera %.2f m%s: %8.2f mm %7.3f deg (predicted %.2f mm %.3f deg) %s %s\n",
+                       trial, c.first.c_str(), level.name.c_str(), distance, paper_mount ? " (paper mount)" : "", e.t_mm,
+                       e.r_deg, r.uncertainty.translation_m * 1e3, r.uncertainty.rotation_rad * vsc::kRadToDeg,
+                       r.converged ? "converged" : "rejected:", r.reason.c_str());
       }
     }
     std::cerr << "bench: realistic trial " << trial + 1 << "/" << trials << "\r" << std::flush;
