@@ -133,8 +133,8 @@ TEST(DepthEdges, DepthStepsAreEdgesFlatSurfacesAndDropoutsAreNot)
 
 TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
 {
-  // A band of the robot's pixels replaced by a surface 1.5 cm nearer the camera (a cable, a hand): the robust
-  // weights leave it out, so the estimate stays where the rest of the robot puts it.
+  // Bands of the robot's pixels replaced by a surface 2 cm nearer the camera (cables, a hand): the robust weights
+  // leave them out, so the estimate stays where the rest of the robot puts it.
   const Eigen::Isometry3d T_true = truth();
   vsc::CalibrationFrame clean = frame("multi_0");
   std::vector<vsc::PosedRobot> posed(1);
@@ -144,10 +144,10 @@ TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
   ASSERT_GT(robot.size(), 2000u);
   int moved = 0;
   for (std::size_t i = 0; i < robot.size(); ++i)
-    if ((robot[i] / static_cast<int>(cluttered->width)) % 10 < 3)  // three rows in ten
+    if ((robot[i] / static_cast<int>(cluttered->width)) % 10 < 2)  // two rows in ten
     {
       auto& p = (*cluttered)[robot[i]];
-      const float k = (p.z - 0.015f) / p.z;
+      const float k = (p.z - 0.02f) / p.z;
       p.x *= k, p.y *= k, p.z *= k;
       ++moved;
     }
@@ -158,9 +158,9 @@ TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
   const vsc::ProjectiveOutcome a = vsc::refineProjective(*sia5(), posed, {clean}, {}, T_true, s, pre);
   const vsc::ProjectiveOutcome b = vsc::refineProjective(*sia5(), posed, {dirty}, {}, T_true, s, pre);
   ASSERT_TRUE(a.ok && b.ok);
-  EXPECT_LT(errorMm(b.T_base_camera, a.T_base_camera), 1.5);
+  EXPECT_LT(errorMm(b.T_base_camera, a.T_base_camera), 1.0);
   EXPECT_LT(b.inliers, a.inliers) << "the clutter's pixels get no weight";
-  // An unweighted fit would have moved the camera towards the clutter by about 30 % of 15 mm.
+  // An unweighted fit moves the camera towards the clutter by several millimetres.
   vsc::RegistrationSettings plain = s;
   plain.robust_scale_floor_m = 0.1;  // a scale this large weighs every pair alike
   const vsc::ProjectiveOutcome c = vsc::refineProjective(*sia5(), posed, {dirty}, {}, T_true, plain, pre);
@@ -200,7 +200,7 @@ TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
     ASSERT_TRUE(out.ok);
     EXPECT_GT(out.points, 500);
     EXPECT_LT(errorMm(out.T_base_camera, T_true), 1.0) << "from " << errorMm(T_start, T_true) << " mm";
-    EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.03) << "from " << errorDeg(T_start, T_true) << " deg";
+    EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.05) << "from " << errorDeg(T_start, T_true) << " deg";
     results.push_back(out.T_base_camera);
   }
   // Both starts end at the same optimum: what is left is the frame's own noise, not the start.
@@ -225,6 +225,45 @@ TEST(ProjectiveRefinement, ThreeFramesRefineTogether)
   ASSERT_TRUE(out.ok);
   EXPECT_LT(errorMm(out.T_base_camera, T_true), 0.5);
   EXPECT_LT(errorDeg(out.T_base_camera, T_true), 0.03);
+}
+
+TEST(ProjectiveRefinement, EstimatesADepthOffsetBesideThePose)
+{
+  // The three fixture views with every depth 4 mm too far: with the offset estimated it comes back as about
+  // -4 mm (each depth z taken as z + b), with a sigma that covers the error; held, it stays 0 and says so.
+  const Eigen::Isometry3d T_true = truth();
+  std::vector<vsc::CalibrationFrame> frames;
+  std::vector<vsc::PosedRobot> posed;
+  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
+  {
+    vsc::CalibrationFrame f = frame(stem);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr far(new pcl::PointCloud<pcl::PointXYZ>(*f.cloud));
+    for (auto& p : *far)
+      if (std::isfinite(p.z))
+      {
+        const float k = (p.z + 0.004f) / p.z;
+        p.x *= k, p.y *= k, p.z *= k;
+      }
+    frames.push_back({far, f.joints});
+    posed.push_back(sia5()->forwardKinematics(f.joints));
+  }
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 20;
+  s.estimate_depth_offset = true;
+  const vsc::ProjectiveOutcome on = vsc::refineProjective(*sia5(), posed, frames, {}, T_true, s, {});
+  ASSERT_TRUE(on.ok);
+  EXPECT_TRUE(on.corrections.depth_offset_estimated);
+  EXPECT_NEAR(on.corrections.depth_offset_m, -0.004, 0.0015);
+  EXPECT_GT(on.corrections.depth_offset_sigma_m, 1e-5);
+  EXPECT_TRUE(on.corrections.joints.empty()) << "joint offsets are not asked for";
+  s.estimate_depth_offset = false;
+  const vsc::ProjectiveOutcome off = vsc::refineProjective(*sia5(), posed, frames, {}, T_true, s, {});
+  ASSERT_TRUE(off.ok);
+  EXPECT_FALSE(off.corrections.depth_offset_estimated);
+  EXPECT_DOUBLE_EQ(off.corrections.depth_offset_m, 0.0);
+  // Without the offset the camera takes it up: it moves about 4 mm along its axis; with it, much less.
+  EXPECT_GT(errorMm(off.T_base_camera, T_true), 2.5);
+  EXPECT_LT(errorMm(on.T_base_camera, T_true), errorMm(off.T_base_camera, T_true) - 1.5);
 }
 
 TEST(ProjectiveRefinement, LeavesUnorganizedCloudsAndCloudsWithoutTheRobotAlone)

@@ -20,6 +20,11 @@ struct ResultRecord
   double rmse_m = 0.0;
   double inlier_ratio = 0.0;
   int frame_count = 0;
+  /// The predicted 1-sigma uncertainty (0 when not predicted, e.g. for unorganized clouds).
+  double sigma_translation_m = 0.0;  ///< at the camera centre
+  double sigma_rotation_rad = 0.0;
+  double sigma_displacement_m = 0.0;  ///< at the robot's own points
+  ModelCorrections corrections;
   std::string stamp;  ///< ISO 8601, UTC
 };
 

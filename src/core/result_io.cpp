@@ -51,6 +51,13 @@ ResultRecord makeRecord(const CalibrationResult& result, const std::string& pare
   r.rmse_m = result.rmse_m;
   r.inlier_ratio = result.inlier_ratio;
   r.frame_count = result.frame_count;
+  if (result.uncertainty.valid)
+  {
+    r.sigma_translation_m = result.uncertainty.translation_m;
+    r.sigma_rotation_rad = result.uncertainty.rotation_rad;
+    r.sigma_displacement_m = result.uncertainty.displacement_m;
+  }
+  r.corrections = result.corrections;
   r.stamp = nowIso8601();
   return r;
 }
@@ -70,8 +77,30 @@ std::string resultYaml(const ResultRecord& r)
       << "converged: " << (r.converged ? "true" : "false") << "\n"
       << "rmse_m: " << num(r.rmse_m) << "\n"
       << "inlier_ratio: " << num(r.inlier_ratio) << "\n"
-      << "frame_count: " << r.frame_count << "\n"
-      << "stamp: \"" << r.stamp << "\"\n";
+      << "frame_count: " << r.frame_count << "\n";
+  if (r.sigma_translation_m > 0.0)
+    out << "# predicted 1-sigma: at the camera centre, of the orientation, and the displacement at the robot\n"
+        << "uncertainty: {translation_m: " << num(r.sigma_translation_m) << ", rotation_rad: " << num(r.sigma_rotation_rad)
+        << ", displacement_at_robot_m: " << num(r.sigma_displacement_m) << "}\n";
+  const ModelCorrections& c = r.corrections;
+  if (c.depth_offset_estimated || c.depth_scale_estimated || !c.joints.empty())
+  {
+    out << "# estimated beside the pose: each depth z is taken as depth_scale z + depth_offset_m; joint offsets are added\n"
+        << "# to the reported joint positions (held at 0 where the frames do not observe them)\n"
+        << "corrections:\n";
+    if (c.depth_offset_estimated)
+      out << "  depth_offset_m: {value: " << num(c.depth_offset_m) << ", sigma: " << num(c.depth_offset_sigma_m) << "}\n";
+    if (c.depth_scale_estimated)
+      out << "  depth_scale: {value: " << num(c.depth_scale) << ", sigma: " << num(c.depth_scale_sigma) << "}\n";
+    if (!c.joints.empty())
+    {
+      out << "  joint_offsets_rad:\n";
+      for (const auto& j : c.joints)
+        out << "    " << j.joint << ": {value: " << num(j.offset_rad) << ", sigma: " << num(j.sigma_rad)
+            << ", estimated: " << (j.estimated ? "true" : "false") << "}\n";
+    }
+  }
+  out << "stamp: \"" << r.stamp << "\"\n";
   return out.str();
 }
 

@@ -153,6 +153,31 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::Resolved
       .add("target_points", r.target_points)
       .add("observability", obs)
       .add("intrinsics", intrinsicsJson(intrinsics));
+  if (r.uncertainty.valid)
+  {
+    Json u;
+    u.add("translation_m", r.uncertainty.translation_m)
+        .add("rotation_rad", r.uncertainty.rotation_rad)
+        .add("displacement_at_robot_m", r.uncertainty.displacement_m);
+    j.add("uncertainty", u);
+  }
+  const vsc::ModelCorrections& c = r.corrections;
+  if (c.depth_offset_estimated || c.depth_scale_estimated || !c.joints.empty())
+  {
+    Json corr;
+    if (c.depth_offset_estimated)
+      corr.add("depth_offset_m", Json().add("value", c.depth_offset_m).add("sigma", c.depth_offset_sigma_m));
+    if (c.depth_scale_estimated)
+      corr.add("depth_scale", Json().add("value", c.depth_scale).add("sigma", c.depth_scale_sigma));
+    if (!c.joints.empty())
+    {
+      Json joints;
+      for (const auto& e : c.joints)
+        joints.add(e.joint, Json().add("value", e.offset_rad).add("sigma", e.sigma_rad).add("estimated", e.estimated));
+      corr.add("joint_offsets_rad", joints);
+    }
+    j.add("corrections", corr);
+  }
   std::string warnings = "[";
   for (std::size_t i = 0; i < r.warnings.size(); ++i)
     warnings += (i ? ", " : "") + Json::quote(r.warnings[i]);
@@ -274,6 +299,20 @@ int main(int argc, char** argv)
                result.initial_rmse_m * 1e3, result.inlier_ratio * 100.0, result.iterations, result.rescans,
                result.hypotheses, result.ms.total, result.ms.forward_kinematics, result.ms.virtual_scan,
                result.ms.preprocess, result.ms.registration);
+  if (result.uncertainty.valid)
+    std::fprintf(stderr,
+                 "  predicted 1-sigma: %.2f mm at the camera centre, %.3f deg, %.2f mm displacement at the robot\n",
+                 result.uncertainty.translation_m * 1e3, result.uncertainty.rotation_rad * vsc::kRadToDeg,
+                 result.uncertainty.displacement_m * 1e3);
+  if (result.corrections.depth_offset_estimated)
+    std::fprintf(stderr, "  depth offset %.2f +- %.2f mm\n", result.corrections.depth_offset_m * 1e3,
+                 result.corrections.depth_offset_sigma_m * 1e3);
+  if (result.corrections.depth_scale_estimated)
+    std::fprintf(stderr, "  depth scale %.5f +- %.5f\n", result.corrections.depth_scale, result.corrections.depth_scale_sigma);
+  for (const auto& e : result.corrections.joints)
+    std::fprintf(stderr, "  joint %s offset %s\n", e.joint.c_str(),
+                 e.estimated ? (std::to_string(e.offset_rad * vsc::kRadToDeg) + " +- " + std::to_string(e.sigma_rad * vsc::kRadToDeg) + " deg").c_str()
+                             : ("held at 0 (the frames would tell it to " + std::to_string(e.sigma_rad * vsc::kRadToDeg) + " deg only)").c_str());
   for (const auto& w : result.warnings)
     std::cerr << "  warning: " << w << "\n";
 

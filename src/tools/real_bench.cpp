@@ -287,7 +287,7 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     std::mt19937 rng(options.seed + 1000u * static_cast<unsigned>(level_index++));
     // Single frames, each from its own guess around the reference.
     std::vector<Eigen::Isometry3d> singles;
-    std::vector<double> single_ms, single_residual, single_from_centre;
+    std::vector<double> single_ms, single_residual, single_from_centre, single_predicted;
     int accepted = 0;
     for (int k = 0; k < n; ++k)
     {
@@ -309,6 +309,8 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
       singles.push_back(r.T_base_camera);
       single_residual.push_back(res);
       single_from_centre.push_back(from_centre);
+      if (r.uncertainty.valid)
+        single_predicted.push_back(r.uncertainty.displacement_m * 1e3);
     }
     std::vector<double> pairs;
     for (std::size_t a = 0; a < singles.size(); ++a)
@@ -372,17 +374,21 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
         .add("ms", ms);
     if (joint.uncertainty.valid)
       R.add("predicted_displacement_mm", joint.uncertainty.displacement_m * 1e3);
+    if (!single_predicted.empty())  // two independent results differ by sqrt(2) times this, were it right
+      R.add("single_predicted_displacement_mm", quantile(single_predicted, 0.5));
     dataset.add(level.name, R);
     if (text)
     {
       std::fprintf(text,
                    "%-7s accepted %d/%d  repeatability median %.2f max %.2f mm  split-half %.2f mm  residual %.2f mm "
-                   "(single %.2f; %s %.2f)  all-frames %.2f mm from %s%s  %.0f ms single, %.0f ms all frames\n",
+                   "(single %.2f; %s %.2f)  all-frames %.2f mm from %s%s  %.0f ms single, %.0f ms all frames;  predicted "
+                   "1-sigma at the robot %.2f mm single, %.2f mm all frames\n",
                    level.name, accepted, n, quantile(pairs, 0.5),
                    pairs.empty() ? 0.0 : *std::max_element(pairs.begin(), pairs.end()), quantile(split_mm, 0.5),
                    joint_residual, quantile(single_residual, 0.5), centre_name.c_str(),
                    reference_residual_mm[centre_name], displacementMm(frames, joint.T_base_camera, T_centre),
-                   centre_name.c_str(), joint.converged ? "" : " (rejected)", quantile(single_ms, 0.5), joint_ms);
+                   centre_name.c_str(), joint.converged ? "" : " (rejected)", quantile(single_ms, 0.5), joint_ms,
+                   quantile(single_predicted, 0.5), joint.uncertainty.displacement_m * 1e3);
     }
   }
   if (text)
