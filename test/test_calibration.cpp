@@ -74,6 +74,36 @@ TEST(Calibration, MultiFrameIsMoreAccurateThanOneFrame)
   EXPECT_LT(multi_deg, 0.15);
 }
 
+TEST(Calibration, PredictsItsUncertaintyAndRejectsAPoseTheViewsDoNotPinDown)
+{
+  // Every organized-cloud result carries a predicted 1-sigma; the error of the fixtures' results is within a few
+  // sigma of it, three views predict less than one, and a gate stricter than the prediction rejects the result
+  // and says why (it is the only check that fails: the pose itself is as good).
+  const Eigen::Isometry3d T_true = truth("multi");
+  const Eigen::Isometry3d guess = offset(T_true, {1, 0.5, -0.5}, 0.03, {0.3, -1, 0.2}, 3.0 * vsc::kDegToRad);
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const vsc::CalibrationResult one = calibrator.calibrate({frame("multi_1")}, guess);
+  ASSERT_TRUE(one.converged) << one.reason;
+  ASSERT_TRUE(one.uncertainty.valid);
+  EXPECT_GT(one.uncertainty.translation_m, 1e-5);
+  EXPECT_GT(one.uncertainty.rotation_rad, 1e-7);
+  EXPECT_GT(one.uncertainty.displacement_m, 1e-6);
+  EXPECT_LT(one.uncertainty.displacement_m, one.uncertainty.translation_m) << "the robot is where the fit is best";
+  EXPECT_LT(errorMm(one.T_base_camera, T_true), 4.0 * one.uncertainty.translation_m * 1e3);
+  const vsc::CalibrationResult three =
+      calibrator.calibrate({frame("multi_0"), frame("multi_1"), frame("multi_2")}, guess);
+  ASSERT_TRUE(three.uncertainty.valid);
+  EXPECT_LT(three.uncertainty.translation_m, one.uncertainty.translation_m);
+
+  vsc::CalibrationSettings strict;
+  strict.quality.max_predicted_translation_m = 0.5 * one.uncertainty.translation_m;
+  vsc::Calibrator strict_calibrator(sia5(), strict);
+  const vsc::CalibrationResult rejected = strict_calibrator.calibrate({frame("multi_1")}, guess);
+  EXPECT_FALSE(rejected.converged);
+  EXPECT_NE(rejected.reason.find("predicted uncertainty"), std::string::npos) << rejected.reason;
+  EXPECT_LT(errorMm(rejected.T_base_camera, one.T_base_camera), 0.5) << "the gate judges the pose, it does not move it";
+}
+
 TEST(Calibration, PaperPipelineConvergesOnAnEasyCase)
 {
   const Eigen::Isometry3d T_true = truth("multi");

@@ -419,7 +419,11 @@ TEST(AnyCamera, CalibratesWithFittedIntrinsicsAndWithCameraInfo)
     {
       const vsc::ResolvedIntrinsics K = resolver->resolve(*frame.cloud, "cloud");
       SCOPED_TRACE(K.summary());
-      vsc::Calibrator calibrator(vsc_test::sia5(), vsc::CalibrationSettings(), K.intrinsics);
+      // This checks the intrinsics, not the gate on the predicted uncertainty (test_calibration does): a far
+      // camera's single view may predict a little over its default of 1 mm.
+      vsc::CalibrationSettings settings;
+      settings.quality.max_predicted_translation_m = 0.003;
+      vsc::Calibrator calibrator(vsc_test::sia5(), settings, K.intrinsics);
       const vsc::CalibrationResult result = calibrator.calibrate({frame}, guess);
       EXPECT_TRUE(result.converged) << result.reason;
       EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);

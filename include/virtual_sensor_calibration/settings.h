@@ -89,9 +89,10 @@ struct QualitySettings
   double max_see_through = 0.15;  ///< fraction of the robot's pixels where the camera sees through the model
   double weak_observability_ratio = 0.01;  ///< smallest / largest information eigenvalue below this warns
   /// A result whose predicted 1-sigma uncertainty (organized clouds) is above either of these is not trusted:
-  /// the views do not pin the pose down to the accuracy asked of a calibration (5 mm, 0.5 deg at 2.5 sigma).
-  double max_predicted_translation_m = 0.002;  ///< at the camera centre
-  double max_predicted_rotation_rad = 0.0035;
+  /// the views do not pin the pose down to the accuracy asked of a calibration, 5 mm and 0.5 deg. On the
+  /// realistic suite the actual error reaches 5 times the predicted one (p95), hence a fifth of each.
+  double max_predicted_translation_m = 0.001;  ///< at the camera centre
+  double max_predicted_rotation_rad = 0.00175;
 };
 
 struct TrackingSettings
