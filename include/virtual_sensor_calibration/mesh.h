@@ -30,6 +30,10 @@ TriangleMesh makeBox(const Eigen::Vector3d& size_m);
 TriangleMesh makeCylinder(double radius_m, double length_m, int segments = 32);
 TriangleMesh makeSphere(double radius_m, int rings = 12, int segments = 24);
 
+/// Closest distance from p to the triangle abc (by the region of the triangle's plane the point projects to).
+double pointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                             const Eigen::Vector3d& c);
+
 /// Loads every mesh of a file through assimp (STL binary/ASCII, COLLADA, OBJ, PLY, ...), in metres.
 /// Like rviz and MoveIt, the transform of assimp's root node (its up-axis conversion) is skipped, and a
 /// COLLADA <unit meter=...> is honoured. Throws InputError naming the file when it cannot be read or

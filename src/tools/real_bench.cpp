@@ -75,35 +75,6 @@ std::vector<std::uint8_t> erode(const std::vector<std::uint8_t>& mask, int W, in
   return out;
 }
 
-// Exact distance from a point to a triangle (closest point by region, after Ericson).
-double pointTriangleDistance(const Eigen::Vector3f& p, const Eigen::Vector3f& a, const Eigen::Vector3f& b,
-                             const Eigen::Vector3f& c)
-{
-  const Eigen::Vector3f ab = b - a, ac = c - a, ap = p - a;
-  const float d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0)
-    return (p - a).norm();
-  const Eigen::Vector3f bp = p - b;
-  const float d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3)
-    return (p - b).norm();
-  const float vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0)
-    return (p - (a + ab * (d1 / (d1 - d3)))).norm();
-  const Eigen::Vector3f cp = p - c;
-  const float d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6)
-    return (p - c).norm();
-  const float vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0)
-    return (p - (a + ac * (d2 / (d2 - d6)))).norm();
-  const float va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
-    return (p - (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))))).norm();
-  const float denom = 1.0f / (va + vb + vc);
-  return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
-}
-
 // Distance to the posed robot's surface: samples at most `spacing_m` apart on every triangle, each naming its
 // triangle; a query checks the triangles of its nearest samples exactly.
 class MeshDistance
@@ -141,7 +112,8 @@ public:
     {
       const int t = owner_[index[k]];
       if (seen.insert(t).second)
-        best = std::min(best, pointTriangleDistance(p, scene_.v0[t], scene_.v1[t], scene_.v2[t]));
+        best = std::min(best, pointTriangleDistance(p.cast<double>(), scene_.v0[t].cast<double>(), scene_.v1[t].cast<double>(),
+                                                   scene_.v2[t].cast<double>()));
     }
     return best;
   }
@@ -287,6 +259,7 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     std::mt19937 rng(options.seed + 1000u * static_cast<unsigned>(level_index++));
     // Single frames, each from its own guess around the reference.
     std::vector<Eigen::Isometry3d> singles;
+    std::vector<bool> single_accepted;
     std::vector<double> single_ms, single_residual, single_from_centre, single_predicted;
     int accepted = 0;
     for (int k = 0; k < n; ++k)
@@ -303,19 +276,24 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
                      level.name, k, r.converged ? "accepted" : "rejected", r.ms.total, res, from_centre,
                      centre_name.c_str(), r.inlier_ratio, r.rmse_m * 1e3, r.depth_match_ratio, r.hypotheses,
                      r.converged ? "" : ": ", r.reason.c_str());
-      if (!r.converged)
-        continue;
-      ++accepted;
+      // Every result counts, accepted or not: the figures say how well single views agree, and `accepted` says
+      // how many the quality gate would have let through.
+      accepted += r.converged ? 1 : 0;
       singles.push_back(r.T_base_camera);
+      single_accepted.push_back(r.converged);
       single_residual.push_back(res);
       single_from_centre.push_back(from_centre);
       if (r.uncertainty.valid)
         single_predicted.push_back(r.uncertainty.displacement_m * 1e3);
     }
-    std::vector<double> pairs;
+    std::vector<double> pairs, accepted_pairs;
     for (std::size_t a = 0; a < singles.size(); ++a)
       for (std::size_t b = a + 1; b < singles.size(); ++b)
+      {
         pairs.push_back(displacementMm(frames, singles[a], singles[b]));
+        if (single_accepted[a] && single_accepted[b])
+          accepted_pairs.push_back(pairs.back());
+      }
 
     // Split halves: a shuffled half of the frames against the rest, each solved jointly.
     std::vector<double> split_mm, multi_ms;
@@ -364,6 +342,9 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     R.add("frames", n)
         .add("accepted", accepted)
         .add("repeatability_mm", rep)
+        .add("accepted_repeatability_mm", Json()
+                                              .add("median", quantile(accepted_pairs, 0.5))
+                                              .add("pairs", static_cast<int>(accepted_pairs.size())))
         .add("split_half_mm", quantile(split_mm, 0.5))
         .add("residual_mm", joint_residual)
         .add("single_residual_mm", quantile(single_residual, 0.5))
