@@ -1,6 +1,5 @@
-// The last refinement on its own: the weighted point-to-plane solve against known motions, the robust loss and
-// the depth-edge test, and the projective
-// refinement on the stored fixtures (test/data) against their ground truth.
+// The last refinement on its own: the robust loss and the depth-edge test, and the projective refinement on the
+// stored fixtures (test/data) against their ground truth.
 #include "../src/core/pipeline.h"
 
 #include "fixtures.h"
@@ -29,71 +28,7 @@ Eigen::Isometry3d motion(const Eigen::Vector3d& t, const Eigen::Vector3d& axis, 
   return M;
 }
 
-// Points on planes of random orientation around `centre`, moved by M: the solve must undo M.
-struct PlanePairs
-{
-  std::vector<Eigen::Vector3d> source, target, normal;
-};
-PlanePairs planePairs(const Eigen::Isometry3d& M, const Eigen::Vector3d& centre, int count, unsigned seed)
-{
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g(0.0, 1.0);
-  PlanePairs out;
-  for (int i = 0; i < count; ++i)
-  {
-    const Eigen::Vector3d q = centre + 0.3 * Eigen::Vector3d(g(rng), g(rng), g(rng));
-    const Eigen::Vector3d n = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-    out.target.push_back(q);
-    out.normal.push_back(n);
-    out.source.push_back(M.inverse() * q);
-  }
-  return out;
-}
 }  // namespace
-
-TEST(PlaneFit, UndoesASmallMotionFarFromTheOrigin)
-{
-  const Eigen::Vector3d centre(2.0, -1.5, 0.8);
-  const Eigen::Isometry3d M = motion({0.004, -0.003, 0.002}, {0.3, 1.0, -0.2}, 0.004);
-  const PlanePairs p = planePairs(M, centre, 400, 3);
-  vsc::PlaneFit fit(centre);
-  for (std::size_t i = 0; i < p.source.size(); ++i)
-    fit.add(p.source[i], p.target[i], p.normal[i], 1.0);
-  const Eigen::Isometry3d solved = fit.solve();
-  // One linearised step: exact to second order in the 4 mrad turn.
-  EXPECT_LT(errorMm(solved, M), 0.05);
-  EXPECT_LT(errorDeg(solved, M), 0.002);
-}
-
-TEST(PlaneFit, WeightsDecideBetweenDisagreeingPairs)
-{
-  const Eigen::Vector3d centre(0.5, 0.2, 0.3);
-  const Eigen::Isometry3d right = motion({0.002, 0.0, 0.0}, {0, 0, 1}, 0.0);
-  const Eigen::Isometry3d wrong = motion({-0.004, 0.001, 0.0}, {0, 0, 1}, 0.0);
-  const PlanePairs a = planePairs(right, centre, 300, 5), b = planePairs(wrong, centre, 300, 6);
-  vsc::PlaneFit fit(centre);
-  for (std::size_t i = 0; i < a.source.size(); ++i)
-  {
-    fit.add(a.source[i], a.target[i], a.normal[i], 100.0);
-    fit.add(b.source[i], b.target[i], b.normal[i], 0.01);
-  }
-  EXPECT_LT(errorMm(fit.solve(), right), 0.05);
-}
-
-TEST(PlaneFit, TooFewPairsGiveIdentityAndADegenerateSystemStaysFinite)
-{
-  vsc::PlaneFit few(Eigen::Vector3d::Zero());
-  for (int i = 0; i < 5; ++i)
-    few.add(Eigen::Vector3d(i, 0, 0), Eigen::Vector3d(i, 0, 0.01), Eigen::Vector3d::UnitZ(), 1.0);
-  EXPECT_TRUE(few.solve().isApprox(Eigen::Isometry3d::Identity()));
-  // One plane only: translation in the plane and turns about its normal are unobservable.
-  vsc::PlaneFit flat(Eigen::Vector3d::Zero());
-  for (int i = 0; i < 50; ++i)
-    flat.add(Eigen::Vector3d(0.01 * i, 0.02 * (i % 7), 0), Eigen::Vector3d(0.01 * i, 0.02 * (i % 7), 0.003),
-             Eigen::Vector3d::UnitZ(), 1.0);
-  const Eigen::Isometry3d solved = flat.solve();
-  EXPECT_TRUE(solved.matrix().allFinite());
-}
 
 TEST(RobustLoss, ScaleFromTheMedianAbsoluteResidualAndTukeyWeights)
 {

@@ -104,24 +104,6 @@ double robustScale(std::vector<double> residuals, double floor);
 /// Tukey's biweight for a residual at a robust scale (c = 4.685 scales): 1 at 0, 0 from c scales on.
 double tukeyWeight(double residual, double scale);
 
-/// Weighted point-to-plane least squares, linearised: accumulates pairs (source point, target point, target
-/// normal, weight), then solves for the small rigid motion that moves the sources onto the target planes,
-/// about `centre` so the system stays well scaled far from the origin.
-class PlaneFit
-{
-public:
-  explicit PlaneFit(const Eigen::Vector3d& centre) : centre_(centre) {}
-  void add(const Eigen::Vector3d& source, const Eigen::Vector3d& target, const Eigen::Vector3d& normal, double weight);
-  /// The motion, or identity when fewer than 12 pairs or a degenerate system.
-  Eigen::Isometry3d solve() const;
-
-private:
-  Eigen::Vector3d centre_;
-  Eigen::Matrix<double, 6, 6> A_ = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> b_ = Eigen::Matrix<double, 6, 1>::Zero();
-  int count_ = 0;
-};
-
 struct ProjectiveOutcome
 {
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();

@@ -107,37 +107,6 @@ double tukeyWeight(double residual, double scale)
   return std::abs(x) < 1.0 ? (1.0 - x * x) * (1.0 - x * x) : 0.0;
 }
 
-void PlaneFit::add(const Eigen::Vector3d& source, const Eigen::Vector3d& target, const Eigen::Vector3d& normal,
-                   double weight)
-{
-  const Eigen::Vector3d p = source - centre_;
-  Eigen::Matrix<double, 6, 1> a;
-  a.head<3>() = p.cross(normal);
-  a.tail<3>() = normal;
-  A_.noalias() += weight * a * a.transpose();
-  b_.noalias() += weight * a * normal.dot(target - source);
-  ++count_;
-}
-
-Eigen::Isometry3d PlaneFit::solve() const
-{
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  if (count_ < 12)
-    return T;
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(A_);
-  if (ldlt.info() != Eigen::Success)
-    return T;
-  const Eigen::Matrix<double, 6, 1> x = ldlt.solve(b_);
-  if (!x.allFinite())
-    return T;
-  const Eigen::Vector3d w = x.head<3>();
-  if (w.norm() > 0.0)
-    T.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
-  // About the centre: p' = R (p - c) + c + t.
-  T.translation() = centre_ + x.tail<3>() - T.linear() * centre_;
-  return T;
-}
-
 ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<PosedRobot>& posed_nominal,
                                    const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& K,
                                    const Eigen::Isometry3d& T_init, const RegistrationSettings& s,
