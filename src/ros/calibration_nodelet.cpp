@@ -596,6 +596,12 @@ void CalibrationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& s
     stat.add("last RMSE (mm)", fmt("%.2f", last_result_.rmse_m * 1e3));
     stat.add("last inlier ratio", fmt("%.3f", last_result_.inlier_ratio));
     stat.add("last time (ms)", fmt("%.1f", last_result_.ms.total));
+    stat.add("last predicted 1-sigma", last_result_.uncertainty.valid
+                                           ? fmt("%.2f mm at the camera centre", last_result_.uncertainty.translation_m * 1e3) +
+                                                 fmt(", %.3f deg, %.2f mm at the robot",
+                                                     last_result_.uncertainty.rotation_rad * kRadToDeg,
+                                                     last_result_.uncertainty.displacement_m * 1e3)
+                                           : std::string("(not predicted: unorganized cloud)"));
   }
   if (have_good_result_)
   {
@@ -982,9 +988,11 @@ void CalibrationNodelet::runCalibration()
     ROS_WARN_NAMED(kLogger, "[%s] %s", getName().c_str(), w.c_str());
   if (result.converged)
   {
-    ROS_INFO_NAMED(kLogger, "[%s] calibrated from %d frames in %.0f ms: RMSE %.2f mm, inlier ratio %.2f, %s",
+    ROS_INFO_NAMED(kLogger,
+                   "[%s] calibrated from %d frames in %.0f ms: RMSE %.2f mm, inlier ratio %.2f, predicted 1-sigma "
+                   "%.2f mm at the robot, %s",
                    getName().c_str(), result.frame_count, result.ms.total, result.rmse_m * 1e3, result.inlier_ratio,
-                   describePose(result.T_base_camera).c_str());
+                   result.uncertainty.displacement_m * 1e3, describePose(result.T_base_camera).c_str());
     if (mode_ == Mode::Continuous)
       tracker_->resume(result.T_base_camera);
     accept(result, result.T_base_camera, "calibrated");
