@@ -100,6 +100,8 @@ TEST(Calibration, PredictsItsUncertaintyAndRejectsAPoseTheViewsDoNotPinDown)
   vsc::Calibrator strict_calibrator(sia5(), strict);
   const vsc::CalibrationResult rejected = strict_calibrator.calibrate({frame("multi_1")}, guess);
   EXPECT_FALSE(rejected.converged);
+  EXPECT_TRUE(rejected.consistent) << "every other check passed";
+  EXPECT_TRUE(one.consistent);
   EXPECT_NE(rejected.reason.find("predicted uncertainty"), std::string::npos) << rejected.reason;
   EXPECT_LT(errorMm(rejected.T_base_camera, one.T_base_camera), 0.5) << "the gate judges the pose, it does not move it";
 }
@@ -126,6 +128,7 @@ TEST(Calibration, CloudWithoutTheRobotIsNotConverged)
   {
     const vsc::CalibrationResult r = calibrator.calibrate({frame("norobot_0")}, guess);
     EXPECT_FALSE(r.converged);
+    EXPECT_FALSE(r.consistent) << "no fit of the robot to pass its checks";
     EXPECT_FALSE(r.reason.empty());
   }
 }

@@ -88,6 +88,8 @@ struct CalibrationResult
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d T_base_camera_initial = Eigen::Isometry3d::Identity();
   bool converged = false;
+  /// Every check of the fit passed: converged also needs the predicted uncertainty within the gate.
+  bool consistent = false;
   std::string reason;  ///< why not converged (empty when converged)
   double rmse_m = 0.0;  ///< of the inliers, at the result
   double initial_rmse_m = 0.0;  ///< of the inliers, at the initial guess

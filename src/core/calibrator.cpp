@@ -267,6 +267,7 @@ void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t f
   result.see_through_ratio = sol.agreement.see_through_ratio;
   result.uncertainty = sol.uncertainty;
   result.corrections = sol.corrections;
+  result.consistent = gateReason(sol, s, frames, false).empty();
   result.reason = gateReason(sol, s, frames);
   result.converged = result.reason.empty();
 }
@@ -355,7 +356,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
         result.ms.virtual_scan += single.ms.virtual_scan;
         result.ms.preprocess += single.ms.preprocess;
         result.ms.registration += single.ms.registration;
-        if (single.converged || single.reason.rfind("the predicted uncertainty", 0) == 0)
+        if (single.consistent)
           starts.push_back({single.T_base_camera, single.inlier_ratio - single.rmse_m / settings_.quality.max_rmse_m});
       }
       impl_->posed.resize(frames.size());
@@ -385,12 +386,13 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   result.initial_rmse_m = initial.rmse_m;
   result.initial_inlier_ratio = initial.points > 0 ? static_cast<double>(initial.inliers) / initial.points : 0.0;
   // Both costs on the same clouds, the final solution's: at the result and at the guess.
-  if (result.reason.empty())
+  if (result.consistent)
   {
     const double gate_m = std::max(settings_.quality.inlier_distance_m, 2.0 * settings_.preprocess.voxel_leaf_m);
     const double at_guess =
         evaluateFit(*best.source, best.target, best.tree, T_base_camera_guess, settings_.quality, gate_m).truncated_cost;
-    if (best.fit.truncated_cost > at_guess * 1.05 + 1e-9)
+    result.consistent = !(best.fit.truncated_cost > at_guess * 1.05 + 1e-9);
+    if (!result.consistent)
       result.reason = fmt("the residual got worse than at the initial guess (%.2f mm vs %.2f mm truncated RMS)",
                           std::sqrt(best.fit.truncated_cost) * 1e3, std::sqrt(at_guess) * 1e3);
   }

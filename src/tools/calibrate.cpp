@@ -141,6 +141,7 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::Resolved
       .add("time_ms", ms);
   if (!r.converged)
     j.add("reason", r.reason);
+  j.add("consistent", r.consistent);  // every check of the fit passed; converged also needs the uncertainty gate
   j.add("fitness", r.fitness)
       .add("depth_match_ratio", r.depth_match_ratio)
       .add("see_through_ratio", r.see_through_ratio)
