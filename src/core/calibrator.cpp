@@ -68,6 +68,28 @@ PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Iso
   return u;
 }
 
+// Checks every frame (a cloud, of the intrinsics' size) and poses the model for it; throws InputError naming the
+// frame.
+void poseFrames(const RobotModel& model, const CameraIntrinsics& K, const std::vector<CalibrationFrame>& frames,
+                std::vector<PosedRobot>& posed)
+{
+  posed.resize(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f)
+  {
+    if (!frames[f].cloud || frames[f].cloud->empty())
+      throw InputError("frame " + std::to_string(f) + ": the cloud is empty");
+    checkIntrinsicsMatchCloud(K, *frames[f].cloud, "frame " + std::to_string(f));
+    try
+    {
+      model.forwardKinematics(frames[f].joints, posed[f]);
+    }
+    catch (const InputError& e)
+    {
+      throw InputError("frame " + std::to_string(f) + ": " + e.what());
+    }
+  }
+}
+
 std::string fmt(const char* format, double a, double b = 0.0)
 {
   char buf[160];
@@ -284,21 +306,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   if (frames.empty())
     throw InputError("no frames to calibrate");
   auto t0 = Clock::now();
-  impl_->posed.resize(frames.size());
-  for (std::size_t f = 0; f < frames.size(); ++f)
-  {
-    if (!frames[f].cloud || frames[f].cloud->empty())
-      throw InputError("frame " + std::to_string(f) + ": the cloud is empty");
-    checkIntrinsicsMatchCloud(impl_->intrinsics, *frames[f].cloud, "frame " + std::to_string(f));
-    try
-    {
-      model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
-    }
-    catch (const InputError& e)
-    {
-      throw InputError("frame " + std::to_string(f) + ": " + e.what());
-    }
-  }
+  poseFrames(*model_, impl_->intrinsics, frames, impl_->posed);
   result.ms.forward_kinematics = msSince(t0);
 
   const auto& r = settings_.registration;
@@ -359,9 +367,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
         if (single.consistent)
           starts.push_back({single.T_base_camera, single.inlier_ratio - single.rmse_m / settings_.quality.max_rmse_m});
       }
-      impl_->posed.resize(frames.size());
-      for (std::size_t f = 0; f < frames.size(); ++f)
-        model_->forwardKinematics(frames[f].joints, impl_->posed[f]);
+      poseFrames(*model_, impl_->intrinsics, frames, impl_->posed);  // the single solves posed one frame each
       std::sort(starts.begin(), starts.end(), [](const Start& a, const Start& b) { return a.score > b.score; });
       for (const auto& start : starts)
       {

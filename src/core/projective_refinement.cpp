@@ -164,6 +164,12 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     prior(8 + j) = 1.0 / (s.joint_offset_prior_rad * s.joint_offset_prior_rad);
   std::vector<char> joint_observed(J, 0);
   VecX data_sigma = VecX::Zero(N);
+  // The prior weight of unknown k >= 6 as the solve uses it: kHeld for one held at 0 (not asked for, or a joint
+  // the frames do not observe).
+  auto priorWeight = [&](int k) {
+    const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
+    return held ? kHeld : prior(k);
+  };
 
   std::vector<Pair> pairs;
   std::vector<VecX> rows;
@@ -295,8 +301,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     VecX rhs = -g;
     for (int k = 6; k < N; ++k)
     {
-      const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
-      const double lambda = held ? kHeld : prior(k);
+      const double lambda = priorWeight(k);
       M(k, k) += lambda;
       rhs(k) -= lambda * extra(k - 6);
     }
@@ -312,10 +317,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     out.T_base_camera = delta * T;
     out.T_base_camera.linear() = Eigen::Quaterniond(out.T_base_camera.linear()).normalized().toRotationMatrix();
     for (int k = 6; k < N; ++k)
-    {
-      const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
-      extra(k - 6) = held ? 0.0 : extra(k - 6) + x(k);
-    }
+      extra(k - 6) = priorWeight(k) >= kHeld ? 0.0 : extra(k - 6) + x(k);
     ++out.iterations;
     out.ok = true;
     if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
@@ -357,7 +359,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   }
   VecX lambda = VecX::Zero(N);
   for (int k = 6; k < N; ++k)
-    lambda(k) = (prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8])) ? kHeld : prior(k);
+    lambda(k) = priorWeight(k);
   const MatX M = A + MatX(lambda.asDiagonal());
   VecX prior_pull = VecX::Zero(N);
   for (int k = 6; k < N; ++k)

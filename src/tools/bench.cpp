@@ -29,6 +29,7 @@
 
 namespace vsc = virtual_sensor_calibration;
 using vsc::tools::Json;
+using vsc::tools::msSince;
 using vsc::tools::perturb;
 using vsc::tools::quantile;
 
@@ -358,7 +359,6 @@ int main(int argc, char** argv)
     calibrators[p.first].reset(new vsc::Calibrator(model, p.second));
   vsc::KinectSimulator sim(*model);
   using Clock = std::chrono::steady_clock;
-  auto msSince = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
 
   // Components on their own, one core: posing the robot, a visible scan at the sensor's full 512 x 424,
   // and a 20k-point surface scan after precomputation.

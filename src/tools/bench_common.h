@@ -4,6 +4,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <chrono>
 #include <random>
 #include <vector>
 
@@ -11,6 +12,12 @@ namespace virtual_sensor_calibration
 {
 namespace tools
 {
+/// Milliseconds of the steady clock since t0.
+inline double msSince(std::chrono::steady_clock::time_point t0)
+{
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
 /// Linear-interpolated quantile, q in [0, 1]; 0 for no samples.
 inline double quantile(std::vector<double> v, double q)
 {

@@ -153,11 +153,6 @@ double residualMm(const std::vector<RealFrame>& frames, const Eigen::Isometry3d&
   return quantile(d, 0.5) * 1e3;
 }
 
-double msSince(std::chrono::steady_clock::time_point t0)
-{
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-
 std::string findUrdf(const std::string& robot_dir)
 {
   DIR* d = opendir(robot_dir.c_str());
