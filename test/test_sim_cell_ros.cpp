@@ -59,6 +59,11 @@ TEST(SimulatedCell, ContinuousModeReconvergesAfterKnock)
   Eigen::Isometry3d knocked = truth;
   knocked.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d(0.3, 1.0, 0.2).normalized()).toRotationMatrix();
   knocked.translation() += Eigen::Vector3d(0.0, 0.03, 0.0);
+  // The estimate at the moment of the knock, read before it: tracking may start to follow the knock before the
+  // poll below sees the sim sensor's new pose.
+  Eigen::Isometry3d before;
+  ASSERT_TRUE(lookup(*g_tf, "base_link", "kinect2_link", before));
+  EXPECT_GT(poseError(before, knocked).translation_m, 0.02) << "the estimate already sat at the knocked pose";
   ros::Publisher pub = nh.advertise<geometry_msgs::Pose>("/sim_sensor/set_ground_truth", 1, true);
   pub.publish(vsc::poseFromEigen(knocked));
   Eigen::Isometry3d published;
@@ -70,9 +75,6 @@ TEST(SimulatedCell, ContinuousModeReconvergesAfterKnock)
            poseError(published, knocked).translation_m < 1e-6));
   ASSERT_LT(poseError(published, knocked).translation_m, 1e-6) << "the sim sensor did not take the new pose";
 
-  Eigen::Isometry3d before;
-  ASSERT_TRUE(lookup(*g_tf, "base_link", "kinect2_link", before));
-  EXPECT_GT(poseError(before, knocked).translation_m, 0.02) << "the estimate already sat at the knocked pose";
   EXPECT_TRUE(waitForEstimate(knocked, 60.0, error, elapsed))
       << "no re-convergence after the knock: " << error.translation_m * 1e3 << " mm, " << error.rotation_deg << " deg";
   RecordProperty("reconverged_after_s", std::to_string(elapsed));
