@@ -5,6 +5,7 @@
 #include "test_util.h"
 
 #include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/frame_io.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
 
 #include <gtest/gtest.h>
@@ -243,6 +244,64 @@ TEST(IntrinsicsFit, CloseOnANoisyCloud)
   ASSERT_TRUE(fit.ok) << fit.reason;
   EXPECT_LT(fit.rms_px, 0.6);
   expectIntrinsicsNear(fit.intrinsics, K, 0.1);
+}
+
+TEST(IntrinsicsFit, AFewCorruptPixelsDoNotTiltTheFit)
+{
+  // Pixels whose points are a broken driver's: far off their rays, huge, or at a grazing angle.
+  const CameraIntrinsics K = cameras()[0].K;
+  auto cloud = render(K, false);
+  std::size_t corrupted = 0;
+  for (std::size_t i = 0; i < cloud->size() && corrupted < 40; i += 997)
+  {
+    auto& p = (*cloud)[i];
+    if (!std::isfinite(p.z))
+      continue;
+    const pcl::PointXYZ bad[] = {{9999.0f, -5000.0f, 0.002f}, {3.0f, 2.0f, 0.5f}, {-2e4f, 0.0f, 1.0f}, {1e30f, 1.0f, 1.0f}};
+    p = bad[corrupted++ % 4];
+  }
+  ASSERT_EQ(corrupted, 40u);
+  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(*cloud);
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  expectIntrinsicsNear(fit.intrinsics, K, 0.01);
+
+  // Many such pixels are no camera's: refused, not fitted around.
+  for (std::size_t i = 0; i < cloud->size(); i += 37)
+    if (std::isfinite((*cloud)[i].z))
+      (*cloud)[i] = pcl::PointXYZ(3.0f, 2.0f, 0.5f);
+  const vsc::IntrinsicsFit refused = vsc::fitIntrinsicsFromCloud(*cloud);
+  EXPECT_FALSE(refused.ok);
+  EXPECT_TRUE(contains(refused.reason, "pinhole")) << refused.reason;
+}
+
+TEST(ScreenCloud, InfiniteAndHugePointsBecomeNaNAndTheOrganizationStays)
+{
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(4, 2));
+  for (auto& p : *cloud)
+    p = pcl::PointXYZ(0.1f, 0.2f, 1.0f);
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  (*cloud)[1].x = inf;
+  (*cloud)[2].z = 2e4f;
+  (*cloud)[3].y = nan;
+  (*cloud)[4].z = -1e30f;
+  cloud->is_dense = true;  // the header claims no NaN
+  const vsc::ScreenedCloud s = vsc::screenCloud(cloud);
+  EXPECT_EQ(s.usable, 4u);
+  EXPECT_EQ(s.replaced, 3u);
+  ASSERT_NE(s.cloud, cloud) << "the input is not changed in place";
+  EXPECT_EQ(s.cloud->width, 4u);
+  EXPECT_EQ(s.cloud->height, 2u);
+  EXPECT_FALSE(s.cloud->is_dense);
+  for (std::size_t i = 0; i < s.cloud->size(); ++i)
+    EXPECT_EQ(vsc::usablePoint((*s.cloud)[i]), i == 0 || i >= 5) << i;
+  EXPECT_TRUE(std::isinf((*cloud)[1].x));
+
+  // A clean cloud is passed through as it is.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr clean(new pcl::PointCloud<pcl::PointXYZ>(3, 1));
+  for (auto& p : *clean)
+    p = pcl::PointXYZ(0.0f, 0.0f, 2.0f);
+  clean->is_dense = true;
+  EXPECT_EQ(vsc::screenCloud(clean).cloud, clean);
 }
 
 TEST(IntrinsicsFit, RefusesAnUnorganizedCloud)

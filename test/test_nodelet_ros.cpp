@@ -5,7 +5,9 @@
 //   /notf      ~initial_frame without the camera's own TF: reported, and nothing is published;
 //   /late      once mode whose first cloud comes after collect_timeout: the timeout counts from that cloud;
 //   /caminfo   continuous mode: intrinsics fitted until a camera_info comes, then the camera_info's; one of
-//              another size than the clouds is reported and the clouds are not used.
+//              another size than the clouds is reported and the clouds are not used;
+//   /badcloud  in the same manager, far off: clouds with infinite and huge coordinates, a wrong point step and
+//              zero size are reported one by one, and neither the nodelet nor the manager dies.
 // Each instance has its own camera frames (fixA_*, nj_*, rob_*, ...), published here as static TF.
 #include "ros_test_helpers.h"
 
@@ -398,6 +400,69 @@ TEST(CalibrationNodelet, SurvivesBadInput)
   EXPECT_TRUE(ros::service::call("/fixture/calibration/save", save));
 }
 
+TEST(CalibrationNodelet, CorruptCloudsAreReportedOneByOneAndTheManagerLives)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/badcloud/calibration/reset"}, 30.0));
+  const std::string node = "badcloud/calibration";
+  const FixtureSet set = loadMulti("bad_ir");
+  Player player(nh, "/badcloud");
+  std::string last;
+  auto still = [&](double) { return jointMsg(set.joints[0]); };
+
+  // Every point infinite.
+  pcl::PointCloud<pcl::PointXYZ> inf_cloud(512, 424);
+  for (auto& p : inf_cloud.points)
+    p.x = p.y = p.z = std::numeric_limits<float>::infinity();
+  const sensor_msgs::PointCloud2 inf_msg = toMsg(inf_cloud, "bad_ir");
+  player.start(still, [&](double) { return &inf_msg; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "only 0 valid points", 10.0, last)) << last;
+
+  // Zero size: no points, with the fields.
+  const sensor_msgs::PointCloud2 zero_msg = toMsg(pcl::PointCloud<pcl::PointXYZ>(0, 0), "bad_ir");
+  ASSERT_EQ(zero_msg.width * zero_msg.height, 0u);
+  player.start(still, [&](double) { return &zero_msg; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "valid points (the others", 10.0, last)) << last;
+
+  // A point step shorter than the fields, and one longer than the data.
+  sensor_msgs::PointCloud2 short_step = set.clouds[0];
+  short_step.point_step = 8;
+  player.start(still, [&](double) { return &short_step; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "outside point_step", 10.0, last)) << last;
+  sensor_msgs::PointCloud2 long_step = set.clouds[0];
+  long_step.point_step *= 2;
+  long_step.row_step *= 2;
+  player.start(still, [&](double) { return &long_step; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "does not match", 10.0, last)) << last;
+
+  // A good frame of a still robot with some coordinates infinite or far beyond any camera's range (these
+  // aborted the whole manager in PCL's kd-tree, from the start hypotheses): used without them, and said so.
+  pcl::PointCloud<pcl::PointXYZ> corrupt = *vsc::loadCloudPcd(dataDir() + "multi_0.pcd");
+  const float values[] = {std::numeric_limits<float>::infinity(), 1e5f, -2e4f, 1e10f, 1e30f};
+  for (std::size_t i = 0; i < 500; ++i)
+    corrupt[(i * 7919) % corrupt.size()].x = values[i % 5];
+  const sensor_msgs::PointCloud2 corrupt_msg = toMsg(corrupt, "bad_ir");
+  player.start(still, [&](double) { return &corrupt_msg; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "points with infinite coordinates or beyond 10000 m", 20.0, last)) << last;
+  // Long enough for the calibration from the far guess, with its hypotheses, to have run on them.
+  diagnostic_msgs::DiagnosticStatus status;
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(30.0);
+  while (ros::WallTime::now() < deadline &&
+         !(g_diag->latest(node, status) && DiagnosticsWatcher::value(status, "clouds used") != "0" &&
+           DiagnosticsWatcher::value(status, "last result") != ""))
+    ros::WallDuration(0.2).sleep();
+  player.stop();
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_NE(DiagnosticsWatcher::value(status, "clouds used"), "0") << "the corrupt cloud was not used";
+
+  // Still alive, and so is the manager it shares with /fixture.
+  std_srvs::Trigger reset;
+  EXPECT_TRUE(ros::service::call("/badcloud/calibration/reset", reset));
+  EXPECT_TRUE(reset.response.success);
+  std_srvs::Trigger save;
+  EXPECT_TRUE(ros::service::call("/fixture/calibration/save", save));
+}
+
 int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);
@@ -428,6 +493,7 @@ int main(int argc, char** argv)
   add(T_camera_cloud, "rob_link", "rob_ir");
   add(T_camera_cloud, "late_link", "late_ir");
   add(T_camera_cloud, "ci_link", "ci_ir");
+  add(T_camera_cloud, "bad_link", "bad_ir");
   add(fixtureGuess(truth) * T_camera_cloud.inverse(), "base_link", "fixA_guess");
   static_tf.sendTransform(frames);
 

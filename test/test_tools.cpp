@@ -3,6 +3,7 @@
 // and stderr (human messages) are checked against the contract in the design notes.
 #include "fixtures.h"
 #include "test_util.h"
+#include "run_tool.h"
 
 #include "virtual_sensor_calibration/common.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
@@ -10,17 +11,12 @@
 
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>
-#include <poll.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cctype>
-#include <cerrno>
-#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -38,6 +34,8 @@ namespace vsc = virtual_sensor_calibration;
 namespace fs = std::filesystem;
 using vsc_test::TempDir;
 using vsc_test::writeFile;
+using vsc_test::RunResult;
+using vsc_test::run;
 
 namespace
 {
@@ -50,111 +48,6 @@ const std::string kData = kSource + "/test/data";
 const std::string kUrdf = kSource + "/urdf/sia5.urdf";
 const std::string kCalibrate = std::string(VSC_TOOL_DIR) + "/calibrate";
 const std::string kSimulate = std::string(VSC_TOOL_DIR) + "/simulate";
-
-// ---- running a tool ------------------------------------------------------------------------------------
-
-struct RunResult
-{
-  int code = -1;        // exit status, or 128 + signal when the tool was killed
-  bool signaled = false;
-  bool timed_out = false;
-  std::string out, err;
-  double seconds = 0.0;
-  std::string command;
-};
-
-std::ostream& operator<<(std::ostream& os, const RunResult& r)
-{
-  return os << "command: " << r.command << "\nexit: " << r.code << (r.signaled ? " (signal)" : "")
-            << (r.timed_out ? " (timed out)" : "") << "\n--- stdout ---\n"
-            << r.out << "\n--- stderr ---\n"
-            << r.err;
-}
-
-// Runs `program args...` with stdout and stderr captured separately; kills it after `timeout_s`.
-RunResult run(const std::string& program, const std::vector<std::string>& args, double timeout_s = 60.0)
-{
-  RunResult r;
-  r.command = program;
-  for (const auto& a : args)
-    r.command += " '" + a + "'";
-  int out_pipe[2], err_pipe[2];
-  if (pipe(out_pipe) != 0 || pipe(err_pipe) != 0)
-  {
-    r.err = "pipe() failed";
-    return r;
-  }
-  const auto start = std::chrono::steady_clock::now();
-  const pid_t pid = fork();
-  if (pid < 0)
-  {
-    r.err = "fork() failed";
-    return r;
-  }
-  if (pid == 0)
-  {
-    dup2(out_pipe[1], STDOUT_FILENO);
-    dup2(err_pipe[1], STDERR_FILENO);
-    close(out_pipe[0]);
-    close(out_pipe[1]);
-    close(err_pipe[0]);
-    close(err_pipe[1]);
-    std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(program.c_str()));
-    for (const auto& a : args)
-      argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(program.c_str(), argv.data());
-    _exit(127);
-  }
-  close(out_pipe[1]);
-  close(err_pipe[1]);
-  pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
-  std::string* sinks[2] = {&r.out, &r.err};
-  int open_fds = 2;
-  char buf[65536];
-  while (open_fds > 0)
-  {
-    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (elapsed > timeout_s)
-    {
-      kill(pid, SIGKILL);
-      r.timed_out = true;
-      break;
-    }
-    const int ready = poll(fds, 2, 200);
-    if (ready < 0 && errno != EINTR)
-      break;
-    for (int i = 0; i < 2; ++i)
-    {
-      if (fds[i].fd < 0 || !(fds[i].revents & (POLLIN | POLLHUP | POLLERR)))
-        continue;
-      const ssize_t n = read(fds[i].fd, buf, sizeof(buf));
-      if (n > 0)
-        sinks[i]->append(buf, static_cast<std::size_t>(n));
-      else if (n == 0 || errno != EINTR)
-      {
-        close(fds[i].fd);
-        fds[i].fd = -1;
-        --open_fds;
-      }
-    }
-  }
-  for (auto& f : fds)
-    if (f.fd >= 0)
-      close(f.fd);
-  int status = 0;
-  waitpid(pid, &status, 0);
-  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  if (WIFEXITED(status))
-    r.code = WEXITSTATUS(status);
-  else if (WIFSIGNALED(status))
-  {
-    r.signaled = true;
-    r.code = 128 + WTERMSIG(status);
-  }
-  return r;
-}
 
 RunResult calibrate(const std::vector<std::string>& args) { return run(kCalibrate, args); }
 
@@ -571,6 +464,32 @@ TEST(Calibrate, WithoutJsonStdoutStillCarriesThePose)
   ASSERT_EQ(r.code, 0) << r;
   EXPECT_TRUE(contains(r.out, "translation")) << r;
   EXPECT_FALSE(contains(r.out, "{")) << "JSON only with --json\n" << r;
+}
+
+// Coordinates that a broken driver may send: infinite, and finite but far beyond any depth camera's range
+// (1e4 m and more overflowed PCL's voxel grid in the start search and aborted the tool in its kd-tree).
+TEST(Calibrate, InfiniteAndHugePointsAreLeftOutWithAWarning)
+{
+  TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_EQ(pcl::io::loadPCDFile(data("multi_0.pcd"), cloud), 0);
+  const float values[] = {std::numeric_limits<float>::infinity(), 1e5f, -2e4f, 1e10f, 1e30f};
+  for (std::size_t i = 0; i < 50; ++i)
+    cloud[(i * 7919) % cloud.size()].x = values[i % 5];
+  ASSERT_EQ(pcl::io::savePCDFileBinary(dir.file("corrupt.pcd"), cloud), 0);
+  auto args = [&](const std::string& guess) {
+    return std::vector<std::string>{"--urdf", kUrdf, "--frame", data("multi_0.yaml"), dir.file("corrupt.pcd"),
+                                    "--initial", guess, "--json"};
+  };
+  const RunResult near = calibrate(args(multiGuess()));
+  expectGoodRun(near, 1, multiTruth(), 3.0, 0.2);
+  // (fewer than 50 where a chosen point was NaN already)
+  EXPECT_TRUE(contains(near.err, "points with infinite coordinates or beyond 10000 m were left out")) << near;
+  EXPECT_TRUE(contains(near.out, "left out")) << "the JSON warnings carry it too\n" << near;
+  // 25 cm / 25 deg off: the start hypotheses search the whole cloud.
+  const RunResult far = calibrate(args(xyzRpyText(perturbed(multiTruth(), {0.15, 0.15, 0.15}, 25.0, {1.0, -0.5, 0.3}))));
+  EXPECT_FALSE(far.signaled) << far;
+  EXPECT_TRUE(far.code == 0 || far.code == 3) << far;
 }
 
 TEST(Calibrate, HelpExitsZero)

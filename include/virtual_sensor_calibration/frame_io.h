@@ -1,4 +1,5 @@
-// Reading the offline inputs: PCD clouds and joint-state YAML (the `rostopic echo` format).
+// Reading and checking the inputs: PCD clouds and joint-state YAML (the `rostopic echo` format), and the
+// screening that every cloud passes before any search.
 #pragma once
 
 #include "virtual_sensor_calibration/common.h"
@@ -6,11 +7,35 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include <cmath>
+#include <cstddef>
 #include <string>
 #include <vector>
 
 namespace virtual_sensor_calibration
 {
+/// From this magnitude on (m), a coordinate is not a depth camera's measurement.
+constexpr float kMaxCoordinateM = 1e4f;
+
+/// Finite, with every coordinate below kMaxCoordinateM in magnitude (false for NaN, the usual "no return").
+inline bool usablePoint(const pcl::PointXYZ& p)
+{
+  return std::abs(p.x) < kMaxCoordinateM && std::abs(p.y) < kMaxCoordinateM && std::abs(p.z) < kMaxCoordinateM;
+}
+
+/// A cloud that every search can take: points that are not usable are NaN, and is_dense says whether any is.
+struct ScreenedCloud
+{
+  pcl::PointCloud<pcl::PointXYZ>::ConstPtr cloud;  ///< the input itself when nothing had to change
+  std::size_t usable = 0;  ///< usable points
+  std::size_t replaced = 0;  ///< infinite or out-of-range points, now NaN
+};
+
+/// Screens a cloud before any search (PCL's kd-tree aborts the process on an infinite point, and its voxel
+/// grid passes the whole cloud through when a huge coordinate overflows its indices). Copies only when a point
+/// must change or the cloud claims to be dense while it holds NaN. The organization is kept.
+ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud);
+
 /// Loads a PCD with float x y z fields (ascii, binary or binary_compressed; organized or not).
 /// Throws InputError naming the file when it cannot be read, has no x y z, or has no finite point.
 pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path);

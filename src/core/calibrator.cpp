@@ -3,6 +3,7 @@
 #include "pipeline.h"
 
 #include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/frame_io.h"
 
 #include <algorithm>
 #include <chrono>
@@ -70,14 +71,35 @@ PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Iso
 
 // Checks every frame (a cloud, of the intrinsics' size) and poses the model for it; throws InputError naming the
 // frame.
+// The frames with screened clouds (frame_io.h): what no search can take is NaN. A frame without a usable
+// point is an input error; left-out points are a warning of the result.
+std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& frames,
+                                           std::vector<std::string>& warnings)
+{
+  std::vector<CalibrationFrame> screened = frames;
+  for (std::size_t f = 0; f < screened.size(); ++f)
+  {
+    const std::string name = "frame " + std::to_string(f);
+    if (!screened[f].cloud || screened[f].cloud->empty())
+      throw InputError(name + ": the cloud is empty");
+    const ScreenedCloud s = screenCloud(screened[f].cloud);
+    if (s.usable == 0)
+      throw InputError(name + ": the cloud has no usable point (every point is NaN, infinite, or beyond " +
+                       std::to_string(static_cast<int>(kMaxCoordinateM)) + " m)");
+    if (s.replaced > 0)
+      warnings.push_back(name + ": " + std::to_string(s.replaced) + " points with infinite coordinates or beyond " +
+                         std::to_string(static_cast<int>(kMaxCoordinateM)) + " m were left out");
+    screened[f].cloud = s.cloud;
+  }
+  return screened;
+}
+
 void poseFrames(const RobotModel& model, const CameraIntrinsics& K, const std::vector<CalibrationFrame>& frames,
                 std::vector<PosedRobot>& posed)
 {
   posed.resize(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f)
   {
-    if (!frames[f].cloud || frames[f].cloud->empty())
-      throw InputError("frame " + std::to_string(f) + ": the cloud is empty");
     checkIntrinsicsMatchCloud(K, *frames[f].cloud, "frame " + std::to_string(f));
     try
     {
@@ -295,16 +317,17 @@ void fillResult(const Solution& sol, const CalibrationSettings& s, std::size_t f
 }
 }  // namespace
 
-CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& frames,
+CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& input_frames,
                                         const Eigen::Isometry3d& T_base_camera_guess, CalibrationDebug* debug)
 {
   const auto start = Clock::now();
   CalibrationResult result;
   result.T_base_camera_initial = T_base_camera_guess;
   result.T_base_camera = T_base_camera_guess;
-  result.frame_count = static_cast<int>(frames.size());
-  if (frames.empty())
+  result.frame_count = static_cast<int>(input_frames.size());
+  if (input_frames.empty())
     throw InputError("no frames to calibrate");
+  const std::vector<CalibrationFrame> frames = screenFrames(input_frames, result.warnings);
   auto t0 = Clock::now();
   poseFrames(*model_, impl_->intrinsics, frames, impl_->posed);
   result.ms.forward_kinematics = msSince(t0);
@@ -326,7 +349,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& fra
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     t0 = Clock::now();
-    auto hypotheses = clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6);
+    auto hypotheses = clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess,
+                                        settings_.preprocess.max_range_m, 6);
     for (const auto& T_h : coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4))
       hypotheses.push_back(T_h);
     result.ms.registration += msSince(t0);
@@ -418,10 +442,8 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   CalibrationResult result;
   result.T_base_camera_initial = T_base_camera_last;
   result.frame_count = 1;
-  const std::vector<CalibrationFrame> frames{frame};
-  if (!frame.cloud || frame.cloud->empty())
-    throw InputError("tracking frame: the cloud is empty");
-  checkIntrinsicsMatchCloud(impl_->intrinsics, *frame.cloud, "tracking frame");
+  const std::vector<CalibrationFrame> frames = screenFrames({frame}, result.warnings);
+  checkIntrinsicsMatchCloud(impl_->intrinsics, *frames[0].cloud, "tracking frame");
   auto t0 = Clock::now();
   impl_->posed.resize(1);
   model_->forwardKinematics(frame.joints, impl_->posed[0]);
@@ -452,7 +474,7 @@ std::vector<int> robotPointIndices(const RobotModel& model, const JointPositions
   for (std::size_t i = 0; i < cloud_camera.size(); ++i)
   {
     const auto& p = cloud_camera[i];
-    if (!(p.z > 0.0f) || !std::isfinite(p.x) || !std::isfinite(p.y))
+    if (!(p.z > 0.0f) || !usablePoint(p))
       continue;
     const int u = static_cast<int>(std::lround(intrinsics.fx * p.x / p.z + intrinsics.cx));
     const int v = static_cast<int>(std::lround(intrinsics.fy * p.y / p.z + intrinsics.cy));

@@ -1,10 +1,14 @@
 #include "virtual_sensor_calibration/camera_info.h"
 
+#include "virtual_sensor_calibration/frame_io.h"
+
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sys/stat.h>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
@@ -21,7 +25,7 @@ std::string cloudSizeText(const pcl::PointCloud<pcl::PointXYZ>& cloud)
 
 bool validPoint(const pcl::PointXYZ& p)
 {
-  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && p.z > 1e-3f && p.z < 1e4f;
+  return usablePoint(p) && p.z > 1e-3f;
 }
 }  // namespace
 
@@ -210,8 +214,15 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
     return fit;
   }
   // Two independent lines: a = x/z = alpha u + beta with fx = 1/alpha, cx = -beta/alpha; likewise b = y/z on v.
-  // The pixel indices are exact and the points carry the noise, so a and b are the regressands.
-  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};  // n, sum u, sum u^2, sum a, sum u a
+  // The pixel indices are exact and the points carry the noise, so a and b are the regressands. Rays beyond
+  // 85 deg off the axis are no pinhole camera's (corrupt points), and pixels far off the first fit are left out
+  // of the second, so a few corrupt points cannot tilt the lines.
+  struct Pixel
+  {
+    float u, v, a, b;
+  };
+  std::vector<Pixel> pixels;
+  pixels.reserve(cloud.size());
   const int W = static_cast<int>(cloud.width), H = static_cast<int>(cloud.height);
   for (int v = 0; v < H; ++v)
     for (int u = 0; u < W; ++u)
@@ -219,37 +230,62 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
       const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
       if (!validPoint(p))
         continue;
-      const double a = p.x / static_cast<double>(p.z), b = p.y / static_cast<double>(p.z);
-      su[0] += 1, su[1] += u, su[2] += double(u) * u, su[3] += a, su[4] += u * a;
-      sv[0] += 1, sv[1] += v, sv[2] += double(v) * v, sv[3] += b, sv[4] += v * b;
+      const float a = p.x / p.z, b = p.y / p.z;
+      if (std::abs(a) < 11.5f && std::abs(b) < 11.5f)
+        pixels.push_back({static_cast<float>(u), static_cast<float>(v), a, b});
     }
-  fit.points = static_cast<int>(su[0]);
+  fit.points = static_cast<int>(pixels.size());
   if (fit.points < 100)
   {
     fit.reason = "only " + std::to_string(fit.points) + " valid pixels (need 100)";
     return fit;
   }
-  // Returns the focal length and principal point of one axis, or false when its pixels do not span it.
-  auto line = [](const double* s, double& focal, double& centre) {
-    const double det = s[0] * s[2] - s[1] * s[1];  // n^2 var(u)
-    if (!(det > 1e-6 * s[0] * s[0]))
+  // Least squares of one axis over the kept pixels; false when its pixels do not span it.
+  auto line = [&](const std::vector<char>& keep, bool columns, double& focal, double& centre) {
+    double n = 0, su = 0, suu = 0, sa = 0, sua = 0;
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+      if (keep[i])
+      {
+        const double u = columns ? pixels[i].u : pixels[i].v, a = columns ? pixels[i].a : pixels[i].b;
+        n += 1, su += u, suu += u * u, sa += a, sua += u * a;
+      }
+    const double det = n * suu - su * su;  // n^2 var(u)
+    if (!(n > 0) || !(det > 1e-6 * n * n))
       return false;
-    const double slope = (s[0] * s[4] - s[1] * s[3]) / det;
-    const double offset = (s[3] - slope * s[1]) / s[0];
+    const double slope = (n * sua - su * sa) / det;
+    const double offset = (sa - slope * su) / n;
     if (!(slope > 0.0))
       return false;
     focal = 1.0 / slope;
     centre = -offset / slope;
     return true;
   };
+  auto residualPx = [&](const CameraIntrinsics& K, const Pixel& p) {
+    return std::hypot(K.fx * p.a + K.cx - p.u, K.fy * p.b + K.cy - p.v);
+  };
   CameraIntrinsics K;
   K.width = W;
   K.height = H;
-  if (!line(su, K.fx, K.cx) || !line(sv, K.fy, K.cy))
+  std::vector<char> keep(pixels.size(), 1);
+  for (int pass = 0; pass < 2; ++pass)
   {
-    fit.reason = "the valid pixels do not span enough rows and columns, or x/z and y/z do not grow with the pixel "
-                 "column and row (not an optical frame?)";
-    return fit;
+    if (!line(keep, true, K.fx, K.cx) || !line(keep, false, K.fy, K.cy))
+    {
+      fit.reason = "the valid pixels do not span enough rows and columns, or x/z and y/z do not grow with the pixel "
+                   "column and row (not an optical frame?)";
+      return fit;
+    }
+    if (pass == 1)
+      break;
+    // Second pass without the pixels more than 5 px, or 10 times the median, off the first fit.
+    std::vector<double> residuals(pixels.size());
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+      residuals[i] = residualPx(K, pixels[i]);
+    std::vector<double> sorted = residuals;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double limit = std::max(5.0, 10.0 * sorted[sorted.size() / 2]);
+    for (std::size_t i = 0; i < pixels.size(); ++i)
+      keep[i] = residuals[i] <= limit;
   }
   fit.intrinsics = K;
   if (!(K.fx > 1.0 && K.fy > 1.0 && K.fx < 1e5 && K.fy < 1e5 && std::abs(K.cx) < 1e5 && std::abs(K.cy) < 1e5))
@@ -257,23 +293,27 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
     fit.reason = "the fitted intrinsics are not a camera's (" + describeIntrinsics(K) + ")";
     return fit;
   }
+  // Every valid pixel counts in the residual, the left-out ones too, so that a cloud that is not a pinhole
+  // camera's still fails: only a few corrupt pixels are forgiven.
   double sq = 0.0;
-  for (int v = 0; v < H; ++v)
-    for (int u = 0; u < W; ++u)
-    {
-      const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
-      if (!validPoint(p))
-        continue;
-      const double du = K.fx * p.x / p.z + K.cx - u, dv = K.fy * p.y / p.z + K.cy - v;
-      sq += du * du + dv * dv;
-    }
-  fit.rms_px = std::sqrt(sq / fit.points);
-  if (!(fit.rms_px <= max_rms_px))
+  std::size_t off = 0;
+  for (const auto& p : pixels)
   {
-    char buf[200];
+    const double r = residualPx(K, p);
+    if (r > 5.0)
+      ++off;
+    else
+      sq += r * r;
+  }
+  fit.rms_px = std::sqrt(sq / static_cast<double>(pixels.size() - off));
+  const double off_fraction = static_cast<double>(off) / static_cast<double>(pixels.size());
+  if (!(fit.rms_px <= max_rms_px) || off_fraction > 0.01)
+  {
+    char buf[240];
     std::snprintf(buf, sizeof(buf),
-                  "the pixels do not follow a pinhole camera: %.2f px RMS reprojection residual (at most %.2f px)",
-                  fit.rms_px, max_rms_px);
+                  "the pixels do not follow a pinhole camera: %.2f px RMS reprojection residual (at most %.2f px), "
+                  "%.1f %% of them more than 5 px off (at most 1 %%)",
+                  fit.rms_px, max_rms_px, off_fraction * 100.0);
     fit.reason = buf;
     return fit;
   }
@@ -308,7 +348,7 @@ double fractionOutsideView(const CameraIntrinsics& K, const pcl::PointCloud<pcl:
   std::size_t finite = 0, outside = 0;
   for (const auto& p : cloud)
   {
-    if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)))
+    if (!usablePoint(p))
       continue;
     ++finite;
     if (!(p.z > 0.0f))

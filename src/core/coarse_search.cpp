@@ -223,13 +223,19 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
 
 std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const PosedRobot& posed,
                                                  const CalibrationFrame& frame, const CameraIntrinsics& intrinsics,
-                                                 const Eigen::Isometry3d& T_guess, int count)
+                                                 const Eigen::Isometry3d& T_guess, double max_range_m, int count)
 {
-  // The whole cloud, coarsely: big planes (table, floor, walls) removed, the rest clustered.
+  // The whole cloud in range, coarsely: big planes (table, floor, walls) removed, the rest clustered. The range
+  // bounds the voxel grid's extent (PCL's grid passes every point through when its indices would overflow).
   pcl::PointCloud<pcl::PointXYZ>::Ptr coarse(new pcl::PointCloud<pcl::PointXYZ>);
   {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr in_range(new pcl::PointCloud<pcl::PointXYZ>);
+    const float max_sq = static_cast<float>(max_range_m * max_range_m);
+    for (const auto& p : *frame.cloud)
+      if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && p.getVector3fMap().squaredNorm() <= max_sq)
+        in_range->push_back(p);
     pcl::VoxelGrid<pcl::PointXYZ> grid;
-    grid.setInputCloud(frame.cloud);
+    grid.setInputCloud(in_range);
     grid.setLeafSize(0.03f, 0.03f, 0.03f);
     grid.filter(*coarse);
   }

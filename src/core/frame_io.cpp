@@ -7,12 +7,42 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <sys/stat.h>
 
 namespace virtual_sensor_calibration
 {
+ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
+{
+  ScreenedCloud out;
+  out.cloud = cloud;
+  if (!cloud)
+    return out;
+  std::size_t nan = 0;
+  for (const auto& p : *cloud)
+  {
+    if (usablePoint(p))
+      ++out.usable;
+    else if (std::isnan(p.x) || std::isnan(p.y) || std::isnan(p.z))
+      ++nan;
+    else
+      ++out.replaced;
+  }
+  const bool dense = out.usable == cloud->size();
+  if (out.replaced == 0 && cloud->is_dense == dense)
+    return out;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr copy(new pcl::PointCloud<pcl::PointXYZ>(*cloud));
+  const float not_a_number = std::numeric_limits<float>::quiet_NaN();
+  for (auto& p : *copy)
+    if (!usablePoint(p))
+      p.x = p.y = p.z = not_a_number;
+  copy->is_dense = dense;
+  out.cloud = copy;
+  return out;
+}
+
 pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
 {
   struct stat st;
@@ -67,11 +97,12 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
   pcl::fromPCLPointCloud2(blob, *cloud);
   if (cloud->empty())
     throw InputError("cloud '" + path + "': holds no points");
-  std::size_t finite = 0;
+  std::size_t usable = 0;
   for (const auto& p : *cloud)
-    finite += std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
-  if (finite == 0)
-    throw InputError("cloud '" + path + "': has no finite point (all NaN)");
+    usable += usablePoint(p);
+  if (usable == 0)
+    throw InputError("cloud '" + path + "': has no usable point (every point is NaN, infinite, or beyond " +
+                     std::to_string(static_cast<int>(kMaxCoordinateM)) + " m)");
   return cloud;
 }
 

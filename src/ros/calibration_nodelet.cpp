@@ -20,6 +20,7 @@
 
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/frame_io.h"
 #include "virtual_sensor_calibration/result_io.h"
 #include "virtual_sensor_calibration/robot_model.h"
 #include "virtual_sensor_calibration/ros/joint_state_buffer.h"
@@ -850,22 +851,32 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
     setProblem(std::string("cloud ignored: ") + e.what());
     return;
   }
-  const std::size_t finite = countFinitePoints(*cloud);
-  if (finite < static_cast<std::size_t>(settings_.quality.min_points))
+  // Infinite and huge coordinates become NaN here, before any search can see them.
+  const ScreenedCloud screened = screenCloud(cloud);
+  if (screened.usable < static_cast<std::size_t>(settings_.quality.min_points))
   {
-    const std::string problem = fmt("cloud ignored: only %zu valid points (NaN-only or empty?)", finite);
+    const std::string problem =
+        fmt("cloud ignored: only %zu valid points (the others are NaN, infinite or beyond %.0f m, or it is empty)",
+            screened.usable, kMaxCoordinateM);
     ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
     setProblem(problem);
     return;
   }
-  if (!applyIntrinsics(*cloud))
+  if (!applyIntrinsics(*screened.cloud))
     return;
-  frame_data.cloud = cloud;
+  frame_data.cloud = screened.cloud;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++clouds_used_;
     if ((ros::WallTime::now() - problem_time_).toSec() > 1.0)
       problem_.clear();
+  }
+  if (screened.replaced > 0)
+  {
+    const std::string problem = fmt("cloud used without %zu points with infinite coordinates or beyond %.0f m",
+                                    screened.replaced, kMaxCoordinateM);
+    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
+    setProblem(problem);
   }
   if (want_robot_free)
     publishRobotFree(frame_data, msg->header);

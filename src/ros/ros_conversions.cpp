@@ -171,13 +171,6 @@ sensor_msgs::CameraInfo cameraInfoFromIntrinsics(const CameraIntrinsics& K, cons
   return msg;
 }
 
-std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud)
-{
-  return static_cast<std::size_t>(std::count_if(cloud.points.begin(), cloud.points.end(), [](const pcl::PointXYZ& p) {
-    return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
-  }));
-}
-
 template <typename PointT>
 sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<PointT>& cloud, const std::string& frame_id,
                                     const ros::Time& stamp)

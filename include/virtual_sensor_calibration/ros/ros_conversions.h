@@ -32,9 +32,6 @@ namespace virtual_sensor_calibration
 /// type, or the data is shorter than the header says.
 pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg);
 
-/// Points with finite x, y and z.
-std::size_t countFinitePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
-
 /// Serialises a pcl cloud into a message with the given header.
 template <typename PointT>
 sensor_msgs::PointCloud2 cloudToMsg(const pcl::PointCloud<PointT>& cloud, const std::string& frame_id,
