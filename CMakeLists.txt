@@ -73,6 +73,8 @@ add_library(${PROJECT_NAME}_core
   src/core/coarse_search.cpp
   src/core/calibrator.cpp
   src/core/tracker.cpp
+  src/core/joint_state_buffer.cpp
+  src/core/session.cpp
   src/core/result_io.cpp
   src/core/frame_io.cpp
   src/core/camera_info.cpp
@@ -108,8 +110,9 @@ option(VSC_CORE_ONLY "Build only the core library and tools (no nodelets, no ros
 if(NOT VSC_CORE_ONLY)
 add_library(${PROJECT_NAME}_nodelets
   src/ros/ros_conversions.cpp
-  src/ros/joint_state_buffer.cpp
   src/ros/calibration_nodelet.cpp
+  src/ros/calibration_nodelet_setup.cpp
+  src/ros/calibration_nodelet_outputs.cpp
   src/ros/sim_sensor_nodelet.cpp
   src/ros/joint_motion_nodelet.cpp
 )
@@ -160,7 +163,7 @@ if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   set(VSC_TEST_DEFS VSC_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VSC_TOOL_DIR="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
   foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools
-            test_joint_state_buffer test_grid_search test_refinement test_intrinsics test_fuzz)
+            test_joint_state_buffer test_grid_search test_refinement test_intrinsics test_fuzz test_session)
     catkin_add_gtest(${t} test/${t}.cpp)
     target_compile_definitions(${t} PRIVATE ${VSC_TEST_DEFS})
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
@@ -174,7 +177,6 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(test_fuzz calibrate)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
   set_source_files_properties(test/test_grid_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
-  target_sources(test_joint_state_buffer PRIVATE ${PROJECT_SOURCE_DIR}/src/ros/joint_state_buffer.cpp)
 
   if(NOT VSC_CORE_ONLY)
   add_rostest_gtest(test_nodelet_ros test/nodelet.test test/test_nodelet_ros.cpp)

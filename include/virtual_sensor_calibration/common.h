@@ -50,6 +50,8 @@ Eigen::Isometry3d lookAtOptical(const Eigen::Vector3d& eye, const Eigen::Vector3
                                 const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ());
 /// Angle of the rotation between two orientations, radians.
 double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b);
+/// "xyz (1.020, 0.300, 0.360) m, rpy (0.000, 0.175, 3.142) rad" for logs.
+std::string describePose(const Eigen::Isometry3d& T);
 /// "12.3 mm, 0.45 deg" style summary of the difference of two poses.
 std::string describePoseError(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true);
 

@@ -111,6 +111,15 @@ double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b)
   return Eigen::AngleAxisd(R_a.transpose() * R_b).angle();
 }
 
+std::string describePose(const Eigen::Isometry3d& T)
+{
+  const Eigen::Vector3d rpy = rpyFromRotation(T.linear());
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), "xyz (%.4f, %.4f, %.4f) m, rpy (%.4f, %.4f, %.4f) rad", T.translation().x(),
+                T.translation().y(), T.translation().z(), rpy.x(), rpy.y(), rpy.z());
+  return buf;
+}
+
 std::string describePoseError(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true)
 {
   const double t_mm = (T_est.translation() - T_true.translation()).norm() * 1000.0;

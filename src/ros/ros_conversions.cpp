@@ -241,15 +241,6 @@ geometry_msgs::TransformStamped stampedTransform(const Eigen::Isometry3d& T_pare
   return t;
 }
 
-std::string describePose(const Eigen::Isometry3d& T)
-{
-  const Eigen::Vector3d rpy = rpyFromRotation(T.linear());
-  char buf[160];
-  std::snprintf(buf, sizeof(buf), "xyz (%.4f, %.4f, %.4f) m, rpy (%.4f, %.4f, %.4f) rad", T.translation().x(),
-                T.translation().y(), T.translation().z(), rpy.x(), rpy.y(), rpy.z());
-  return buf;
-}
-
 void readCoreParameters(const ros::NodeHandle& nh, CalibrationSettings& settings, const std::string& logger)
 {
   using Type = ParameterInfo::Type;

@@ -20,7 +20,7 @@
 
 #include "virtual_sensor_calibration/kinect_simulator.h"
 #include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/ros/joint_state_buffer.h"
+#include "virtual_sensor_calibration/joint_state_buffer.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
 #include <geometry_msgs/Pose.h>

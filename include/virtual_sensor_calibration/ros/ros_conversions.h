@@ -58,8 +58,6 @@ Eigen::Isometry3d eigenFromPose(const geometry_msgs::Pose& p);
 /// T_parent_child as a TransformStamped (header.frame_id = parent, child_frame_id = child).
 geometry_msgs::TransformStamped stampedTransform(const Eigen::Isometry3d& T_parent_child, const std::string& parent,
                                                  const std::string& child, const ros::Time& stamp);
-/// "xyz (1.020, 0.300, 0.360) m, rpy (0.000, 0.175, 3.142) rad" for logs.
-std::string describePose(const Eigen::Isometry3d& T);
 
 // ---- Parameters ----------------------------------------------------------------------------------------
 

@@ -1,0 +1,186 @@
+// The calibration session without a ROS master: the rules that the nodelet and `calibrate --bag` share
+// (still frames only, distinct poses, the collect timeout, once and continuous mode, reset), on the stored
+// fixtures in test/data.
+#include "fixtures.h"
+
+#include "virtual_sensor_calibration/session.h"
+
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace vsc = virtual_sensor_calibration;
+
+namespace
+{
+using vsc_test::errorDeg;
+using vsc_test::errorMm;
+using vsc_test::frame;
+using vsc_test::sia5;
+using vsc_test::truth;
+
+// About 4 cm and 3 deg away from the truth of the multi set.
+Eigen::Isometry3d guess()
+{
+  Eigen::Isometry3d T = truth("multi");
+  T.translation() += Eigen::Vector3d(0.025, -0.02, 0.02);
+  T.linear() = T.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d(0.3, -1.0, 0.5).normalized());
+  return T;
+}
+
+vsc::SessionOptions onceOptions(int frames)
+{
+  vsc::SessionOptions o;
+  o.continuous = false;
+  o.frames_per_calibration = frames;
+  o.collect_timeout_s = 20.0;
+  return o;
+}
+
+std::unique_ptr<vsc::CalibrationSession> makeSession(const vsc::SessionOptions& o)
+{
+  auto session = std::make_unique<vsc::CalibrationSession>(sia5(), vsc::CalibrationSettings(), o, vsc::CameraIntrinsics());
+  session->setInitialGuess(guess());
+  return session;
+}
+
+// Joint states of one robot pose from t0 to t1 at 50 Hz, optionally with joint_s swinging at `speed` rad/s.
+void addPose(vsc::JointStateBuffer& buffer, const vsc::JointPositions& q, double t0, double t1, double speed = 0.0)
+{
+  std::vector<std::string> names;
+  for (const auto& kv : q)
+    names.push_back(kv.first);
+  for (double t = t0; t <= t1 + 1e-9; t += 0.02)
+  {
+    std::vector<double> positions;
+    for (const auto& kv : q)
+      positions.push_back(kv.second + (kv.first == "joint_s" ? speed * (t - t0) : 0.0));
+    ASSERT_TRUE(buffer.add(t, names, positions));
+  }
+}
+}  // namespace
+
+TEST(StillJoints, AStillRobotGivesItsJointsAMovingOneIsRefused)
+{
+  const auto model = sia5();
+  const vsc::CalibrationFrame f = frame("multi_0");
+  vsc::JointStateBuffer buffer(5.0, 0.25);
+  addPose(buffer, f.joints, 0.0, 2.0);
+  addPose(buffer, f.joints, 2.02, 4.0, 0.3);  // then joint_s turns at 0.3 rad/s
+  vsc::SessionOptions o;
+  vsc::JointPositions q;
+  std::string problem;
+  ASSERT_TRUE(vsc::stillJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
+  for (const auto& kv : f.joints)
+    EXPECT_NEAR(q.at(kv.first), kv.second, 1e-9) << kv.first;
+  EXPECT_FALSE(vsc::stillJointsAt(buffer, model->activeJointNames(), 3.0, o, q, problem));
+  EXPECT_NE(problem.find("robot moving (joint_s at 0.300 rad/s"), std::string::npos) << problem;
+  // A stamp the buffer never saw.
+  EXPECT_FALSE(vsc::stillJointsAt(buffer, model->activeJointNames(), 10.0, o, q, problem));
+  EXPECT_FALSE(problem.empty());
+}
+
+TEST(Session, OnceModeCollectsDistinctPosesThenCalibratesThemTogether)
+{
+  const auto owner = makeSession(onceOptions(3));
+  vsc::CalibrationSession& session = *owner;
+  ASSERT_EQ(session.phase(), vsc::CalibrationSession::Phase::Collecting);
+  // The same pose twice counts once.
+  EXPECT_FALSE(session.addFrame(frame("multi_0"), 0.0).ran);
+  EXPECT_FALSE(session.addFrame(frame("multi_0"), 0.5).ran);
+  EXPECT_EQ(session.collectedFrames(), 1u);
+  EXPECT_FALSE(session.addFrame(frame("multi_1"), 1.0).ran);
+  const vsc::CalibrationSession::Update u = session.addFrame(frame("multi_2"), 1.5);
+  ASSERT_TRUE(u.ran);
+  EXPECT_TRUE(u.full_calibration);
+  EXPECT_EQ(u.result.frame_count, 3);
+  ASSERT_TRUE(u.accepted) << u.result.reason;
+  EXPECT_EQ(u.status, "calibrated");
+  EXPECT_LT(errorMm(session.estimate(), truth("multi")), 3.0);
+  EXPECT_LT(errorDeg(session.estimate(), truth("multi")), 0.2);
+  EXPECT_TRUE(session.estimateIsResult());
+  EXPECT_EQ(session.phase(), vsc::CalibrationSession::Phase::Done);
+  EXPECT_FALSE(session.wantsFrames());
+  EXPECT_EQ(session.collectedFrames(), 0u);
+
+  // Reset: back to the guess, and once mode waits to be asked again.
+  session.reset();
+  EXPECT_FALSE(session.estimateIsResult());
+  EXPECT_LT(errorMm(session.estimate(), guess()), 1e-9);
+  EXPECT_EQ(session.phase(), vsc::CalibrationSession::Phase::Done);
+  session.startCollecting(10.0);
+  EXPECT_EQ(session.phase(), vsc::CalibrationSession::Phase::Collecting);
+}
+
+TEST(Session, TheCollectTimeoutCalibratesWithWhatThereIsAndCountsFromTheFirstFrame)
+{
+  const auto owner = makeSession(onceOptions(3));
+  vsc::CalibrationSession& session = *owner;
+  EXPECT_FALSE(session.tick(100.0).ran) << "nothing collected: nothing to calibrate";
+  session.addFrame(frame("multi_0"), 100.0);
+  session.addFrame(frame("multi_1"), 110.0);
+  EXPECT_FALSE(session.tick(119.0).ran);
+  const vsc::CalibrationSession::Update u = session.tick(120.5);
+  ASSERT_TRUE(u.ran);
+  EXPECT_EQ(u.result.frame_count, 2);
+  EXPECT_TRUE(u.accepted) << u.result.reason;
+}
+
+TEST(Session, ARejectedCalibrationCollectsAgain)
+{
+  const auto owner = makeSession(onceOptions(1));
+  vsc::CalibrationSession& session = *owner;
+  session.setInitialGuess(truth("norobot"));
+  const vsc::CalibrationSession::Update u = session.addFrame(frame("norobot_0"), 0.0);
+  ASSERT_TRUE(u.ran);
+  EXPECT_FALSE(u.accepted);
+  EXPECT_NE(u.status.find("calibration rejected: "), std::string::npos) << u.status;
+  EXPECT_EQ(session.phase(), vsc::CalibrationSession::Phase::Collecting);
+  EXPECT_FALSE(session.estimateIsResult());
+}
+
+TEST(Session, ContinuousModeCalibratesThenTracks)
+{
+  vsc::SessionOptions o;
+  o.continuous = true;
+  const auto owner = makeSession(o);
+  vsc::CalibrationSession& session = *owner;
+  ASSERT_EQ(session.phase(), vsc::CalibrationSession::Phase::Tracking);
+  const vsc::CalibrationSession::Update first = session.addFrame(frame("multi_0"), 0.0);
+  ASSERT_TRUE(first.ran);
+  EXPECT_FALSE(first.full_calibration);
+  ASSERT_TRUE(first.accepted) << first.result.reason;
+  EXPECT_EQ(session.trackerState(), "tracking");
+  const vsc::CalibrationSession::Update next = session.addFrame(frame("multi_0"), 0.5);
+  ASSERT_TRUE(next.ran);
+  EXPECT_TRUE(next.accepted) << next.result.reason;
+  EXPECT_LT(errorMm(session.estimate(), truth("multi")), 3.0);
+  session.reset();
+  EXPECT_EQ(session.trackerState(), "uncalibrated");
+  EXPECT_EQ(session.phase(), vsc::CalibrationSession::Phase::Tracking);
+}
+
+TEST(Session, IntrinsicsOfAnotherSizeDropTheCollectedFrames)
+{
+  const auto owner = makeSession(onceOptions(3));
+  vsc::CalibrationSession& session = *owner;
+  session.addFrame(frame("multi_0"), 0.0);
+  session.addFrame(frame("multi_1"), 0.5);
+  vsc::CameraIntrinsics same = session.calibrator().intrinsics();
+  same.fx += 0.5;
+  session.setIntrinsics(same);
+  EXPECT_EQ(session.collectedFrames(), 2u) << "refined intrinsics of the same size keep the frames";
+  vsc::CameraIntrinsics qhd = same;
+  qhd.width *= 2;
+  qhd.height *= 2;
+  session.setIntrinsics(qhd);
+  EXPECT_EQ(session.collectedFrames(), 0u);
+}
+
+int main(int argc, char** argv)
+{
+  testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
