@@ -35,6 +35,14 @@
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
+  <!-- The command-line tools used with the package (rosrun, roslaunch, rosparam, rosservice call, rostopic
+       echo of /tf_static). -->
+  <exec_depend>rosbash</exec_depend>
+  <exec_depend>roslaunch</exec_depend>
+  <exec_depend>rosparam</exec_depend>
+  <exec_depend>rosservice</exec_depend>
+  <exec_depend>rostopic</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>rosunit</test_depend>

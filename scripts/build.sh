@@ -4,8 +4,21 @@
 set -eo pipefail
 source "$(dirname "$0")/env.sh"
 mkdir -p "$VSC_WS/src"
-link="$VSC_WS/src/virtual_sensor_calibration"
-[ -L "$link" ] || ln -sfn "$VSC_ROOT" "$link"
+# The workspace's copy of the package is a real directory holding one link per entry of the package root,
+# all except .catkin_ws itself (and .git). A single link to the package root would make the workspace
+# contain itself, and the `find -L` of rosrun would report a file system loop.
+pkg="$VSC_WS/src/virtual_sensor_calibration"
+[ -L "$pkg" ] && rm "$pkg"  # the layout of older workspaces
+mkdir -p "$pkg"
+find "$pkg" -mindepth 1 -maxdepth 1 -type l ! -exec test -e {} \; -delete  # entries removed from the package
+shopt -s dotglob
+for entry in "$VSC_ROOT"/*; do
+  name=$(basename "$entry")
+  case "$name" in .catkin_ws | .git) continue ;; esac
+  [ "$VSC_ROOT/$name" -ef "$VSC_WS" ] && continue
+  [ -L "$pkg/$name" ] || ln -sfn "$entry" "$pkg/$name"
+done
+shopt -u dotglob
 launcher=()
 command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 cd "$VSC_WS"
