@@ -136,6 +136,10 @@ add_executable(demo_monitor src/tools/demo_monitor.cpp)
 target_include_directories(demo_monitor SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(demo_monitor PRIVATE ${VSC_WARNINGS})
 target_link_libraries(demo_monitor ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+add_executable(publish_result src/ros/publish_result_node.cpp)
+target_include_directories(publish_result SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+target_compile_options(publish_result PRIVATE ${VSC_WARNINGS})
+target_link_libraries(publish_result ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
 endif()
 
 install(TARGETS ${PROJECT_NAME}_core
@@ -149,7 +153,7 @@ if(NOT VSC_CORE_ONLY)
     ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
     LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
     RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
-  install(TARGETS demo_monitor RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+  install(TARGETS demo_monitor publish_result RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endif()
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config urdf DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
@@ -189,5 +193,13 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_options(test_sim_cell_ros PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_sim_cell_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
   add_dependencies(test_sim_cell_ros ${PROJECT_NAME}_nodelets)
+
+  add_rostest_gtest(test_publish_result_ros test/publish_result.test test/test_publish_result_ros.cpp)
+  target_include_directories(test_publish_result_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+  target_compile_definitions(test_publish_result_ros PRIVATE ${VSC_TEST_DEFS})
+  target_compile_options(test_publish_result_ros PRIVATE ${VSC_WARNINGS})
+  target_link_libraries(test_publish_result_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES}
+                        ${VSC_YAML_LIBRARIES})
+  add_dependencies(test_publish_result_ros publish_result)
   endif()
 endif()

@@ -7,6 +7,8 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <utility>
+#include <vector>
 #include <sys/stat.h>
 
 namespace vsc = virtual_sensor_calibration;
@@ -78,15 +80,23 @@ TEST(ResultIo, SnippetsCarryThePose)
   const std::string dir = tempDir();
   const vsc::ResultRecord record = vsc::makeRecord(sampleResult(), "base_link", "kinect2_link");
   vsc::writeResultFiles(record, dir + "/cal.yaml");
+  // The launch snippet runs publish_result on the YAML beside it, and shows the pose in its comment.
   const std::string launch = slurp(dir + "/cal.launch");
-  EXPECT_NE(launch.find("static_transform_publisher"), std::string::npos);
-  EXPECT_NE(launch.find("base_link kinect2_link"), std::string::npos);
-  // args: x y z qx qy qz qw parent child
-  const auto args_at = launch.find("args=\"") + 6;
-  std::istringstream args(launch.substr(args_at));
+  EXPECT_NE(launch.find("type=\"publish_result\""), std::string::npos) << launch;
+  EXPECT_NE(launch.find("<param name=\"result_file\" value=\"$(dirname)/cal.yaml\"/>"), std::string::npos) << launch;
+  EXPECT_EQ(launch.find("static_transform_publisher"), std::string::npos) << launch;
+  EXPECT_NE(launch.find("base_link -> kinect2_link"), std::string::npos) << launch;
+  const auto xyz_at = launch.find("xyz ");
+  const auto quat_at = launch.find("quaternion xyzw ");
+  ASSERT_NE(xyz_at, std::string::npos) << launch;
+  ASSERT_NE(quat_at, std::string::npos) << launch;
+  std::istringstream xyz(launch.substr(xyz_at + 4));
+  std::istringstream quat(launch.substr(quat_at + 16));
   double v[7];
-  for (double& x : v)
-    ASSERT_TRUE(args >> x);
+  for (int i = 0; i < 3; ++i)
+    ASSERT_TRUE(xyz >> v[i]);
+  for (int i = 3; i < 7; ++i)
+    ASSERT_TRUE(quat >> v[i]);
   const Eigen::Isometry3d T = vsc::poseFromXyzQuat({v[0], v[1], v[2]}, Eigen::Quaterniond(v[6], v[3], v[4], v[5]));
   EXPECT_TRUE(T.isApprox(record.T_parent_child, 1e-7));
 
@@ -134,6 +144,37 @@ TEST(ResultIo, BadFilesNameThemselves)
   }
   EXPECT_THROW(vsc::writeResultFiles(vsc::makeRecord(sampleResult(), "a", "b"), "/nonexistent_dir/x.yaml"),
                vsc::InputError);
+
+  // Files that parse but hold no valid transform: the message names the file and the problem.
+  const std::string pose = "translation: [1, 2, 3]\n";
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"parent_frame: base_link\nchild_frame: base_link\n" + pose + "rotation_xyzw: [0, 0, 0, 1]\n", "different"},
+      {"parent_frame: ''\nchild_frame: cam\n" + pose + "rotation_xyzw: [0, 0, 0, 1]\n", "non-empty"},
+      {"parent_frame: base_link\nchild_frame: cam\n" + pose + "rotation_xyzw: [0, 0, 0, 0]\n", "unit quaternion"},
+      {"parent_frame: base_link\nchild_frame: cam\n" + pose + "rotation_xyzw: [0, 0, 0.5, 0.5]\n", "unit quaternion"},
+      {"parent_frame: base_link\nchild_frame: cam\ntranslation: [1, .nan, 3]\nrotation_xyzw: [0, 0, 0, 1]\n",
+       "not finite"},
+      {"parent_frame: base_link\nchild_frame: cam\ntranslation: [1, x, 3]\nrotation_xyzw: [0, 0, 0, 1]\n", "bad.yaml"},
+  };
+  for (const auto& [content, expected] : bad)
+  {
+    std::ofstream(dir + "/bad.yaml", std::ios::trunc) << content;
+    try
+    {
+      vsc::readResultYaml(dir + "/bad.yaml");
+      ADD_FAILURE() << "accepted:\n" << content;
+    }
+    catch (const vsc::InputError& e)
+    {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bad.yaml"), std::string::npos) << e.what();
+    }
+  }
+  // A quaternion rounded in a hand-edited file is accepted and normalised.
+  std::ofstream(dir + "/rounded.yaml") << "parent_frame: base_link\nchild_frame: cam\n" << pose
+                                       << "rotation_xyzw: [0, 0, 0.7071, 0.7071]\n";
+  const vsc::ResultRecord rounded = vsc::readResultYaml(dir + "/rounded.yaml");
+  EXPECT_TRUE(rounded.T_parent_child.linear().isApprox(Eigen::Matrix3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())), 1e-6));
 }
 
 int main(int argc, char** argv)

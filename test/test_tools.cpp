@@ -607,7 +607,8 @@ TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
   EXPECT_LT(errorMm(record.T_parent_child, multiTruth()), 3.0);
 
   const std::string launch = readText(dir.file("result.launch"));
-  EXPECT_TRUE(contains(launch, "static_transform_publisher")) << launch;
+  EXPECT_TRUE(contains(launch, "type=\"publish_result\"")) << launch;
+  EXPECT_TRUE(contains(launch, "$(dirname)/result.yaml")) << launch;
   EXPECT_TRUE(contains(launch, "base_link")) << launch;
   const std::string urdf = readText(dir.file("result.urdf"));
   EXPECT_TRUE(contains(urdf, "<joint")) << urdf;

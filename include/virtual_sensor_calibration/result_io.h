@@ -1,5 +1,5 @@
-// Result files: a YAML record of the calibration, a roslaunch snippet that publishes it with
-// tf2_ros static_transform_publisher, and a URDF <joint> snippet for the camera mount.
+// Result files: a YAML record of the calibration, a roslaunch snippet that publishes it with the package's
+// publish_result node, and a URDF <joint> snippet for the camera mount.
 #pragma once
 
 #include "virtual_sensor_calibration/calibrator.h"
@@ -34,11 +34,14 @@ ResultRecord makeRecord(const CalibrationResult& result, const std::string& pare
 /// Writes `path` (YAML) plus `path` with .launch and .urdf suffixes replacing .yaml. Each write goes to a
 /// temporary file, then is renamed; an existing file is kept as `<file>.bak`. Throws InputError on I/O errors.
 void writeResultFiles(const ResultRecord& record, const std::string& path);
-/// Reads a result YAML. Throws InputError naming the file or the missing key.
+/// Reads a result YAML. Throws InputError naming the file and what is wrong: a missing key, frames that are
+/// empty or equal, a translation that is not finite, a rotation that is not a unit quaternion.
 ResultRecord readResultYaml(const std::string& path);
 
 std::string resultYaml(const ResultRecord& record);
-std::string resultLaunchSnippet(const ResultRecord& record);
+/// A roslaunch file that runs publish_result on the YAML record `yaml_file_name`, found in the directory of
+/// the launch file itself ($(dirname)), so the two files can be moved together.
+std::string resultLaunchSnippet(const ResultRecord& record, const std::string& yaml_file_name);
 std::string resultUrdfSnippet(const ResultRecord& record);
 
 /// Atomic text write with a .bak of the previous file.

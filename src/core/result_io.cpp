@@ -2,7 +2,10 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <fstream>
 #include <iomanip>
@@ -104,16 +107,20 @@ std::string resultYaml(const ResultRecord& r)
   return out.str();
 }
 
-std::string resultLaunchSnippet(const ResultRecord& r)
+std::string resultLaunchSnippet(const ResultRecord& r, const std::string& yaml_file_name)
 {
   const Eigen::Vector3d t = r.T_parent_child.translation();
   const Eigen::Quaterniond q(r.T_parent_child.linear());
   std::ostringstream out;
   out << "<launch>\n  <!-- virtual_sensor_calibration result of " << r.stamp << " (RMSE " << num(r.rmse_m * 1e3)
-      << " mm) -->\n"
-      << "  <node pkg=\"tf2_ros\" type=\"static_transform_publisher\" name=\"" << r.child_frame << "_calibration\"\n"
-      << "        args=\"" << num(t.x()) << " " << num(t.y()) << " " << num(t.z()) << " " << num(q.x()) << " " << num(q.y())
-      << " " << num(q.z()) << " " << num(q.w()) << " " << r.parent_frame << " " << r.child_frame << "\"/>\n</launch>\n";
+      << " mm): " << r.parent_frame << " -> " << r.child_frame << "\n"
+      << "       xyz " << num(t.x()) << " " << num(t.y()) << " " << num(t.z()) << " m, quaternion xyzw " << num(q.x()) << " "
+      << num(q.y()) << " " << num(q.z()) << " " << num(q.w()) << ".\n"
+      << "       publish_result reads the pose from the YAML record beside this file. -->\n"
+      << "  <node pkg=\"virtual_sensor_calibration\" type=\"publish_result\" name=\"" << r.child_frame
+      << "_calibration\">\n"
+      << "    <param name=\"result_file\" value=\"$(dirname)/" << yaml_file_name << "\"/>\n"
+      << "  </node>\n</launch>\n";
   return out.str();
 }
 
@@ -157,13 +164,17 @@ void writeFileAtomic(const std::string& path, const std::string& content)
 
 void writeResultFiles(const ResultRecord& record, const std::string& path)
 {
+  const std::size_t slash = path.find_last_of('/');
+  const std::string yaml_file_name = slash == std::string::npos ? path : path.substr(slash + 1);
   writeFileAtomic(path, resultYaml(record));
-  writeFileAtomic(withSuffix(path, ".launch"), resultLaunchSnippet(record));
+  writeFileAtomic(withSuffix(path, ".launch"), resultLaunchSnippet(record, yaml_file_name));
   writeFileAtomic(withSuffix(path, ".urdf"), resultUrdfSnippet(record));
 }
 
 ResultRecord readResultYaml(const std::string& path)
 {
+  if (!std::ifstream(path))
+    throw InputError("result file '" + path + "': cannot be opened: " + std::strerror(errno));
   YAML::Node root;
   try
   {
@@ -181,11 +192,20 @@ ResultRecord readResultYaml(const std::string& path)
         throw InputError(std::string("result file '") + path + "': missing key '" + key + "'");
     r.parent_frame = root["parent_frame"].as<std::string>();
     r.child_frame = root["child_frame"].as<std::string>();
+    if (r.parent_frame.empty() || r.child_frame.empty() || r.parent_frame == r.child_frame)
+      throw InputError("result file '" + path + "': parent_frame and child_frame must be two different, non-empty names");
     const auto t = root["translation"].as<std::vector<double>>();
     const auto q = root["rotation_xyzw"].as<std::vector<double>>();
     if (t.size() != 3 || q.size() != 4)
       throw InputError("result file '" + path + "': translation needs 3 and rotation_xyzw 4 numbers");
-    r.T_parent_child = poseFromXyzQuat({t[0], t[1], t[2]}, Eigen::Quaterniond(q[3], q[0], q[1], q[2]));
+    for (double v : t)
+      if (!std::isfinite(v))
+        throw InputError("result file '" + path + "': translation is not finite");
+    const Eigen::Quaterniond q_parent_child(q[3], q[0], q[1], q[2]);
+    if (!q_parent_child.coeffs().allFinite() || std::abs(q_parent_child.norm() - 1.0) > 1e-2)
+      throw InputError("result file '" + path + "': rotation_xyzw is not a unit quaternion (norm " +
+                       num(q_parent_child.norm()) + ")");
+    r.T_parent_child = poseFromXyzQuat({t[0], t[1], t[2]}, q_parent_child);
     r.converged = root["converged"] ? root["converged"].as<bool>() : false;
     r.rmse_m = root["rmse_m"] ? root["rmse_m"].as<double>() : 0.0;
     r.inlier_ratio = root["inlier_ratio"] ? root["inlier_ratio"].as<double>() : 0.0;
