@@ -158,6 +158,7 @@ endif()
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config urdf DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(PROGRAMS scripts/rviz_config.sh DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}/scripts)
 
 # ---- Tests -----------------------------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)

@@ -43,6 +43,8 @@
   <!-- Empty: a standalone nodelet. Otherwise the name of a running nodelet manager to load into. -->
   <arg name="manager" default=""/>
   <arg name="rviz" default="false"/>
+  <!-- The calibration node's name, for rviz (relative names resolve in the namespace of the rviz node). -->
+  <arg name="rviz_calibration_node" value="$(eval camera.rstrip('/') + '/calibration')"/>
 
   <param if="$(arg load_robot_description)" name="robot_description" textfile="$(arg urdf)"/>
   <node if="$(arg robot_state_publisher)" pkg="robot_state_publisher" type="robot_state_publisher"
@@ -65,6 +67,9 @@
     </node>
   </group>
 
+  <!-- rviz on a copy of config/calibration.rviz with this instance's topics (scripts/rviz_config.sh writes
+       it to $ROS_HOME/virtual_sensor_calibration/rviz/). -->
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="$(anon rviz)"
-        args="-d $(find virtual_sensor_calibration)/config/calibration.rviz"/>
+        args="-d $(find virtual_sensor_calibration)/config/calibration.rviz"
+        launch-prefix="$(find virtual_sensor_calibration)/scripts/rviz_config.sh --calibration $(arg rviz_calibration_node) --points $(arg points) --fixed-frame $(arg base_frame) --"/>
 </launch>

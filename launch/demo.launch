@@ -48,6 +48,9 @@
     <param name="initial_frame" value="camera_mount"/>
   </node>
 
+  <!-- rviz on a copy of config/calibration.rviz with the topics of this launch's namespace
+       (scripts/rviz_config.sh writes it to $ROS_HOME/virtual_sensor_calibration/rviz/). -->
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz"
-        args="-d $(find virtual_sensor_calibration)/config/calibration.rviz"/>
+        args="-d $(find virtual_sensor_calibration)/config/calibration.rviz"
+        launch-prefix="$(find virtual_sensor_calibration)/scripts/rviz_config.sh --calibration calibration --points /kinect2/sd/points --fixed-frame base_link --"/>
 </launch>

@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <chrono>
@@ -1227,6 +1228,34 @@ TEST(Simulate, RejectsBadArguments)
                                          "--camera", "1 0 1 0 0 0", "--joints", "0 0 0 0 0 0 0"});
   EXPECT_EQ(urdf.code, 2) << urdf;
   EXPECT_TRUE(contains(urdf.err, "nope.urdf")) << urdf;
+}
+
+TEST(RvizConfig, FollowsTheInstanceNamespace)
+{
+  // scripts/rviz_config.sh as the launch files run it: the command after -- gets -d of the written copy.
+  TempDir dir;
+  const std::string script = kSource + "/scripts/rviz_config.sh";
+  const std::string rviz_template = kSource + "/config/calibration.rviz";
+  const RunResult r = run("/usr/bin/env", {"ROS_HOME=" + dir.path(), "ROS_NAMESPACE=/cell", "/bin/bash", script,
+                                           "--calibration", "left/calibration", "--points", "/kinect2_left/sd/points",
+                                           "--fixed-frame", "world", "--", "/bin/echo", "-d", rviz_template, "--extra"});
+  ASSERT_EQ(r.code, 0) << r;
+  const std::string written = dir.file("virtual_sensor_calibration/rviz/cell_left_calibration.rviz");
+  EXPECT_EQ(r.out, "-d " + written + " --extra\n") << r;
+  const std::string config = readText(written);
+  EXPECT_TRUE(contains(config, "Topic: /cell/left/calibration/virtual_cloud\n")) << config;
+  EXPECT_TRUE(contains(config, "Topic: /cell/left/calibration/aligned_cloud\n")) << config;
+  EXPECT_TRUE(contains(config, "Topic: /kinect2_left/sd/points\n")) << config;
+  EXPECT_TRUE(contains(config, "Fixed Frame: world\n")) << config;
+  EXPECT_FALSE(contains(config, "Topic: /calibration/")) << config;
+  // Everything else is the template's.
+  const std::string original = readText(rviz_template);
+  EXPECT_EQ(std::count(config.begin(), config.end(), '\n'), std::count(original.begin(), original.end(), '\n'));
+
+  const RunResult bad = run("/usr/bin/env", {"ROS_HOME=" + dir.path(), "/bin/bash", script, "--calibration", "a b",
+                                             "--template", rviz_template});
+  EXPECT_EQ(bad.code, 2) << bad;
+  EXPECT_TRUE(contains(bad.err, "a b")) << bad;
 }
 
 }  // namespace
