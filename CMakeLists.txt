@@ -17,11 +17,13 @@ find_package(catkin REQUIRED COMPONENTS
   pluginlib
   roscpp
   roslib
+  rosbag_storage
   sensor_msgs
   std_srvs
   tf2
   tf2_eigen
   tf2_ros
+  tf2_msgs
 )
 find_package(Eigen3 REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common io filters kdtree search features registration sample_consensus segmentation)
@@ -36,7 +38,7 @@ catkin_package(
   INCLUDE_DIRS include
   LIBRARIES ${PROJECT_NAME}_core ${PROJECT_NAME}_nodelets
   CATKIN_DEPENDS diagnostic_msgs diagnostic_updater geometry_msgs nodelet pcl_conversions pluginlib roscpp roslib
-                 sensor_msgs std_srvs tf2 tf2_eigen tf2_ros
+                 sensor_msgs std_srvs tf2 tf2_eigen tf2_ros tf2_msgs rosbag_storage
   DEPENDS EIGEN3 PCL urdfdom
 )
 
@@ -104,12 +106,18 @@ target_include_directories(${PROJECT_NAME}_sim PUBLIC src)
 target_compile_options(${PROJECT_NAME}_sim PRIVATE ${VSC_WARNINGS})
 target_link_libraries(${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
 
+# Messages <-> core types, for the nodelets and for the tools that read bags.
+add_library(${PROJECT_NAME}_ros STATIC src/ros/ros_conversions.cpp)
+set_target_properties(${PROJECT_NAME}_ros PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_include_directories(${PROJECT_NAME}_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
+target_compile_options(${PROJECT_NAME}_ros PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+
 option(VSC_CORE_ONLY "Build only the core library and tools (no nodelets, no rostest)" OFF)
 
 # ---- ROS layer: nodelets (wiring only) -------------------------------------------------------------------
 if(NOT VSC_CORE_ONLY)
 add_library(${PROJECT_NAME}_nodelets
-  src/ros/ros_conversions.cpp
   src/ros/calibration_nodelet.cpp
   src/ros/calibration_nodelet_setup.cpp
   src/ros/calibration_nodelet_outputs.cpp
@@ -118,7 +126,7 @@ add_library(${PROJECT_NAME}_nodelets
 )
 target_include_directories(${PROJECT_NAME}_nodelets SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(${PROJECT_NAME}_nodelets PRIVATE ${VSC_WARNINGS})
-target_link_libraries(${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+target_link_libraries(${PROJECT_NAME}_nodelets ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
 endif()
 
 # ---- Tools -----------------------------------------------------------------------------------------------
@@ -130,6 +138,8 @@ foreach(tool calibrate simulate bench model_info)
   target_link_libraries(${tool} ${PROJECT_NAME}_core)
 endforeach()
 target_sources(bench PRIVATE src/tools/real_bench.cpp)
+target_sources(calibrate PRIVATE src/tools/bag_frames.cpp)
+target_link_libraries(calibrate ${PROJECT_NAME}_ros)
 target_link_libraries(bench PNG::PNG)
 target_link_libraries(bench ${PROJECT_NAME}_sim)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"

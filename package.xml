@@ -42,7 +42,8 @@
   <exec_depend>rosparam</exec_depend>
   <exec_depend>rosservice</exec_depend>
   <exec_depend>rostopic</exec_depend>
-  <exec_depend>tf2_msgs</exec_depend>
+  <depend>tf2_msgs</depend>
+  <depend>rosbag_storage</depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>rosunit</test_depend>

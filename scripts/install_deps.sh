@@ -11,7 +11,7 @@ stamp=$stamp_dir/.deps-installed
 debian_packages=(
   build-essential cmake catkin python3-catkin-pkg python3-rospkg
   ros-base-dev libroscpp-dev libnodelet-dev pluginlib-dev librosconsole-dev
-  libtf2-dev libtf2-ros-dev libtf2-eigen-dev libeigen3-dev
+  libtf2-dev libtf2-ros-dev libtf2-eigen-dev libtf2-msgs-dev librosbag-storage-dev libeigen3-dev
   libpcl-dev libpcl-conversions-dev liburdfdom-dev liburdfdom-headers-dev libassimp-dev libyaml-cpp-dev zlib1g-dev libpng-dev
   libsensor-msgs-dev libgeometry-msgs-dev libstd-srvs-dev libdiagnostic-updater-dev libdiagnostic-msgs-dev
   python3-rostest libgtest-dev googletest ros-robot-state-publisher rviz librviz-dev

@@ -34,6 +34,10 @@ struct SessionOptions
 bool stillJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
                    const SessionOptions& options, JointPositions& out, std::string& problem);
 
+/// True when `joints` differ from every collected frame's by at least `min_pose_change_rad` in some joint.
+bool distinctPose(const std::vector<CalibrationFrame>& collected, const JointPositions& joints,
+                  double min_pose_change_rad);
+
 class CalibrationSession
 {
 public:

@@ -32,6 +32,14 @@ std::string describe(const CalibrationResult& r)
 }
 }  // namespace
 
+bool distinctPose(const std::vector<CalibrationFrame>& collected, const JointPositions& joints,
+                  double min_pose_change_rad)
+{
+  return std::all_of(collected.begin(), collected.end(), [&](const CalibrationFrame& f) {
+    return maxJointDifference(f.joints, joints) >= min_pose_change_rad;
+  });
+}
+
 bool stillJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
                    const SessionOptions& options, JointPositions& out, std::string& problem)
 {
@@ -85,10 +93,7 @@ CalibrationSession::Update CalibrationSession::addFrame(const CalibrationFrame& 
   Update update;
   if (phase_ == Phase::Collecting)
   {
-    const bool distinct = std::all_of(collected_.begin(), collected_.end(), [&](const CalibrationFrame& f) {
-      return maxJointDifference(f.joints, frame.joints) >= options_.min_pose_change_rad;
-    });
-    if (distinct)
+    if (distinctPose(collected_, frame.joints, options_.min_pose_change_rad))
     {
       // The collect timeout counts from the first frame, so that a camera or robot that starts late still gets
       // the whole time to show its poses.

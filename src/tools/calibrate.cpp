@@ -1,5 +1,6 @@
-// Offline calibration on PCD files: the pose of the clouds' frame in the robot's base frame.
+// Offline calibration on PCD files or a recorded bag: the pose of the clouds' frame in the robot's base frame.
 // Exit codes: 0 converged, 3 not converged (the JSON carries a "reason"), 2 bad input.
+#include "bag_frames.h"
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
@@ -23,6 +24,9 @@ void usage(std::ostream& out)
          "                 --initial \"x y z roll pitch yaw\" [--base-frame LINK] [--params P.yaml]\n"
          "                 [--camera-info CAMERA.yaml] [--output RESULT.yaml [--child-frame FRAME]] [--report DIR]\n"
          "                 [--json]\n"
+         "       calibrate --urdf ROBOT.urdf --bag FILE.bag (--initial \"x y z roll pitch yaw\" | --initial-frame FRAME)\n"
+         "                 [--cloud-topic T] [--joint-topic T] [--camera-info-topic T] [--camera-frame FRAME]\n"
+         "                 [--frames N] [--min-pose-change RAD] [--max-joint-velocity RAD_PER_S] [other options as above]\n"
          "  --initial   guessed pose of the clouds' frame in the base frame (m, rad, URDF roll-pitch-yaw)\n"
          "  --frame     a joint-state YAML and the cloud taken at that state; several frames are views of one\n"
          "              fixed camera with the robot in different poses, solved together\n"
@@ -33,6 +37,16 @@ void usage(std::ostream& out)
          "  --child-frame  the clouds' frame, named in the --output files (default camera_optical)\n"
          "  --report    directory for before/after residual images (PNG)\n"
          "  --json      print one JSON object on stdout\n"
+         "  --bag       a rosbag of the cell: the clouds taken while the robot held still, at distinct poses (the\n"
+         "              nodelet's rules), with the bag's joint states, camera_info and TF\n"
+         "  --cloud-topic / --joint-topic / --camera-info-topic  default /kinect2/sd/points, /joint_states, and\n"
+         "              camera_info beside the cloud topic\n"
+         "  --camera-frame  the camera's root frame (kinect2_link): with its TF to the clouds' frame in the bag, the\n"
+         "              --output files are for it\n"
+         "  --initial-frame  a TF frame of the bag at the guessed pose of --camera-frame (or of the clouds' frame)\n"
+         "  --frames    at most this many frames from the bag (default 5)\n"
+         "  --min-pose-change  largest joint change (rad) that makes a pose distinct (default 0.05)\n"
+         "  --max-joint-velocity  joint speed (rad/s) above which a cloud is not used (default 0.05)\n"
          "  --list-params  print every tunable of --params (name, default, range, meaning) and exit\n"
          "exit: 0 converged, 3 not converged, 2 bad input\n";
 }
@@ -42,7 +56,8 @@ struct Args
   std::string urdf, base_frame, params, output, report, camera_info, child_frame = "camera_optical";
   std::vector<std::pair<std::string, std::string>> frames;
   std::string initial;
-  bool json = false;
+  bool json = false, have_initial = false;
+  vsc::tools::BagOptions bag;  ///< bag.path empty: PCD frames
 };
 
 Args parse(int argc, char** argv)
@@ -85,15 +100,39 @@ Args parse(int argc, char** argv)
       a.report = next();
     else if (arg == "--json")
       a.json = true;
+    else if (arg == "--bag")
+      a.bag.path = next();
+    else if (arg == "--cloud-topic")
+      a.bag.cloud_topic = next();
+    else if (arg == "--joint-topic")
+      a.bag.joint_topic = next();
+    else if (arg == "--camera-info-topic")
+      a.bag.camera_info_topic = next();
+    else if (arg == "--camera-frame")
+      a.bag.camera_frame = next();
+    else if (arg == "--initial-frame")
+      a.bag.initial_frame = next();
+    else if (arg == "--frames")
+      a.bag.max_frames = static_cast<int>(vsc::tools::parseNumber(next(), arg, 1, 50));
+    else if (arg == "--min-pose-change")
+      a.bag.rules.min_pose_change_rad = vsc::tools::parseNumber(next(), arg, 0.0, 10.0);
+    else if (arg == "--max-joint-velocity")
+      a.bag.rules.max_joint_velocity = vsc::tools::parseNumber(next(), arg, 0.0, 100.0);
     else
       throw vsc::InputError("unknown argument '" + arg + "' (see --help)");
   }
   if (a.urdf.empty())
     throw vsc::InputError("--urdf is required");
-  if (a.frames.empty())
-    throw vsc::InputError("at least one --frame JOINTS.yaml CLOUD.pcd is required");
-  if (!have_initial)
-    throw vsc::InputError("--initial \"x y z roll pitch yaw\" is required");
+  if (a.frames.empty() && a.bag.path.empty())
+    throw vsc::InputError("at least one --frame JOINTS.yaml CLOUD.pcd, or --bag FILE.bag, is required");
+  if (!a.frames.empty() && !a.bag.path.empty())
+    throw vsc::InputError("give either --frame ... or --bag, not both");
+  if (!a.bag.initial_frame.empty() && a.bag.path.empty())
+    throw vsc::InputError("--initial-frame names a TF frame of a --bag");
+  if (have_initial == !a.bag.initial_frame.empty())
+    throw vsc::InputError(a.bag.path.empty() ? "--initial \"x y z roll pitch yaw\" is required"
+                                             : "give either --initial \"x y z roll pitch yaw\" or --initial-frame");
+  a.have_initial = have_initial;
   if (child_frame_given && a.output.empty())
     throw vsc::InputError("--child-frame names the frame in the --output files: give --output too");
   return a;
@@ -207,12 +246,15 @@ int main(int argc, char** argv)
   std::shared_ptr<vsc::RobotModel> model;
   vsc::CalibrationSettings settings;
   std::vector<vsc::CalibrationFrame> frames;
+  std::vector<std::string> frame_names;  // the clouds, as messages name them
   vsc::ResolvedIntrinsics intrinsics;
-  Eigen::Isometry3d T_initial;
+  Eigen::Isometry3d T_initial = Eigen::Isometry3d::Identity();
+  vsc::tools::BagFrames bag;
   try
   {
     args = parse(argc, argv);
-    T_initial = vsc::parseXyzRpy(args.initial, "--initial");
+    if (args.have_initial)
+      T_initial = vsc::parseXyzRpy(args.initial, "--initial");
     if (!args.params.empty())
       vsc::loadParametersYaml(args.params, settings);
     vsc::RobotModelOptions options;
@@ -234,15 +276,28 @@ int main(int argc, char** argv)
       }
       frame.cloud = vsc::loadCloudPcd(f.second);
       frames.push_back(frame);
+      frame_names.push_back("cloud '" + f.second + "'");
+    }
+    if (!args.bag.path.empty())
+    {
+      args.bag.base_frame = model->baseFrame();
+      bag = vsc::tools::readBagFrames(args.bag, *model, std::cerr);
+      frames = bag.frames;
+      for (std::size_t k = 0; k < frames.size(); ++k)
+        frame_names.push_back("cloud at " + std::to_string(bag.stamps_s[k]) + " s in bag '" + args.bag.path + "'");
+      if (bag.T_base_cloud_initial)
+        T_initial = *bag.T_base_cloud_initial;
     }
     // One camera: every view the same size, all with the intrinsics given or fitted from the first.
     vsc::IntrinsicsResolver resolver;
     if (!args.camera_info.empty())
       resolver.setCameraInfo(vsc::loadCameraInfoYaml(args.camera_info), "camera_info '" + args.camera_info + "'");
+    else if (bag.camera_info)
+      resolver.setCameraInfo(*bag.camera_info, bag.camera_info_origin);
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
-      const std::string name = "cloud '" + args.frames[f].second + "'";
-      vsc::checkSameCameraSize(*frames[0].cloud, "cloud '" + args.frames[0].second + "'", *frames[f].cloud, name);
+      const std::string& name = frame_names[f];
+      vsc::checkSameCameraSize(*frames[0].cloud, frame_names[0], *frames[f].cloud, name);
       vsc::ResolvedIntrinsics r;
       try
       {
@@ -325,7 +380,12 @@ int main(int argc, char** argv)
         std::cerr << "calibrate: not converged, " << args.output << " is left as it was\n";
       else
       {
-        vsc::writeResultFiles(vsc::makeRecord(result, model->baseFrame(), args.child_frame), args.output);
+        // With the camera's own chain from the bag, the file is for its root frame, as the nodelet writes it.
+        const vsc::ResultRecord record =
+            bag.T_camera_cloud
+                ? vsc::makeRecord(result, model->baseFrame(), args.bag.camera_frame, bag.T_camera_cloud->inverse())
+                : vsc::makeRecord(result, model->baseFrame(), args.child_frame);
+        vsc::writeResultFiles(record, args.output);
         std::cerr << "calibrate: wrote " << args.output << " (+ .launch, .urdf)\n";
       }
     }

@@ -97,11 +97,31 @@ inline Eigen::Isometry3d T_body_optical() { return poseFromXyzRpy({0, 0, 0}, {-M
 }  // namespace virtual_sensor_calibration
 
 #include <fstream>
+#include <string>
 
 namespace virtual_sensor_calibration
 {
 namespace tools
 {
+/// The number in `text` for the option `what`, within [min_value, max_value]; InputError naming both otherwise.
+inline double parseNumber(const std::string& text, const std::string& what, double min_value, double max_value)
+{
+  std::size_t used = 0;
+  double value = 0.0;
+  try
+  {
+    value = std::stod(text, &used);
+  }
+  catch (const std::exception&)
+  {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || !(value >= min_value && value <= max_value))
+    throw InputError(what + " '" + text + "': expected a number in [" + std::to_string(min_value) + ", " +
+                     std::to_string(max_value) + "]");
+  return value;
+}
+
 inline void writeText(const std::string& path, const std::string& content)
 {
   std::ofstream out(path, std::ios::trunc);
