@@ -29,8 +29,8 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
-find_package(PNG REQUIRED)
-find_package(ZLIB REQUIRED)
+# Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 catkin_package(
   INCLUDE_DIRS include
@@ -76,21 +76,20 @@ add_library(${PROJECT_NAME}_core
   src/core/result_io.cpp
   src/core/frame_io.cpp
   src/core/camera_info.cpp
-  src/core/image_report.cpp
 )
 # GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.
 set_source_files_properties(src/core/registration.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 target_include_directories(${PROJECT_NAME}_core PUBLIC include)
 target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
   ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})
-target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${ASSIMP_INCLUDE_DIRS} ${ZLIB_INCLUDE_DIRS})
+target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${ASSIMP_INCLUDE_DIRS})
 target_compile_definitions(${PROJECT_NAME}_core PUBLIC ${PCL_DEFINITIONS})
 target_compile_options(${PROJECT_NAME}_core PRIVATE ${VSC_WARNINGS})
 target_link_libraries(${PROJECT_NAME}_core
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}
   ${PCL_SEARCH_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
   ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
-  ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES} ${ZLIB_LIBRARIES})
+  ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES})
 
 # ---- Realistic world: a simulated cell that differs from the model, for the bench and its test -----------
 # Not part of the core: the nodelets and the calibration never link it.
@@ -119,6 +118,12 @@ target_link_libraries(${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIB
 endif()
 
 # ---- Tools -----------------------------------------------------------------------------------------------
+# The residual images of calibrate --report (OpenCV). Only the tools link it.
+add_library(${PROJECT_NAME}_report STATIC src/tools/image_report.cpp)
+target_include_directories(${PROJECT_NAME}_report SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_options(${PROJECT_NAME}_report PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_report ${PROJECT_NAME}_core opencv_core opencv_imgproc opencv_imgcodecs)
+
 cmake_host_system_information(RESULT VSC_CORES QUERY NUMBER_OF_PHYSICAL_CORES)
 cmake_host_system_information(RESULT VSC_CPU QUERY PROCESSOR_DESCRIPTION)
 foreach(tool calibrate simulate bench model_info)
@@ -126,8 +131,11 @@ foreach(tool calibrate simulate bench model_info)
   target_compile_options(${tool} PRIVATE ${VSC_WARNINGS})
   target_link_libraries(${tool} ${PROJECT_NAME}_core)
 endforeach()
+target_include_directories(calibrate SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(calibrate ${PROJECT_NAME}_report)
 target_sources(bench PRIVATE src/tools/real_bench.cpp)
-target_link_libraries(bench PNG::PNG)
+target_include_directories(bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(bench opencv_core opencv_imgcodecs)
 target_link_libraries(bench ${PROJECT_NAME}_sim)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
   VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
@@ -170,7 +178,7 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_realistic_world PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_realistic_world ${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
-  add_dependencies(test_tools calibrate simulate)
+  add_dependencies(test_tools calibrate simulate bench)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
   set_source_files_properties(test/test_grid_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
   target_sources(test_joint_state_buffer PRIVATE ${PROJECT_SOURCE_DIR}/src/ros/joint_state_buffer.cpp)

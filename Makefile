@@ -19,8 +19,16 @@ test: build
 demo: build
 	@scripts/demo.sh
 
+# make bench: the bench's JSON into $(BENCH_DIR)/bench.json, its charts into $(BENCH_CHARTS) (both in the
+# git-ignored workspace by default). Arguments of bench through BENCH_ARGS, e.g.
+#   make bench BENCH_ARGS="--trials 10 --groups 3" BENCH_CHARTS=docs/images
+BENCH_DIR ?= $(WS)/bench
+BENCH_CHARTS ?= $(BENCH_DIR)
+BENCH_ARGS ?=
 bench: build
-	@$(WS)/devel/lib/virtual_sensor_calibration/bench
+	@mkdir -p $(BENCH_DIR)
+	$(WS)/devel/lib/virtual_sensor_calibration/bench --json $(BENCH_ARGS) > $(BENCH_DIR)/bench.json
+	/usr/bin/python3 scripts/plot_bench.py $(BENCH_DIR)/bench.json --out $(BENCH_CHARTS)
 
 fixtures: build
 	@scripts/make_fixtures.sh

@@ -30,11 +30,12 @@
   <depend>urdfdom_headers</depend>
   <depend>assimp</depend>
   <depend>yaml-cpp</depend>
-  <depend>zlib</depend>
-  <depend>libpng-dev</depend>
+  <depend>libopencv-dev</depend>
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
+  <!-- scripts/plot_bench.py draws the charts of the JSON of bench -->
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>rosunit</test_depend>

@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <chrono>
@@ -50,6 +51,7 @@ const std::string kData = kSource + "/test/data";
 const std::string kUrdf = kSource + "/urdf/sia5.urdf";
 const std::string kCalibrate = std::string(VSC_TOOL_DIR) + "/calibrate";
 const std::string kSimulate = std::string(VSC_TOOL_DIR) + "/simulate";
+const std::string kBench = std::string(VSC_TOOL_DIR) + "/bench";
 
 // ---- running a tool ------------------------------------------------------------------------------------
 
@@ -1226,6 +1228,83 @@ TEST(Simulate, RejectsBadArguments)
                                          "--camera", "1 0 1 0 0 0", "--joints", "0 0 0 0 0 0 0"});
   EXPECT_EQ(urdf.code, 2) << urdf;
   EXPECT_TRUE(contains(urdf.err, "nope.urdf")) << urdf;
+}
+
+// ---- bench --json and its charts -----------------------------------------------------------------------
+
+TEST(Bench, JsonCarriesEveryTrialAndThePlotScriptDrawsIt)
+{
+  TempDir dir;
+  const int trials = 3;
+  const RunResult r = run(kBench, {"--trials", std::to_string(trials), "--suite", "ideal", "--levels", "small,medium",
+                                   "--json"},
+                          180.0);
+  ASSERT_EQ(r.code, 0) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  for (const char* key : {"machine", "date", "seed", "levels", "trials_per_level", "pipelines", "tracking_update_ms",
+                          "peak_rss_mb"})
+    EXPECT_TRUE(j.has(key)) << key << "\n" << r.out;
+  ASSERT_TRUE(j.has("date"));
+  const std::string date = j.get("date")->text;
+  EXPECT_EQ(date.size(), 20u) << date;  // 2026-12-13T09:41:00Z
+  EXPECT_EQ(date.back(), 'Z') << date;
+  ASSERT_TRUE(j.has("levels") && j.get("levels")->has("medium")) << r.out;
+  EXPECT_NEAR(j.get("levels")->get("medium")->get("distance_m")->number, 0.10, 1e-12);
+  EXPECT_NEAR(j.get("levels")->get("medium")->get("angle_deg")->number, 10.0, 1e-9);
+  for (const char* pipeline : {"paper", "default"})
+    for (const char* level : {"small", "medium"})
+    {
+      const Json* L = j.get("pipelines")->get(pipeline)->get(level);
+      ASSERT_NE(L, nullptr) << pipeline << " " << level;
+      const Json* each = L->get("per_trial");
+      ASSERT_NE(each, nullptr) << pipeline << " " << level << "\n" << r.out;
+      for (const char* key : {"translation_mm", "rotation_deg", "total_ms"})
+        ASSERT_EQ(each->get(key)->items.size(), static_cast<std::size_t>(trials)) << pipeline << " " << level << " " << key;
+      // The per-trial errors are the ones the median summarises (3 trials: the middle one).
+      for (const char* key : {"translation_mm", "rotation_deg"})
+      {
+        std::vector<double> v;
+        for (const auto& x : each->get(key)->items)
+          v.push_back(x.number);
+        std::sort(v.begin(), v.end());
+        EXPECT_NEAR(v[1], L->get(key)->get("median")->number, 1e-6 * (1.0 + v[1])) << pipeline << " " << level << " " << key;
+      }
+    }
+
+  const std::string json_file = dir.file("bench.json");
+  writeFile(json_file, r.out);
+  const std::string charts = dir.file("charts");
+  const RunResult plot = run("/usr/bin/python3", {kSource + "/scripts/plot_bench.py", json_file, "--out", charts}, 120.0);
+  ASSERT_EQ(plot.code, 0) << plot;
+  EXPECT_TRUE(contains(plot.out, "default")) << plot;  // the summary table
+  for (const char* name : {"error_vs_offset.png", "time_per_stage.png", "success_rate.png"})
+  {
+    const std::string path = charts + "/" + name;
+    ASSERT_TRUE(fs::is_regular_file(path)) << path << "\n" << plot;
+    const std::string bytes = readText(path);
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << path;
+    EXPECT_GT(bytes.size(), 10000u) << path << " is suspiciously small";
+  }
+}
+
+TEST(Bench, PlotScriptRejectsInputWithoutSuites)
+{
+  TempDir dir;
+  writeFile(dir.file("real.json"), "{\"machine\": \"m\", \"real\": {}}");
+  const RunResult r = run("/usr/bin/python3", {kSource + "/scripts/plot_bench.py", dir.file("real.json"), "--out",
+                                               dir.file("charts")});
+  EXPECT_EQ(r.code, 2) << r;
+  writeFile(dir.file("broken.json"), "{\"machine\": ");
+  const RunResult b = run("/usr/bin/python3", {kSource + "/scripts/plot_bench.py", dir.file("broken.json")});
+  EXPECT_EQ(b.code, 2) << b;
+}
+
+TEST(Bench, PlotOptionIsGone)
+{
+  const RunResult r = run(kBench, {"--plot", "/tmp"});
+  EXPECT_EQ(r.code, 2) << r;
+  EXPECT_TRUE(contains(r.err, "plot_bench.py")) << "the usage names the chart script\n" << r;
 }
 
 }  // namespace

@@ -13,13 +13,13 @@
 #include "sim/realistic_world.h"
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
 
 #include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -192,6 +192,17 @@ bool switchOff(const std::string& list, vsc::sim::RealisticWorldSettings& w)
   return true;
 }
 
+/// The current time, UTC, ISO 8601 to the second ("2026-12-13T09:41:00Z").
+std::string utcNow()
+{
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return buf;
+}
+
 double peakRssMb()
 {
   struct rusage usage;
@@ -204,9 +215,10 @@ void usage()
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
                "             [--suite ideal,realistic,multi] [--groups N] (multi-frame groups of 5 frames)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
-               "             [--plot DIR] [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
+               "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
                "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n"
-               "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n";
+               "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
+               "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
 
@@ -218,7 +230,7 @@ int main(int argc, char** argv)
   unsigned seed = 2026;
   bool json = false, verbose = false;
   std::string params;
-  std::string plot_dir, level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
+  std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   std::vector<std::string> real_dirs;
   bool real_singles_only = false;
   for (int i = 1; i < argc; ++i)
@@ -242,8 +254,6 @@ int main(int argc, char** argv)
       seed = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--json")
       json = true;
-    else if (a == "--plot")
-      plot_dir = next();
     else if (a == "--params")
       params = next();
     else if (a == "--verbose")
@@ -345,7 +355,10 @@ int main(int argc, char** argv)
     if (json)
     {
       Json out;
-      out.add("machine", std::string(VSC_MACHINE_DESCRIPTION)).add("real", real).add("peak_rss_mb", peakRssMb());
+      out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
+          .add("date", utcNow())
+          .add("real", real)
+          .add("peak_rss_mb", peakRssMb());
       std::cout << out.str() << std::endl;
     }
     else
@@ -396,13 +409,6 @@ int main(int argc, char** argv)
 
   std::map<std::string, std::map<std::string, Samples>> samples;  // the ideal suite
   std::vector<double> tracking_ms;
-  struct Point
-  {
-    std::string pipeline;
-    double offset;
-    double t_mm;
-  };
-  std::vector<Point> scatter;
   const auto& names = model->activeJointNames();
   const auto bench_start = Clock::now();
 
@@ -423,7 +429,6 @@ int main(int argc, char** argv)
       {
         const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
         const Errors e = samples[c.first][level.name].add(r, T_true);
-        scatter.push_back({c.first, level.distance_m, e.t_mm});
         if (verbose)
           std::fprintf(stderr, "ideal trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg (predicted %.2f mm %.3f deg) %s %s\n",
                        trial, c.first.c_str(), level.name.c_str(), distance, e.t_mm, e.r_deg,
@@ -574,6 +579,10 @@ int main(int argc, char** argv)
         .add("wrongly_accepted_rate", s.rate(s.wrongly_accepted));
     if (!s.actual_over_predicted.empty())
       l.add("actual_over_predicted", medianP95(s.actual_over_predicted));
+    // Every trial's errors and time, in trial order (for charts, e.g. scripts/plot_bench.py).
+    Json each;
+    each.add("translation_mm", s.t_mm).add("rotation_deg", s.r_deg).add("total_ms", s.total);
+    l.add("per_trial", each);
     return l;
   };
   auto pipelinesJson = [&](std::map<std::string, std::map<std::string, Samples>>& suite) {
@@ -602,8 +611,18 @@ int main(int argc, char** argv)
     components.add("forward_kinematics_us", quantile(fk_us, 0.5))
         .add("visible_scan_512x424_ms", quantile(visible_ms, 0.5))
         .add("surface_scan_20k_ms", quantile(surface_ms, 0.5));
+    Json level_offsets;
+    for (const auto& level : levels)
+    {
+      Json l;
+      l.add("distance_m", level.distance_m).add("angle_deg", level.angle_rad * vsc::kRadToDeg);
+      level_offsets.add(level.name, l);
+    }
     Json out;
     out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
+        .add("date", utcNow())
+        .add("seed", static_cast<int>(seed))
+        .add("levels", level_offsets)
         .add("trials_per_level", trials)
         .add("pipelines", pipelinesJson(samples))
         .add("tracking_update_ms", track)
@@ -704,79 +723,5 @@ int main(int argc, char** argv)
                 quantile(fk_us, 0.5), quantile(visible_ms, 0.5), quantile(surface_ms, 0.5));
   }
 
-  if (!plot_dir.empty())
-  {
-    // Error against initial offset (log scale in mm), and the median time per stage.
-    vsc::RgbImage chart(640, 400);
-    const int x0 = 60, y0 = 340, w = 540, h = 300;
-    chart.line(x0, y0, x0 + w, y0, {0, 0, 0});
-    chart.line(x0, y0, x0, y0 - h, {0, 0, 0});
-    auto ymap = [&](double mm) { return y0 - static_cast<int>(h * (std::log10(std::max(mm, 0.1)) + 1.0) / 4.0); };
-    for (double mm : {0.1, 1.0, 10.0, 100.0, 1000.0})
-    {
-      chart.line(x0 - 4, ymap(mm), x0 + w, ymap(mm), {220, 220, 220});
-      char buf[16];
-      std::snprintf(buf, sizeof(buf), "%g", mm);
-      chart.text(8, ymap(mm) - 3, buf, {0, 0, 0});
-    }
-    chart.line(x0, ymap(5.0), x0 + w, ymap(5.0), {0, 160, 0});
-    std::mt19937 jitter(1);
-    for (const auto& p : scatter)
-    {
-      const int x = x0 + static_cast<int>(w * p.offset / 0.28) + (p.pipeline == "paper" ? -8 : 8) +
-                    static_cast<int>(std::uniform_int_distribution<int>(-5, 5)(jitter));
-      const auto c = p.pipeline == "paper" ? std::array<std::uint8_t, 3>{200, 60, 40} : std::array<std::uint8_t, 3>{30, 80, 200};
-      chart.fillRect(x - 1, ymap(p.t_mm) - 1, x + 1, ymap(p.t_mm) + 1, c);
-    }
-    for (const auto& level : levels)
-    {
-      const int x = x0 + static_cast<int>(w * level.distance_m / 0.28);
-      chart.text(x - 20, y0 + 8, level.name, {0, 0, 0});
-    }
-    chart.text(x0, 10, "POSITION ERROR MM (LOG) VS INITIAL OFFSET", {0, 0, 0});
-    chart.text(x0, 24, "RED PAPER  BLUE DEFAULT  GREEN 5 MM", {0, 0, 0});
-    vsc::writePng(plot_dir + "/error_vs_offset.png", chart);
-
-    vsc::RgbImage bars(640, 400);
-    const std::vector<std::pair<std::string, std::array<std::uint8_t, 3>>> stages = {
-        {"FK", {120, 120, 120}}, {"SCAN", {60, 160, 60}}, {"PREP", {230, 160, 30}}, {"REG", {40, 90, 200}}};
-    double max_total = 1.0;
-    for (const auto& p : {"paper", "default"})
-      for (const auto& level : levels)
-        max_total = std::max(max_total, quantile(samples[p][level.name].total, 0.5));
-    max_total /= 0.9;  // room above the tallest bar for its figure, below the legend
-    int col = 0;
-    for (const auto& p : {"paper", "default"})
-      for (const auto& level : levels)
-      {
-        const Samples& s = samples[p][level.name];
-        const double parts[4] = {quantile(s.fk, 0.5), quantile(s.scan, 0.5), quantile(s.pre, 0.5), quantile(s.reg, 0.5)};
-        int top = y0;
-        const int x = x0 + 20 + col * 85;
-        for (int k = 0; k < 4; ++k)
-        {
-          const int hgt = static_cast<int>(h * parts[k] / max_total);
-          bars.fillRect(x, top - hgt, x + 50, top, stages[k].second);
-          top -= hgt;
-        }
-        char buf[32];
-        std::snprintf(buf, sizeof(buf), "%.0f", quantile(s.total, 0.5));
-        bars.text(x + 5, top - 12, buf, {0, 0, 0});
-        bars.text(x, y0 + 8, p, {0, 0, 0});
-        bars.text(x, y0 + 20, level.name.substr(0, 6), {0, 0, 0});
-        ++col;
-      }
-    bars.line(x0, y0, x0 + w, y0, {0, 0, 0});
-    bars.text(x0, 10, "MEDIAN MS PER STAGE", {0, 0, 0});
-    int lx = x0;
-    for (const auto& s : stages)
-    {
-      bars.fillRect(lx, 26, lx + 10, 34, s.second);
-      bars.text(lx + 14, 27, s.first, {0, 0, 0});
-      lx += 80;
-    }
-    vsc::writePng(plot_dir + "/time_per_stage.png", bars);
-    std::cerr << "bench: wrote " << plot_dir << "/error_vs_offset.png and time_per_stage.png\n";
-  }
   return 0;
 }

@@ -1,12 +1,12 @@
 // Offline calibration on PCD files: the pose of the clouds' frame in the robot's base frame.
 // Exit codes: 0 converged, 3 not converged (the JSON carries a "reason"), 2 bad input.
+#include "image_report.h"
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/frame_io.h"
-#include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/result_io.h"
 
 #include <sys/stat.h>
@@ -334,12 +334,15 @@ int main(int argc, char** argv)
       for (std::size_t f = 0; f < frames.size(); ++f)
       {
         const vsc::PosedRobot posed = model->forwardKinematics(frames[f].joints);
-        vsc::ResidualImageStats before, after;
+        vsc::tools::ResidualImageStats before, after;
         const std::string stem = args.report + "/frame" + std::to_string(f);
-        vsc::writePng(stem + "_before.png", vsc::residualImage(*model, posed, *frames[f].cloud, T_initial,
-                                                               intrinsics.intrinsics, "BEFORE", &before));
-        vsc::writePng(stem + "_after.png", vsc::residualImage(*model, posed, *frames[f].cloud, result.T_base_camera,
-                                                              intrinsics.intrinsics, "AFTER", &after));
+        vsc::tools::writePng(stem + "_before.png",
+                             vsc::tools::residualImage(*model, posed, *frames[f].cloud, T_initial, intrinsics.intrinsics,
+                                                       "frame " + std::to_string(f) + " before (initial guess)", &before));
+        vsc::tools::writePng(stem + "_after.png",
+                             vsc::tools::residualImage(*model, posed, *frames[f].cloud, result.T_base_camera,
+                                                       intrinsics.intrinsics,
+                                                       "frame " + std::to_string(f) + " after (result)", &after));
         std::fprintf(stderr, "calibrate: report %s_{before,after}.png, median distance %.1f mm -> %.1f mm\n",
                      stem.c_str(), before.median_mm, after.median_mm);
       }

@@ -6,13 +6,14 @@
 #include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/frame_io.h"
 
+#include <opencv2/imgcodecs.hpp>
 #include <pcl/kdtree/kdtree_flann.h>
-#include <png.h>
 #include <yaml-cpp/yaml.h>
 
 #include <dirent.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -31,25 +32,29 @@ bool isFile(const std::string& path)
   return stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
 }
 
-// An 8-bit grayscale PNG (any PNG is converted to gray by libpng), row-major.
+// An 8-bit grayscale image (a colour PNG is converted to gray by OpenCV), row-major.
 std::vector<std::uint8_t> loadMaskPng(const std::string& path, int width, int height)
 {
-  png_image image;
-  std::memset(&image, 0, sizeof(image));
-  image.version = PNG_IMAGE_VERSION;
-  if (!png_image_begin_read_from_file(&image, path.c_str()))
-    throw InputError("mask '" + path + "': not a readable PNG (" + image.message + ")");
-  image.format = PNG_FORMAT_GRAY;
-  if (static_cast<int>(image.width) != width || static_cast<int>(image.height) != height)
+  cv::Mat gray;
+  try
   {
-    png_image_free(&image);
-    throw InputError("mask '" + path + "': " + std::to_string(image.width) + "x" + std::to_string(image.height) +
-                     " px, but the cloud is " + std::to_string(width) + "x" + std::to_string(height) + " px");
+    gray = cv::imread(path, cv::IMREAD_GRAYSCALE);
   }
-  std::vector<std::uint8_t> gray(PNG_IMAGE_SIZE(image));
-  if (!png_image_finish_read(&image, nullptr, gray.data(), 0, nullptr))
-    throw InputError("mask '" + path + "': cannot decode (" + image.message + ")");
-  return gray;
+  catch (const cv::Exception& e)
+  {
+    throw InputError("mask '" + path + "': not a readable PNG (" + e.what() + ")");
+  }
+  if (gray.empty())
+    throw InputError("mask '" + path + "': not a readable PNG");
+  if (gray.cols != width || gray.rows != height)
+    throw InputError("mask '" + path + "': " + std::to_string(gray.cols) + "x" + std::to_string(gray.rows) +
+                     " px, but the cloud is " + std::to_string(width) + "x" + std::to_string(height) + " px");
+  if (gray.depth() != CV_8U)
+    gray.convertTo(gray, CV_8U, 1.0 / 257.0);
+  std::vector<std::uint8_t> out(static_cast<std::size_t>(width) * height);
+  for (int v = 0; v < height; ++v)
+    std::copy(gray.ptr<std::uint8_t>(v), gray.ptr<std::uint8_t>(v) + width, out.begin() + static_cast<std::ptrdiff_t>(v) * width);
+  return out;
 }
 
 // Square erosion by `r` pixels (separable minimum), so the mask's rough edges do not count.

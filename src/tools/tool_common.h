@@ -39,7 +39,13 @@ public:
     o.precision(10);
     o << "[";
     for (std::size_t i = 0; i < v.size(); ++i)
-      o << (i ? ", " : "") << v[i];
+    {
+      o << (i ? ", " : "");
+      if (std::isfinite(v[i]))
+        o << v[i];
+      else
+        o << "null";
+    }
     o << "]";
     return raw(key, o.str());
   }
