@@ -29,6 +29,16 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# nanoflann (header only; Debian 12 libnanoflann-dev): the registration's neighbour search. Ubuntu 20.04 has no
+# package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the registration uses PCL's kd-tree instead.
+find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
+if(NANOFLANN_INCLUDE_DIR)
+  set(VSC_HAVE_NANOFLANN ON)
+else()
+  set(VSC_HAVE_NANOFLANN OFF)
+  message(WARNING "nanoflann.hpp not found: the registration falls back to PCL's kd-tree (about 9 times slower "
+                  "searches). Install libnanoflann-dev, or pass -DNANOFLANN_INCLUDE_DIR=DIR (nanoflann 1.3 or newer).")
+endif()
 # Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
@@ -69,7 +79,6 @@ add_library(${PROJECT_NAME}_core
   src/core/preprocessor.cpp
   src/core/registration.cpp
   src/core/projective_refinement.cpp
-  src/core/grid_search.cpp
   src/core/coarse_search.cpp
   src/core/calibrator.cpp
   src/core/tracker.cpp
@@ -77,6 +86,11 @@ add_library(${PROJECT_NAME}_core
   src/core/frame_io.cpp
   src/core/camera_info.cpp
 )
+if(VSC_HAVE_NANOFLANN)
+  target_sources(${PROJECT_NAME}_core PRIVATE src/core/labelled_kd_search.cpp)
+  target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${NANOFLANN_INCLUDE_DIR})
+  target_compile_definitions(${PROJECT_NAME}_core PUBLIC VSC_HAVE_NANOFLANN=1)
+endif()
 # GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.
 set_source_files_properties(src/core/registration.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 target_include_directories(${PROJECT_NAME}_core PUBLIC include)
@@ -168,19 +182,25 @@ if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   set(VSC_TEST_DEFS VSC_SOURCE_DIR="${PROJECT_SOURCE_DIR}" VSC_TOOL_DIR="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_BIN_DESTINATION}")
   foreach(t test_robot_model test_meshes test_virtual_sensor test_simulator test_calibration test_result_io test_tools
-            test_joint_state_buffer test_grid_search test_refinement test_intrinsics)
+            test_joint_state_buffer test_refinement test_intrinsics)
     catkin_add_gtest(${t} test/${t}.cpp)
     target_compile_definitions(${t} PRIVATE ${VSC_TEST_DEFS})
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
     target_link_libraries(${t} ${PROJECT_NAME}_core)
   endforeach()
+  if(VSC_HAVE_NANOFLANN)
+    catkin_add_gtest(test_kd_search test/test_kd_search.cpp)
+    target_compile_definitions(test_kd_search PRIVATE ${VSC_TEST_DEFS})
+    target_compile_options(test_kd_search PRIVATE ${VSC_WARNINGS})
+    target_link_libraries(test_kd_search ${PROJECT_NAME}_core)
+  endif()
   catkin_add_gtest(test_realistic_world test/test_realistic_world.cpp)
   target_compile_definitions(test_realistic_world PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_realistic_world ${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
   add_dependencies(test_tools calibrate simulate bench)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
-  set_source_files_properties(test/test_grid_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
+  set_source_files_properties(test/test_kd_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
   target_sources(test_joint_state_buffer PRIVATE ${PROJECT_SOURCE_DIR}/src/ros/joint_state_buffer.cpp)
 
   if(NOT VSC_CORE_ONLY)

@@ -31,6 +31,9 @@
   <depend>assimp</depend>
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>
+  <!-- nanoflann (header only): the registration's neighbour search. The rosdep key maps Ubuntu 20.04 to nothing
+       (no such package there); without the header the build falls back to PCL's kd-tree (see README) -->
+  <build_depend>libnanoflann-dev</build_depend>
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>

@@ -68,7 +68,7 @@ struct RegistrationSettings
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   double rescan_translation_tolerance_m = 0.0003;
   double rescan_rotation_tolerance_rad = 0.0005;
-  bool grid_search = true;  ///< nearest neighbours from a uniform grid (exact within each stage's distance)
+  bool grid_search = true;  ///< nearest neighbours from nanoflann KD-trees (exact within each stage's distance); false: PCL's kd-tree
   double search_epsilon = 0.0;  ///< kd-tree only: approximate neighbours within (1 + this) of the nearest
   bool start_search = true;  ///< refine the guess by a depth-image search before ICP
   bool coarse_init = true;  ///< try start hypotheses when the first solution scores badly

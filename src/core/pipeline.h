@@ -7,6 +7,7 @@
 
 #include <pcl/search/kdtree.h>
 
+#include <functional>
 #include <vector>
 
 namespace virtual_sensor_calibration
@@ -27,9 +28,16 @@ void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settin
                        double margin_m, float label, RegCloud& out);
 
 /// A search tree over a labelled target: points of different labels are never neighbours.
-/// `grid`: a uniform-grid search, exact within the radius each query needs (see grid_search.h), else PCL's
-/// kd-tree; `epsilon` > 0 makes the kd-tree's search approximate (within a factor 1 + epsilon of the nearest).
+/// `grid` (the setting `grid_search`): nanoflann KD-trees per label, bounded by the radius each query needs
+/// (see labelled_kd_search.h), else PCL's 4-D labelled kd-tree; `epsilon` > 0 makes the latter's search
+/// approximate (within a factor 1 + epsilon of the nearest).
 RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, bool grid);
+
+/// For measuring the search on the registration's own clouds and queries (bench --search-timing): when set,
+/// makeLabelledTree(target, epsilon, true) returns factory(target) instead of its own search. Empty (unset) by
+/// default; set it only while no calibration runs.
+using LabelledSearchFactory = std::function<RegTree::Ptr(const RegCloud::ConstPtr& target)>;
+void setLabelledSearchFactory(LabelledSearchFactory factory);
 
 struct AlignOutcome
 {

@@ -1,6 +1,9 @@
 #include "pipeline.h"
 
-#include "grid_search.h"
+#include "labelled_representation.h"
+#ifdef VSC_HAVE_NANOFLANN
+#include "labelled_kd_search.h"
+#endif
 
 #include <pcl/registration/correspondence_rejection_surface_normal.h>
 #include <pcl/registration/correspondence_rejection_trimmed.h>
@@ -12,6 +15,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
 namespace virtual_sensor_calibration
 {
@@ -64,22 +68,45 @@ private:
   Base::Ptr inner_;
 };
 
-// The grid search answers within a radius set per query distance; a kd-tree needs nothing.
+// The nanoflann search is bounded by the radius set per query distance; PCL's kd-tree needs nothing.
 void setSearchRadius(RegTree& tree, double radius_m)
 {
-  if (auto* grid = dynamic_cast<LabelledGridSearch*>(&tree))
-    grid->setSearchRadius(radius_m);
+#ifdef VSC_HAVE_NANOFLANN
+  if (auto* search = dynamic_cast<LabelledKdSearch*>(&tree))
+    search->setSearchRadius(radius_m);
+#else
+  (void)tree;
+  (void)radius_m;
+#endif
 }
 }  // namespace
 
+namespace
+{
+LabelledSearchFactory& searchFactory()
+{
+  static LabelledSearchFactory factory;
+  return factory;
+}
+}  // namespace
+
+void setLabelledSearchFactory(LabelledSearchFactory factory)
+{
+  searchFactory() = std::move(factory);
+}
+
 RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, bool grid)
 {
+  if (grid && searchFactory())
+    return searchFactory()(target);
+#ifdef VSC_HAVE_NANOFLANN
   if (grid)
   {
-    RegTree::Ptr search(new LabelledGridSearch());
+    RegTree::Ptr search(new LabelledKdSearch());
     search->setInputCloud(target);
     return search;
   }
+#endif
   RegTree::Ptr tree(new RegTree(false));
   tree->setEpsilon(static_cast<float>(epsilon));
   tree->setPointRepresentation(pcl::PointRepresentation<RegPoint>::ConstPtr(new LabelledRepresentation));

@@ -116,7 +116,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
   t.push_back(VSC_NUM("rescan_translation_tolerance_m", T::Double, "m", 0, 1, "outer loop stops when the estimate moves less than this ...", registration.rescan_translation_tolerance_m));
   t.push_back(VSC_NUM("rescan_rotation_tolerance_rad", T::Double, "rad", 0, 1, "... and turns less than this", registration.rescan_rotation_tolerance_rad));
-  t.push_back(VSC_NUM("grid_search", T::Bool, "", 0, 1, "nearest neighbours from a uniform grid of the virtual scan (exact within each stage's correspondence distance); false: PCL's kd-tree", registration.grid_search));
+  t.push_back(VSC_NUM("grid_search", T::Bool, "", 0, 1, "nearest neighbours from nanoflann KD-trees of the virtual scan, bounded by each stage's correspondence distance (exact); false: PCL's kd-tree", registration.grid_search));
   t.push_back(VSC_NUM("search_epsilon", T::Double, "", 0, 10, "kd-tree only: approximate nearest-neighbour search, a neighbour within (1 + this) times the nearest distance is accepted (0 = exact)", registration.search_epsilon));
   t.push_back(VSC_NUM("start_search", T::Bool, "", 0, 1, "refine the guess by a low-resolution depth-image search (turns up to about 10 deg) before ICP", registration.start_search));
   t.push_back(VSC_NUM("coarse_init", T::Bool, "", 0, 1, "try start hypotheses around the guess when the first solution scores badly", registration.coarse_init));

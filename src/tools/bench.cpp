@@ -10,6 +10,10 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
+#ifdef VSC_HAVE_NANOFLANN
+#include "core/labelled_kd_search.h"
+#endif
+#include "core/pipeline.h"
 #include "sim/realistic_world.h"
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
@@ -19,6 +23,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <functional>
 #include <ctime>
 #include <fstream>
 #include <iostream>
@@ -210,6 +216,208 @@ double peakRssMb()
   return usage.ru_maxrss / 1024.0;
 }
 
+
+#ifdef VSC_HAVE_NANOFLANN
+// ---- bench --search-timing: the registration's own searches, recorded and replayed ------------------------
+
+/// One call of the registration's target search: the query (base frame, metres, and its label), the radius the
+/// registration had selected (setSearchRadius, metres), and either a k-nearest search or a radius search.
+struct SearchOp
+{
+  float x, y, z, label;
+  double selected_radius_m;
+  double radius_m;  ///< radius searches only
+  int k;            ///< k of a nearest search; max_nn of a radius search
+  bool radius_search;
+};
+
+/// Every search made over one target (one tree of the calibrator).
+struct RecordedSearch
+{
+  vsc::RegCloud::ConstPtr target;
+  std::vector<SearchOp> ops;
+};
+
+/// The registration's search, recording each query before answering it.
+class RecordingSearch : public vsc::LabelledKdSearch
+{
+public:
+  explicit RecordingSearch(RecordedSearch* log) : log_(log) {}
+  using vsc::LabelledKdSearch::nearestKSearch;
+  using vsc::LabelledKdSearch::radiusSearch;
+  int nearestKSearch(const PointT& p, int k, vsc::SearchIndices& indices, std::vector<float>& sq) const override
+  {
+    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), 0.0, k, false});
+    return vsc::LabelledKdSearch::nearestKSearch(p, k, indices, sq);
+  }
+  int radiusSearch(const PointT& p, double radius, vsc::SearchIndices& indices, std::vector<float>& sq,
+                   unsigned int max_nn) const override
+  {
+    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), radius, static_cast<int>(max_nn), true});
+    return vsc::LabelledKdSearch::radiusSearch(p, radius, indices, sq, max_nn);
+  }
+
+private:
+  RecordedSearch* log_;
+};
+
+/// A search method under test: how to build it over a recorded target, how to select a radius.
+struct SearchMethod
+{
+  std::string name;
+  std::function<vsc::RegTree::Ptr(const RecordedSearch&)> build;
+  std::function<void(vsc::RegTree&, double)> select_radius;
+};
+
+/// The answers of one replay, to check that the methods agree: per op, the nearest squared distance (nearest
+/// searches, -1 for none) or the neighbour count (radius searches).
+struct ReplayTimes
+{
+  double build_ms = 0.0, query_ms = 0.0;
+};
+
+ReplayTimes replay(const SearchMethod& m, const RecordedSearch& rec, std::vector<float>* answers)
+{
+  using Clock = std::chrono::steady_clock;
+  ReplayTimes t;
+  auto t0 = Clock::now();
+  const vsc::RegTree::Ptr search = m.build(rec);
+  t.build_ms = msSince(t0);
+  vsc::SearchIndices indices;
+  std::vector<float> sq;
+  double selected = -1.0;
+  vsc::RegPoint q;
+  t0 = Clock::now();
+  for (const SearchOp& op : rec.ops)
+  {
+    if (op.selected_radius_m != selected)
+    {
+      m.select_radius(*search, op.selected_radius_m);
+      selected = op.selected_radius_m;
+    }
+    q.x = op.x;
+    q.y = op.y;
+    q.z = op.z;
+    q.intensity = op.label;
+    const int n = op.radius_search ? search->radiusSearch(q, op.radius_m, indices, sq, static_cast<unsigned>(op.k))
+                                   : search->nearestKSearch(q, op.k, indices, sq);
+    if (answers)
+      answers->push_back(op.radius_search ? static_cast<float>(n) : (n > 0 ? sq[0] : -1.0f));
+  }
+  t.query_ms = msSince(t0);
+  return t;
+}
+
+/// Replays every recorded search with each method, `repeats` times (the methods interleaved), and returns the
+/// figures as JSON; prints them as a table on `out` when given.
+Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, int repeats, std::FILE* out)
+{
+  auto distinctRadii = [](const RecordedSearch& rec) {
+    std::vector<double> radii;
+    for (const SearchOp& op : rec.ops)
+      if (op.selected_radius_m > 0.0 && std::find(radii.begin(), radii.end(), op.selected_radius_m) == radii.end())
+        radii.push_back(op.selected_radius_m);
+    return radii;
+  };
+  // The first is the registration's own (the reference of the ratios and of the agreement check).
+  const std::vector<SearchMethod> methods = {
+      {"nanoflann KD-tree, bounded by the radius",
+       [](const RecordedSearch& rec) {
+         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
+         s->setInputCloud(rec.target);
+         return s;
+       },
+       [](vsc::RegTree& s, double r) { static_cast<vsc::LabelledKdSearch&>(s).setSearchRadius(r); }},
+      {"nanoflann KD-tree, unbounded",
+       [](const RecordedSearch& rec) {
+         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
+         s->setInputCloud(rec.target);
+         return s;
+       },
+       [](vsc::RegTree&, double) {}},
+      {"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
+       [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
+       [](vsc::RegTree&, double) {}},
+  };
+  std::size_t nearest_ops = 0, radius_ops = 0, target_points = 0, radii = 0, max_radii = 0;
+  for (const auto& rec : recorded)
+  {
+    for (const SearchOp& op : rec->ops)
+      (op.radius_search ? radius_ops : nearest_ops) += 1;
+    target_points += rec->target->size();
+    const std::size_t n = distinctRadii(*rec).size();
+    radii += n;
+    max_radii = std::max(max_radii, n);
+  }
+  // Agreement with the first method (one replay): nearest distances equal, radius counts equal.
+  std::vector<std::vector<float>> answers(methods.size());
+  for (std::size_t m = 0; m < methods.size(); ++m)
+    for (const auto& rec : recorded)
+      replay(methods[m], *rec, &answers[m]);
+  std::vector<std::size_t> disagreements(methods.size(), 0);
+  for (std::size_t m = 1; m < methods.size(); ++m)
+    for (std::size_t i = 0; i < answers[0].size(); ++i)
+    {
+      const float a = answers[0][i], b = answers[m][i];
+      // Without a bound a "none" of the bounded search is a far neighbour: that is not a disagreement.
+      const bool unbounded_far = a < 0.0f && b >= 0.0f && methods[m].name.find("bounded by") == std::string::npos;
+      if (a != b && !unbounded_far)
+        ++disagreements[m];
+    }
+  std::vector<std::vector<double>> build(methods.size()), query(methods.size()), total(methods.size());
+  for (int r = 0; r < repeats; ++r)
+    for (std::size_t m = 0; m < methods.size(); ++m)
+    {
+      double b = 0.0, q = 0.0;
+      for (const auto& rec : recorded)
+      {
+        const ReplayTimes t = replay(methods[m], *rec, nullptr);
+        b += t.build_ms;
+        q += t.query_ms;
+      }
+      build[m].push_back(b);
+      query[m].push_back(q);
+      total[m].push_back(b + q);
+    }
+  Json out_methods;
+  if (out)
+    std::fprintf(out,
+                 "\nsearch timing: %zu targets (%zu points, %.1f distinct radii each, at most %zu), %zu nearest and %zu "
+                 "radius searches, replayed %d times; medians of the sums over all targets\n"
+                 "%-52s %10s %10s %10s %12s %10s %13s\n",
+                 recorded.size(), target_points, recorded.empty() ? 0.0 : static_cast<double>(radii) / recorded.size(),
+                 max_radii, nearest_ops, radius_ops, repeats, "method", "build_ms", "query_ms", "total_ms",
+                 "ns_per_query", "vs_first", "disagreements");
+  const double first_total = quantile(total[0], 0.5);
+  for (std::size_t m = 0; m < methods.size(); ++m)
+  {
+    const double b = quantile(build[m], 0.5), q = quantile(query[m], 0.5), t = quantile(total[m], 0.5);
+    const double per_query_ns = 1e6 * q / std::max<std::size_t>(1, nearest_ops + radius_ops);
+    if (out)
+      std::fprintf(out, "%-52s %10.2f %10.2f %10.2f %12.1f %9.2fx %13zu\n", methods[m].name.c_str(), b, q, t,
+                   per_query_ns, t / first_total, disagreements[m]);
+    Json j;
+    j.add("build_ms", b)
+        .add("query_ms", q)
+        .add("total_ms", t)
+        .add("ns_per_query", per_query_ns)
+        .add("total_over_first", t / first_total)
+        .add("build_ms_each_repeat", build[m])
+        .add("query_ms_each_repeat", query[m])
+        .add("disagreements_with_first", static_cast<int>(disagreements[m]));
+    out_methods.add(methods[m].name, j);
+  }
+  Json j;
+  j.add("targets", static_cast<int>(recorded.size()))
+      .add("target_points", static_cast<int>(target_points))
+      .add("nearest_searches", static_cast<int>(nearest_ops))
+      .add("radius_searches", static_cast<int>(radius_ops))
+      .add("repeats", repeats)
+      .add("methods", out_methods);
+  return j;
+}
+#endif  // VSC_HAVE_NANOFLANN
+
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
@@ -218,6 +426,8 @@ void usage()
                "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
                "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n"
                "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
+               "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
+               "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
                "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
@@ -228,7 +438,8 @@ int main(int argc, char** argv)
   std::string urdf = std::string(VSC_DEFAULT_URDF);
   int trials = 20, groups = 10;
   unsigned seed = 2026;
-  bool json = false, verbose = false;
+  bool json = false, verbose = false, search_timing = false;
+  int search_repeats = 7;
   std::string params;
   std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   std::vector<std::string> real_dirs;
@@ -254,6 +465,10 @@ int main(int argc, char** argv)
       seed = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--json")
       json = true;
+    else if (a == "--search-timing")
+      search_timing = true;
+    else if (a == "--search-repeats")
+      search_repeats = std::max(1, std::stoi(next()));
     else if (a == "--params")
       params = next();
     else if (a == "--verbose")
@@ -407,6 +622,26 @@ int main(int argc, char** argv)
     }
   }
 
+  // --search-timing: every target search the registration builds is recorded (its own search, logging its
+  // queries), to be replayed by each method after the suites.
+#ifdef VSC_HAVE_NANOFLANN
+  std::vector<std::unique_ptr<RecordedSearch>> recorded_searches;
+  if (search_timing)
+    vsc::setLabelledSearchFactory([&recorded_searches](const vsc::RegCloud::ConstPtr& target) {
+      recorded_searches.emplace_back(new RecordedSearch{target, {}});
+      vsc::RegTree::Ptr search(new RecordingSearch(recorded_searches.back().get()));
+      search->setInputCloud(target);
+      return search;
+    });
+#else
+  if (search_timing)
+  {
+    std::cerr << "bench: --search-timing needs nanoflann (this build has none)\n";
+    (void)search_repeats;
+    return 2;
+  }
+#endif
+
   std::map<std::string, std::map<std::string, Samples>> samples;  // the ideal suite
   std::vector<double> tracking_ms;
   const auto& names = model->activeJointNames();
@@ -557,6 +792,17 @@ int main(int argc, char** argv)
   if (suites.count("multi"))
     std::cerr << "\n";
 
+  Json search_json;
+#ifdef VSC_HAVE_NANOFLANN
+  if (search_timing)
+  {
+    vsc::setLabelledSearchFactory(nullptr);
+    std::cerr << "bench: replaying " << recorded_searches.size() << " recorded searches\n";
+    search_json = searchTiming(recorded_searches, search_repeats, json ? nullptr : stdout);
+    recorded_searches.clear();
+  }
+#endif
+
   auto medianP95 = [](const std::vector<double>& v) {
     Json j;
     j.add("median", quantile(v, 0.5)).add("p95", quantile(v, 0.95));
@@ -663,6 +909,8 @@ int main(int argc, char** argv)
           .add("single", levelJson(single_all));
       out.add("realistic_multi", rm);
     }
+    if (search_timing)
+      out.add("search_timing", search_json);
     Json secs;
     secs.add("ideal", ideal_s).add("realistic", realistic_s).add("multi", multi_s);
     out.add("suite_seconds", secs);

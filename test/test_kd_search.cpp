@@ -1,5 +1,6 @@
-// LabelledGridSearch against a brute force and against the labelled kd-tree inside pcl::IterativeClosestPoint.
-#include "../src/core/grid_search.h"
+// LabelledKdSearch (nanoflann) against a brute force and against the labelled kd-tree inside
+// pcl::IterativeClosestPoint.
+#include "../src/core/labelled_kd_search.h"
 
 #include <pcl/point_representation.h>
 #include <pcl/registration/icp.h>
@@ -21,29 +22,11 @@ using Point = pcl::PointXYZINormal;
 using Cloud = pcl::PointCloud<Point>;
 constexpr float kFloatMax = std::numeric_limits<float>::max();
 
-// The representation of makeLabelledTree.
-class LabelledRepresentation : public pcl::PointRepresentation<Point>
-{
-public:
-  LabelledRepresentation()
-  {
-    nr_dimensions_ = 4;
-    trivial_ = false;
-  }
-  void copyToFloatArray(const Point& p, float* out) const override
-  {
-    out[0] = p.x;
-    out[1] = p.y;
-    out[2] = p.z;
-    out[3] = p.intensity * 1000.0f;
-  }
-};
-
 pcl::search::KdTree<Point>::Ptr labelledKdTree(const Cloud::ConstPtr& target)
 {
   pcl::search::KdTree<Point>::Ptr tree(new pcl::search::KdTree<Point>(false));
   tree->setEpsilon(0.0f);
-  tree->setPointRepresentation(pcl::PointRepresentation<Point>::ConstPtr(new LabelledRepresentation));
+  tree->setPointRepresentation(pcl::PointRepresentation<Point>::ConstPtr(new vsc::LabelledRepresentation));
   tree->setInputCloud(target);
   return tree;
 }
@@ -86,17 +69,17 @@ float bruteNearest(const Cloud& cloud, const Point& q, const std::vector<int>* s
   return best;
 }
 
-// Checks the nearestKSearch contract for one query.
-void expectNearest(const vsc::LabelledGridSearch& grid, const Cloud& cloud, const Point& q, double r,
+// Checks the nearestKSearch contract for one query (r <= 0: no bound).
+void expectNearest(const vsc::LabelledKdSearch& search, const Cloud& cloud, const Point& q, double r,
                    const std::vector<int>* subset = nullptr)
 {
   vsc::SearchIndices idx;
   std::vector<float> d;
-  const int found = grid.nearestKSearch(q, 1, idx, d);
+  const int found = search.nearestKSearch(q, 1, idx, d);
   ASSERT_EQ(idx.size(), 1u);
   ASSERT_EQ(d.size(), 1u);
   const float best = bruteNearest(cloud, q, subset);
-  if (static_cast<double>(best) <= r * r)
+  if (std::isfinite(best) && (r <= 0.0 || static_cast<double>(best) <= r * r))
   {
     ASSERT_EQ(found, 1) << "r " << r << " q " << q.x << " " << q.y << " " << q.z << " best " << std::sqrt(best);
     ASSERT_EQ(d[0], best);
@@ -226,58 +209,32 @@ Eigen::Matrix4f smallTransform()
 }
 }  // namespace
 
-TEST(LabelledGridSearch, MatchesBruteForceAtSeveralRadii)
+TEST(LabelledKdSearch, MatchesBruteForceAtSeveralRadii)
 {
   std::mt19937 rng(7);
   for (int labels : {2, 3})
   {
     const Cloud::Ptr cloud = randomCloud(rng, 4000, labels);
-    vsc::LabelledGridSearch grid;
-    grid.setInputCloud(cloud);
+    vsc::LabelledKdSearch search;
+    search.setInputCloud(cloud);
+    EXPECT_EQ(search.labelCount(), static_cast<std::size_t>(labels));
     const std::vector<Point> queries = randomQueries(rng, *cloud, 3000, labels);
-    for (double r : {0.15, 0.06, 0.025, 0.012, 0.5})
+    for (double r : {0.15, 0.06, 0.025, 0.012, 0.5, 0.0})
     {
-      grid.setSearchRadius(r);
+      search.setSearchRadius(r);
+      EXPECT_EQ(search.getSearchRadius(), r);
       for (const Point& q : queries)
-        expectNearest(grid, *cloud, q, r);
-      EXPECT_GT(grid.cellSize(0.0f), 0.0);
-      EXPECT_EQ(grid.cellSize(static_cast<float>(labels)), 0.0);
+        expectNearest(search, *cloud, q, r);
     }
-    EXPECT_EQ(grid.cachedGridCount(), 5u);
   }
 }
 
-TEST(LabelledGridSearch, CachesGridsPerRadius)
-{
-  std::mt19937 rng(3);
-  const Cloud::Ptr cloud = randomCloud(rng, 500, 2);
-  vsc::LabelledGridSearch grid(0.15);
-  grid.setInputCloud(cloud);
-  const std::vector<Point> queries = randomQueries(rng, *cloud, 200, 2);
-  for (int pass = 0; pass < 3; ++pass)
-    for (double r : {0.15, 0.06, 0.025, 0.012})
-    {
-      grid.setSearchRadius(r);
-      for (const Point& q : queries)
-        expectNearest(grid, *cloud, q, r);
-    }
-  EXPECT_EQ(grid.cachedGridCount(), 4u);
-  grid.setInputCloud(cloud);
-  EXPECT_EQ(grid.cachedGridCount(), 0u);
-  for (int i = 0; i < 12; ++i)
-  {
-    grid.setSearchRadius(0.01 * (i + 1));
-    expectNearest(grid, *cloud, queries[i], 0.01 * (i + 1));
-  }
-  EXPECT_EQ(grid.cachedGridCount(), vsc::LabelledGridSearch::kMaxCachedRadii);
-}
-
-TEST(LabelledGridSearch, EmptyCloudAndNoValidPoint)
+TEST(LabelledKdSearch, EmptyCloudAndNoValidPoint)
 {
   const Point q = makePoint(0.0f, 0.0f, 0.0f, 0.0f);
   vsc::SearchIndices idx;
   std::vector<float> d;
-  vsc::LabelledGridSearch unset(0.1);
+  vsc::LabelledKdSearch unset(0.1);
   EXPECT_EQ(unset.nearestKSearch(q, 1, idx, d), 0);
   ASSERT_EQ(d.size(), 1u);
   EXPECT_EQ(d[0], kFloatMax);
@@ -287,46 +244,46 @@ TEST(LabelledGridSearch, EmptyCloudAndNoValidPoint)
   invalid->push_back(makePoint(nan, 0.0f, 0.0f, 0.0f));
   invalid->push_back(makePoint(0.0f, 0.0f, 0.0f, nan));
   for (const Cloud::Ptr& cloud : {empty, invalid})
-    for (double r : {0.1, 0.0})  // grid, and the kd-tree fallback
+    for (double r : {0.1, 0.0})  // bounded, and unbounded
     {
-      vsc::LabelledGridSearch grid(r);
-      grid.setInputCloud(cloud);
-      EXPECT_EQ(grid.nearestKSearch(q, 1, idx, d), 0);
+      vsc::LabelledKdSearch search(r);
+      search.setInputCloud(cloud);
+      EXPECT_EQ(search.nearestKSearch(q, 1, idx, d), 0);
       ASSERT_EQ(idx.size(), 1u);
       EXPECT_EQ(idx[0], 0);
       EXPECT_EQ(d[0], kFloatMax);
-      EXPECT_EQ(grid.nearestKSearch(q, 3, idx, d), 0);
-      EXPECT_EQ(grid.radiusSearch(q, 0.05, idx, d), 0);
+      EXPECT_EQ(search.nearestKSearch(q, 3, idx, d), 0);
+      EXPECT_EQ(search.radiusSearch(q, 0.05, idx, d), 0);
       EXPECT_TRUE(idx.empty());
     }
 }
 
-TEST(LabelledGridSearch, OnePoint)
+TEST(LabelledKdSearch, OnePoint)
 {
   Cloud::Ptr cloud(new Cloud);
   cloud->push_back(makePoint(0.5f, -0.2f, 1.0f, 2.0f));
-  vsc::LabelledGridSearch grid(0.05);
-  grid.setInputCloud(cloud);
+  vsc::LabelledKdSearch search(0.05);
+  search.setInputCloud(cloud);
   for (float dx : {0.0f, 0.01f, -0.03f, 0.049f, 0.051f, 0.2f, -5.0f})
     for (float label : {2.0f, 1.0f})
-      expectNearest(grid, *cloud, makePoint(0.5f + dx, -0.2f + dx * 0.3f, 1.0f - dx * 0.2f, label), 0.05);
+      expectNearest(search, *cloud, makePoint(0.5f + dx, -0.2f + dx * 0.3f, 1.0f - dx * 0.2f, label), 0.05);
   const float nan = std::numeric_limits<float>::quiet_NaN();
   vsc::SearchIndices idx;
   std::vector<float> d;
-  EXPECT_EQ(grid.nearestKSearch(makePoint(nan, -0.2f, 1.0f, 2.0f), 1, idx, d), 0);
+  EXPECT_EQ(search.nearestKSearch(makePoint(nan, -0.2f, 1.0f, 2.0f), 1, idx, d), 0);
   EXPECT_EQ(d[0], kFloatMax);
-  EXPECT_EQ(grid.nearestKSearch(makePoint(0.5f, -0.2f, 1.0f, nan), 1, idx, d), 0);
+  EXPECT_EQ(search.nearestKSearch(makePoint(0.5f, -0.2f, 1.0f, nan), 1, idx, d), 0);
 }
 
-TEST(LabelledGridSearch, QueriesOutsideTheBoundingBox)
+TEST(LabelledKdSearch, QueriesOutsideTheBoundingBox)
 {
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(0.0f, 1.0f), out(-0.04f, 0.04f);
   Cloud::Ptr cloud(new Cloud);
   for (int i = 0; i < 1000; ++i)
     cloud->push_back(makePoint(u(rng), u(rng), u(rng), static_cast<float>(i % 2)));
-  vsc::LabelledGridSearch grid(0.03);
-  grid.setInputCloud(cloud);
+  vsc::LabelledKdSearch search(0.03);
+  search.setInputCloud(cloud);
   for (int i = 0; i < 3000; ++i)
   {
     // On a face of the unit box, pushed out (or in) by up to 4 cm.
@@ -334,18 +291,18 @@ TEST(LabelledGridSearch, QueriesOutsideTheBoundingBox)
     const int axis = i % 3;
     float* c = axis == 0 ? &q.x : axis == 1 ? &q.y : &q.z;
     *c = (i % 6 < 3 ? 0.0f : 1.0f) + out(rng);
-    expectNearest(grid, *cloud, q, 0.03);
+    expectNearest(search, *cloud, q, 0.03);
   }
   for (float big : {1e3f, -1e6f, 1e30f, std::numeric_limits<float>::infinity()})
-    expectNearest(grid, *cloud, makePoint(big, 0.5f, 0.5f, 0.0f), 0.03);
+    expectNearest(search, *cloud, makePoint(big, 0.5f, 0.5f, 0.0f), 0.03);
 }
 
-TEST(LabelledGridSearch, CellBudgetKeepsResultsExact)
+TEST(LabelledKdSearch, ClustersFarApart)
 {
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
   Cloud::Ptr cloud(new Cloud);
-  // A few dense clusters spread over a 2 km box: at r = 1 cm that would be 8e15 cells.
+  // A few dense clusters spread over a 2 km box.
   for (int c = 0; c < 8; ++c)
   {
     const Eigen::Vector3f centre(1000.0f * (c & 1 ? 1 : -1), 1000.0f * (c & 2 ? 1 : -1), 1000.0f * (c & 4 ? 1 : -1));
@@ -353,9 +310,8 @@ TEST(LabelledGridSearch, CellBudgetKeepsResultsExact)
       cloud->push_back(makePoint(centre.x() + 0.1f * u(rng), centre.y() + 0.1f * u(rng), centre.z() + 0.1f * u(rng),
                                  static_cast<float>(i % 3)));
   }
-  vsc::LabelledGridSearch grid(0.01);
-  grid.setInputCloud(cloud);
-  EXPECT_GT(grid.cellSize(0.0f), 1.0);
+  vsc::LabelledKdSearch search(0.01);
+  search.setInputCloud(cloud);
   std::uniform_int_distribution<std::size_t> pick(0, cloud->size() - 1);
   for (int i = 0; i < 2000; ++i)
   {
@@ -363,11 +319,11 @@ TEST(LabelledGridSearch, CellBudgetKeepsResultsExact)
     q.x += 0.01f * u(rng);
     q.y += 0.01f * u(rng);
     q.z += 0.01f * u(rng);
-    expectNearest(grid, *cloud, q, 0.01);
+    expectNearest(search, *cloud, q, 0.01);
   }
 }
 
-TEST(LabelledGridSearch, IndicesSubset)
+TEST(LabelledKdSearch, IndicesSubset)
 {
   std::mt19937 rng(13);
   const Cloud::Ptr cloud = randomCloud(rng, 2000, 3);
@@ -375,19 +331,19 @@ TEST(LabelledGridSearch, IndicesSubset)
   for (std::size_t i = 0; i < cloud->size(); i += 3)
     subset->push_back(static_cast<int>(i));
   const std::vector<int> plain(subset->begin(), subset->end());
-  vsc::LabelledGridSearch grid(0.06);
-  grid.setInputCloud(cloud, subset);
+  vsc::LabelledKdSearch search(0.06);
+  search.setInputCloud(cloud, subset);
   for (const Point& q : randomQueries(rng, *cloud, 2000, 3))
-    expectNearest(grid, *cloud, q, 0.06, &plain);
+    expectNearest(search, *cloud, q, 0.06, &plain);
 }
 
-TEST(LabelledGridSearch, OtherSearchMethods)
+TEST(LabelledKdSearch, OtherSearchMethods)
 {
   std::mt19937 rng(17);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 3);
-  vsc::LabelledGridSearch grid(0.1);
-  grid.setInputCloud(cloud);
-  grid.setSortedResults(true);
+  vsc::LabelledKdSearch search(0.1);
+  search.setInputCloud(cloud);
+  search.setSortedResults(true);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
   vsc::SearchIndices idx, ref_idx;
   std::vector<float> d, ref_d;
@@ -395,7 +351,7 @@ TEST(LabelledGridSearch, OtherSearchMethods)
   // By index: the point itself (or no neighbour for an invalid one).
   for (int i = 0; i < static_cast<int>(cloud->size()); i += 7)
   {
-    const int found = grid.nearestKSearch(i, 1, idx, d);
+    const int found = search.nearestKSearch(i, 1, idx, d);
     if (valid((*cloud)[i]))
     {
       ASSERT_EQ(found, 1);
@@ -404,22 +360,34 @@ TEST(LabelledGridSearch, OtherSearchMethods)
     }
     else
       EXPECT_EQ(found, 0);
-    EXPECT_EQ(grid.nearestKSearch(*cloud, i, 1, idx, d), found);
+    EXPECT_EQ(search.nearestKSearch(*cloud, i, 1, idx, d), found);
   }
 
   const std::vector<Point> queries = randomQueries(rng, *cloud, 500, 3);
   for (const Point& q : queries)
   {
-    // k > 1 and radius searches beyond the cell size: the kd-tree answers.
-    const int k = grid.nearestKSearch(q, 4, idx, d);
-    const int ref_k = tree->nearestKSearch(q, 4, ref_idx, ref_d);
-    ASSERT_EQ(k, ref_k);
+    // k > 1 within the radius: the k nearest of the label within 0.1 m, nearest first.
+    const int k = search.nearestKSearch(q, 4, idx, d);
+    std::vector<float> within;
+    for (const Point& p : *cloud)
+      if (valid(p) && p.intensity == q.intensity && sqrDistance(p, q) <= 0.01f)
+        within.push_back(sqrDistance(p, q));
+    std::sort(within.begin(), within.end());
+    ASSERT_EQ(k, static_cast<int>(std::min<std::size_t>(4, within.size())));
     for (int j = 0; j < k; ++j)
-      EXPECT_EQ(d[j], ref_d[j]);
+    {
+      EXPECT_EQ(d[j], within[j]);
+      EXPECT_EQ(sqrDistance((*cloud)[idx[j]], q), d[j]);
+    }
+    if (k == 0)
+    {
+      ASSERT_EQ(d.size(), 1u);
+      EXPECT_EQ(d[0], kFloatMax);
+    }
 
     for (double radius : {0.02, 0.1, 0.3})
     {
-      const int n = grid.radiusSearch(q, radius, idx, d);
+      const int n = search.radiusSearch(q, radius, idx, d);
       std::vector<float> brute;
       for (const Point& p : *cloud)
         if (valid(p) && p.intensity == q.intensity && sqrDistance(p, q) <= static_cast<float>(radius * radius))
@@ -431,7 +399,7 @@ TEST(LabelledGridSearch, OtherSearchMethods)
         EXPECT_FLOAT_EQ(d[j], brute[j]);
         EXPECT_EQ((*cloud)[idx[j]].intensity, q.intensity);
       }
-      const int capped = grid.radiusSearch(q, radius, idx, d, 2);
+      const int capped = search.radiusSearch(q, radius, idx, d, 2);
       EXPECT_EQ(capped, std::min(n, 2));
       for (int j = 0; j < capped; ++j)
         EXPECT_FLOAT_EQ(d[j], brute[j]);
@@ -439,24 +407,37 @@ TEST(LabelledGridSearch, OtherSearchMethods)
   }
 }
 
-TEST(LabelledGridSearch, NoRadiusBehavesLikeTheLabelledKdTree)
+TEST(LabelledKdSearch, NoRadiusBehavesLikeTheLabelledKdTree)
 {
   std::mt19937 rng(19);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 2);
-  vsc::LabelledGridSearch grid;
-  grid.setInputCloud(cloud);
+  vsc::LabelledKdSearch search;
+  search.setInputCloud(cloud);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
   vsc::SearchIndices idx, ref_idx;
   std::vector<float> d, ref_d;
+  int absent = 0;
   for (const Point& q : randomQueries(rng, *cloud, 500, 2))
-  {
-    ASSERT_EQ(grid.nearestKSearch(q, 1, idx, d), tree->nearestKSearch(q, 1, ref_idx, ref_d));
-    EXPECT_EQ(idx, ref_idx);
-    EXPECT_EQ(d, ref_d);
-  }
+    for (int k : {1, 4})
+    {
+      if (q.intensity >= 2.0f)
+      {
+        // A label without points: no neighbour (the 4-D tree would give one of another label, 1000 m away).
+        EXPECT_EQ(search.nearestKSearch(q, k, idx, d), 0);
+        ASSERT_EQ(d.size(), 1u);
+        EXPECT_EQ(d[0], kFloatMax);
+        ++absent;
+        continue;
+      }
+      ASSERT_EQ(search.nearestKSearch(q, k, idx, d), tree->nearestKSearch(q, k, ref_idx, ref_d));
+      EXPECT_EQ(d, ref_d);
+      for (std::size_t j = 0; j < idx.size(); ++j)  // ties may pick another point at the same distance
+        EXPECT_EQ(sqrDistance((*cloud)[idx[j]], q), sqrDistance((*cloud)[ref_idx[j]], q));
+    }
+  EXPECT_GT(absent, 0) << "the queries include a label without points";
 }
 
-TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
+TEST(LabelledKdSearch, IcpGivesTheKdTreeResult)
 {
   std::mt19937 rng(23);
   const Eigen::Matrix4f T_true = smallTransform();
@@ -464,7 +445,7 @@ TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
   labelledPair(rng, 700, T_true, source, target);
   const std::vector<double> schedule = {0.15, 0.06, 0.025, 0.012};
 
-  auto run = [&](const pcl::search::KdTree<Point>::Ptr& tree, vsc::LabelledGridSearch* grid) {
+  auto run = [&](const pcl::search::KdTree<Point>::Ptr& tree, vsc::LabelledKdSearch* search) {
     pcl::IterativeClosestPoint<Point, Point> icp;
     icp.setInputSource(source);
     icp.setInputTarget(target);
@@ -478,8 +459,8 @@ TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
     Cloud aligned;
     for (double distance : schedule)
     {
-      if (grid)
-        grid->setSearchRadius(distance);
+      if (search)
+        search->setSearchRadius(distance);
       icp.setMaxCorrespondenceDistance(distance);
       icp.align(aligned, T);
       T = icp.getFinalTransformation();
@@ -488,70 +469,13 @@ TEST(LabelledGridSearch, IcpGivesTheKdTreeResult)
   };
 
   const Eigen::Matrix4f T_tree = run(labelledKdTree(target), nullptr);
-  vsc::LabelledGridSearch::Ptr grid(new vsc::LabelledGridSearch);
-  grid->setInputCloud(target);
-  const Eigen::Matrix4f T_grid = run(grid, grid.get());
-  EXPECT_LT((T_tree - T_grid).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\ngrid\n" << T_grid;
+  vsc::LabelledKdSearch::Ptr search(new vsc::LabelledKdSearch);
+  search->setInputCloud(target);
+  const Eigen::Matrix4f T_search = run(search, search.get());
+  EXPECT_LT((T_tree - T_search).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\nnanoflann\n" << T_search;
   // Sanity: the registration recovers the transform.
-  EXPECT_LT((T_grid.topRightCorner<3, 1>() - T_true.topRightCorner<3, 1>()).norm(), 2e-3);
-  EXPECT_LT((T_grid.topLeftCorner<3, 3>() - T_true.topLeftCorner<3, 3>()).norm(), 1e-2);
-}
-
-TEST(LabelledGridSearch, Timing)
-{
-  using Clock = std::chrono::steady_clock;
-  double checksum = 0.0;
-  for (int per_label : {667, 6667})  // ~2000 and ~20000 target points
-  {
-    std::mt19937 rng(29);
-    Cloud::Ptr source, target;
-    labelledPair(rng, per_label, smallTransform(), source, target);
-    // ICP-like queries: the source at the identity, 1-4 cm from the target.
-    std::vector<Point> queries;
-    for (std::size_t i = 0; i < source->size() && queries.size() < 1500; i += source->size() / 1500)
-      queries.push_back((*source)[i]);
-    const int repeats = per_label > 1000 ? 100 : 200;
-    vsc::SearchIndices idx(1);
-    std::vector<float> d(1);
-
-    const auto t0 = Clock::now();
-    const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(target);
-    const auto t1 = Clock::now();
-    for (int r = 0; r < repeats; ++r)
-      for (const Point& q : queries)
-      {
-        tree->nearestKSearch(q, 1, idx, d);
-        checksum += d[0] < 1.0f ? d[0] : 0.0f;
-      }
-    const auto t2 = Clock::now();
-    const double n = static_cast<double>(repeats) * queries.size();
-    const double tree_qps = n / std::chrono::duration<double>(t2 - t1).count();
-    std::printf("[timing] %zu target points, %zu queries x %d: kd-tree build %.2f ms, %.0f queries/s\n",
-                target->size(), queries.size(), repeats, std::chrono::duration<double, std::milli>(t1 - t0).count(),
-                tree_qps);
-
-    vsc::LabelledGridSearch grid;
-    grid.setInputCloud(target);
-    for (double radius : {0.15, 0.06, 0.025, 0.012})
-    {
-      const auto g0 = Clock::now();
-      grid.setSearchRadius(radius);
-      grid.nearestKSearch(queries[0], 1, idx, d);  // builds the grid
-      const auto g1 = Clock::now();
-      for (int r = 0; r < repeats; ++r)
-        for (const Point& q : queries)
-        {
-          grid.nearestKSearch(q, 1, idx, d);
-          checksum += d[0] < 1.0f ? d[0] : 0.0f;
-        }
-      const auto g2 = Clock::now();
-      const double grid_qps = n / std::chrono::duration<double>(g2 - g1).count();
-      std::printf("[timing]   grid r = %.3f m (cell %.4f m): build %.2f ms, %.0f queries/s, %.1fx the kd-tree\n",
-                  radius, grid.cellSize(0.0f), std::chrono::duration<double, std::milli>(g1 - g0).count(), grid_qps,
-                  grid_qps / tree_qps);
-    }
-  }
-  EXPECT_GT(checksum, 0.0);
+  EXPECT_LT((T_search.topRightCorner<3, 1>() - T_true.topRightCorner<3, 1>()).norm(), 2e-3);
+  EXPECT_LT((T_search.topLeftCorner<3, 3>() - T_true.topLeftCorner<3, 3>()).norm(), 1e-2);
 }
 
 int main(int argc, char** argv)
