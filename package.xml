@@ -30,8 +30,10 @@
   <depend>urdfdom_headers</depend>
   <depend>assimp</depend>
   <depend>yaml-cpp</depend>
-  <depend>zlib</depend>
-  <depend>libpng-dev</depend>
+  <depend>libopencv-dev</depend>
+  <!-- nanoflann (header only): the registration's neighbour search. The rosdep key maps Ubuntu 20.04 to nothing
+       (no such package there); without the header the build falls back to PCL's kd-tree (see README) -->
+  <build_depend>libnanoflann-dev</build_depend>
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
@@ -44,6 +46,8 @@
   <exec_depend>rostopic</exec_depend>
   <depend>tf2_msgs</depend>
   <depend>rosbag_storage</depend>
+  <!-- scripts/plot_bench.py draws the charts of the JSON of bench -->
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>rosunit</test_depend>

@@ -10,16 +10,22 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
+#ifdef VSC_HAVE_NANOFLANN
+#include "core/labelled_kd_search.h"
+#endif
+#include "core/pipeline.h"
 #include "sim/realistic_world.h"
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/image_report.h"
 #include "virtual_sensor_calibration/kinect_simulator.h"
 
 #include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <functional>
+#include <ctime>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -192,6 +198,17 @@ bool switchOff(const std::string& list, vsc::sim::RealisticWorldSettings& w)
   return true;
 }
 
+/// The current time, UTC, ISO 8601 to the second ("2026-12-13T09:41:00Z").
+std::string utcNow()
+{
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return buf;
+}
+
 double peakRssMb()
 {
   struct rusage usage;
@@ -199,14 +216,219 @@ double peakRssMb()
   return usage.ru_maxrss / 1024.0;
 }
 
+
+#ifdef VSC_HAVE_NANOFLANN
+// ---- bench --search-timing: the registration's own searches, recorded and replayed ------------------------
+
+/// One call of the registration's target search: the query (base frame, metres, and its label), the radius the
+/// registration had selected (setSearchRadius, metres), and either a k-nearest search or a radius search.
+struct SearchOp
+{
+  float x, y, z, label;
+  double selected_radius_m;
+  double radius_m;  ///< radius searches only
+  int k;            ///< k of a nearest search; max_nn of a radius search
+  bool radius_search;
+};
+
+/// Every search made over one target (one tree of the calibrator).
+struct RecordedSearch
+{
+  vsc::RegCloud::ConstPtr target;
+  std::vector<SearchOp> ops;
+};
+
+/// The registration's search, recording each query before answering it.
+class RecordingSearch : public vsc::LabelledKdSearch
+{
+public:
+  explicit RecordingSearch(RecordedSearch* log) : log_(log) {}
+  using vsc::LabelledKdSearch::nearestKSearch;
+  using vsc::LabelledKdSearch::radiusSearch;
+  int nearestKSearch(const PointT& p, int k, vsc::SearchIndices& indices, std::vector<float>& sq) const override
+  {
+    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), 0.0, k, false});
+    return vsc::LabelledKdSearch::nearestKSearch(p, k, indices, sq);
+  }
+  int radiusSearch(const PointT& p, double radius, vsc::SearchIndices& indices, std::vector<float>& sq,
+                   unsigned int max_nn) const override
+  {
+    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), radius, static_cast<int>(max_nn), true});
+    return vsc::LabelledKdSearch::radiusSearch(p, radius, indices, sq, max_nn);
+  }
+
+private:
+  RecordedSearch* log_;
+};
+
+/// A search method under test: how to build it over a recorded target, how to select a radius.
+struct SearchMethod
+{
+  std::string name;
+  std::function<vsc::RegTree::Ptr(const RecordedSearch&)> build;
+  std::function<void(vsc::RegTree&, double)> select_radius;
+};
+
+/// The answers of one replay, to check that the methods agree: per op, the nearest squared distance (nearest
+/// searches, -1 for none) or the neighbour count (radius searches).
+struct ReplayTimes
+{
+  double build_ms = 0.0, query_ms = 0.0;
+};
+
+ReplayTimes replay(const SearchMethod& m, const RecordedSearch& rec, std::vector<float>* answers)
+{
+  using Clock = std::chrono::steady_clock;
+  ReplayTimes t;
+  auto t0 = Clock::now();
+  const vsc::RegTree::Ptr search = m.build(rec);
+  t.build_ms = msSince(t0);
+  vsc::SearchIndices indices;
+  std::vector<float> sq;
+  double selected = -1.0;
+  vsc::RegPoint q;
+  t0 = Clock::now();
+  for (const SearchOp& op : rec.ops)
+  {
+    if (op.selected_radius_m != selected)
+    {
+      m.select_radius(*search, op.selected_radius_m);
+      selected = op.selected_radius_m;
+    }
+    q.x = op.x;
+    q.y = op.y;
+    q.z = op.z;
+    q.intensity = op.label;
+    const int n = op.radius_search ? search->radiusSearch(q, op.radius_m, indices, sq, static_cast<unsigned>(op.k))
+                                   : search->nearestKSearch(q, op.k, indices, sq);
+    if (answers)
+      answers->push_back(op.radius_search ? static_cast<float>(n) : (n > 0 ? sq[0] : -1.0f));
+  }
+  t.query_ms = msSince(t0);
+  return t;
+}
+
+/// Replays every recorded search with each method, `repeats` times (the methods interleaved), and returns the
+/// figures as JSON; prints them as a table on `out` when given.
+Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, int repeats, std::FILE* out)
+{
+  auto distinctRadii = [](const RecordedSearch& rec) {
+    std::vector<double> radii;
+    for (const SearchOp& op : rec.ops)
+      if (op.selected_radius_m > 0.0 && std::find(radii.begin(), radii.end(), op.selected_radius_m) == radii.end())
+        radii.push_back(op.selected_radius_m);
+    return radii;
+  };
+  // The first is the registration's own (the reference of the ratios and of the agreement check).
+  const std::vector<SearchMethod> methods = {
+      {"nanoflann KD-tree, bounded by the radius",
+       [](const RecordedSearch& rec) {
+         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
+         s->setInputCloud(rec.target);
+         return s;
+       },
+       [](vsc::RegTree& s, double r) { static_cast<vsc::LabelledKdSearch&>(s).setSearchRadius(r); }},
+      {"nanoflann KD-tree, unbounded",
+       [](const RecordedSearch& rec) {
+         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
+         s->setInputCloud(rec.target);
+         return s;
+       },
+       [](vsc::RegTree&, double) {}},
+      {"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
+       [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
+       [](vsc::RegTree&, double) {}},
+  };
+  std::size_t nearest_ops = 0, radius_ops = 0, target_points = 0, radii = 0, max_radii = 0;
+  for (const auto& rec : recorded)
+  {
+    for (const SearchOp& op : rec->ops)
+      (op.radius_search ? radius_ops : nearest_ops) += 1;
+    target_points += rec->target->size();
+    const std::size_t n = distinctRadii(*rec).size();
+    radii += n;
+    max_radii = std::max(max_radii, n);
+  }
+  // Agreement with the first method (one replay): nearest distances equal, radius counts equal.
+  std::vector<std::vector<float>> answers(methods.size());
+  for (std::size_t m = 0; m < methods.size(); ++m)
+    for (const auto& rec : recorded)
+      replay(methods[m], *rec, &answers[m]);
+  std::vector<std::size_t> disagreements(methods.size(), 0);
+  for (std::size_t m = 1; m < methods.size(); ++m)
+    for (std::size_t i = 0; i < answers[0].size(); ++i)
+    {
+      const float a = answers[0][i], b = answers[m][i];
+      // Without a bound a "none" of the bounded search is a far neighbour: that is not a disagreement.
+      const bool unbounded_far = a < 0.0f && b >= 0.0f && methods[m].name.find("bounded by") == std::string::npos;
+      if (a != b && !unbounded_far)
+        ++disagreements[m];
+    }
+  std::vector<std::vector<double>> build(methods.size()), query(methods.size()), total(methods.size());
+  for (int r = 0; r < repeats; ++r)
+    for (std::size_t m = 0; m < methods.size(); ++m)
+    {
+      double b = 0.0, q = 0.0;
+      for (const auto& rec : recorded)
+      {
+        const ReplayTimes t = replay(methods[m], *rec, nullptr);
+        b += t.build_ms;
+        q += t.query_ms;
+      }
+      build[m].push_back(b);
+      query[m].push_back(q);
+      total[m].push_back(b + q);
+    }
+  Json out_methods;
+  if (out)
+    std::fprintf(out,
+                 "\nsearch timing: %zu targets (%zu points, %.1f distinct radii each, at most %zu), %zu nearest and %zu "
+                 "radius searches, replayed %d times; medians of the sums over all targets\n"
+                 "%-52s %10s %10s %10s %12s %10s %13s\n",
+                 recorded.size(), target_points, recorded.empty() ? 0.0 : static_cast<double>(radii) / recorded.size(),
+                 max_radii, nearest_ops, radius_ops, repeats, "method", "build_ms", "query_ms", "total_ms",
+                 "ns_per_query", "vs_first", "disagreements");
+  const double first_total = quantile(total[0], 0.5);
+  for (std::size_t m = 0; m < methods.size(); ++m)
+  {
+    const double b = quantile(build[m], 0.5), q = quantile(query[m], 0.5), t = quantile(total[m], 0.5);
+    const double per_query_ns = 1e6 * q / std::max<std::size_t>(1, nearest_ops + radius_ops);
+    if (out)
+      std::fprintf(out, "%-52s %10.2f %10.2f %10.2f %12.1f %9.2fx %13zu\n", methods[m].name.c_str(), b, q, t,
+                   per_query_ns, t / first_total, disagreements[m]);
+    Json j;
+    j.add("build_ms", b)
+        .add("query_ms", q)
+        .add("total_ms", t)
+        .add("ns_per_query", per_query_ns)
+        .add("total_over_first", t / first_total)
+        .add("build_ms_each_repeat", build[m])
+        .add("query_ms_each_repeat", query[m])
+        .add("disagreements_with_first", static_cast<int>(disagreements[m]));
+    out_methods.add(methods[m].name, j);
+  }
+  Json j;
+  j.add("targets", static_cast<int>(recorded.size()))
+      .add("target_points", static_cast<int>(target_points))
+      .add("nearest_searches", static_cast<int>(nearest_ops))
+      .add("radius_searches", static_cast<int>(radius_ops))
+      .add("repeats", repeats)
+      .add("methods", out_methods);
+  return j;
+}
+#endif  // VSC_HAVE_NANOFLANN
+
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
                "             [--suite ideal,realistic,multi] [--groups N] (multi-frame groups of 5 frames)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
-               "             [--plot DIR] [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
+               "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
                "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n"
-               "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n";
+               "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
+               "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
+               "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
+               "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
 
@@ -216,9 +438,10 @@ int main(int argc, char** argv)
   std::string urdf = std::string(VSC_DEFAULT_URDF);
   int trials = 20, groups = 10;
   unsigned seed = 2026;
-  bool json = false, verbose = false;
+  bool json = false, verbose = false, search_timing = false;
+  int search_repeats = 7;
   std::string params;
-  std::string plot_dir, level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
+  std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   std::vector<std::string> real_dirs;
   bool real_singles_only = false;
   for (int i = 1; i < argc; ++i)
@@ -242,8 +465,10 @@ int main(int argc, char** argv)
       seed = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--json")
       json = true;
-    else if (a == "--plot")
-      plot_dir = next();
+    else if (a == "--search-timing")
+      search_timing = true;
+    else if (a == "--search-repeats")
+      search_repeats = std::max(1, std::stoi(next()));
     else if (a == "--params")
       params = next();
     else if (a == "--verbose")
@@ -345,7 +570,10 @@ int main(int argc, char** argv)
     if (json)
     {
       Json out;
-      out.add("machine", std::string(VSC_MACHINE_DESCRIPTION)).add("real", real).add("peak_rss_mb", peakRssMb());
+      out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
+          .add("date", utcNow())
+          .add("real", real)
+          .add("peak_rss_mb", peakRssMb());
       std::cout << out.str() << std::endl;
     }
     else
@@ -394,15 +622,28 @@ int main(int argc, char** argv)
     }
   }
 
+  // --search-timing: every target search the registration builds is recorded (its own search, logging its
+  // queries), to be replayed by each method after the suites.
+#ifdef VSC_HAVE_NANOFLANN
+  std::vector<std::unique_ptr<RecordedSearch>> recorded_searches;
+  if (search_timing)
+    vsc::setLabelledSearchFactory([&recorded_searches](const vsc::RegCloud::ConstPtr& target) {
+      recorded_searches.emplace_back(new RecordedSearch{target, {}});
+      vsc::RegTree::Ptr search(new RecordingSearch(recorded_searches.back().get()));
+      search->setInputCloud(target);
+      return search;
+    });
+#else
+  if (search_timing)
+  {
+    std::cerr << "bench: --search-timing needs nanoflann (this build has none)\n";
+    (void)search_repeats;
+    return 2;
+  }
+#endif
+
   std::map<std::string, std::map<std::string, Samples>> samples;  // the ideal suite
   std::vector<double> tracking_ms;
-  struct Point
-  {
-    std::string pipeline;
-    double offset;
-    double t_mm;
-  };
-  std::vector<Point> scatter;
   const auto& names = model->activeJointNames();
   const auto bench_start = Clock::now();
 
@@ -423,7 +664,6 @@ int main(int argc, char** argv)
       {
         const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
         const Errors e = samples[c.first][level.name].add(r, T_true);
-        scatter.push_back({c.first, level.distance_m, e.t_mm});
         if (verbose)
           std::fprintf(stderr, "ideal trial %d %-7s %-6s camera %.2f m: %8.2f mm %7.3f deg (predicted %.2f mm %.3f deg) %s %s\n",
                        trial, c.first.c_str(), level.name.c_str(), distance, e.t_mm, e.r_deg,
@@ -552,6 +792,17 @@ int main(int argc, char** argv)
   if (suites.count("multi"))
     std::cerr << "\n";
 
+  Json search_json;
+#ifdef VSC_HAVE_NANOFLANN
+  if (search_timing)
+  {
+    vsc::setLabelledSearchFactory(nullptr);
+    std::cerr << "bench: replaying " << recorded_searches.size() << " recorded searches\n";
+    search_json = searchTiming(recorded_searches, search_repeats, json ? nullptr : stdout);
+    recorded_searches.clear();
+  }
+#endif
+
   auto medianP95 = [](const std::vector<double>& v) {
     Json j;
     j.add("median", quantile(v, 0.5)).add("p95", quantile(v, 0.95));
@@ -574,6 +825,10 @@ int main(int argc, char** argv)
         .add("wrongly_accepted_rate", s.rate(s.wrongly_accepted));
     if (!s.actual_over_predicted.empty())
       l.add("actual_over_predicted", medianP95(s.actual_over_predicted));
+    // Every trial's errors and time, in trial order (for charts, e.g. scripts/plot_bench.py).
+    Json each;
+    each.add("translation_mm", s.t_mm).add("rotation_deg", s.r_deg).add("total_ms", s.total);
+    l.add("per_trial", each);
     return l;
   };
   auto pipelinesJson = [&](std::map<std::string, std::map<std::string, Samples>>& suite) {
@@ -602,8 +857,18 @@ int main(int argc, char** argv)
     components.add("forward_kinematics_us", quantile(fk_us, 0.5))
         .add("visible_scan_512x424_ms", quantile(visible_ms, 0.5))
         .add("surface_scan_20k_ms", quantile(surface_ms, 0.5));
+    Json level_offsets;
+    for (const auto& level : levels)
+    {
+      Json l;
+      l.add("distance_m", level.distance_m).add("angle_deg", level.angle_rad * vsc::kRadToDeg);
+      level_offsets.add(level.name, l);
+    }
     Json out;
     out.add("machine", std::string(VSC_MACHINE_DESCRIPTION))
+        .add("date", utcNow())
+        .add("seed", static_cast<int>(seed))
+        .add("levels", level_offsets)
         .add("trials_per_level", trials)
         .add("pipelines", pipelinesJson(samples))
         .add("tracking_update_ms", track)
@@ -644,6 +909,8 @@ int main(int argc, char** argv)
           .add("single", levelJson(single_all));
       out.add("realistic_multi", rm);
     }
+    if (search_timing)
+      out.add("search_timing", search_json);
     Json secs;
     secs.add("ideal", ideal_s).add("realistic", realistic_s).add("multi", multi_s);
     out.add("suite_seconds", secs);
@@ -704,79 +971,5 @@ int main(int argc, char** argv)
                 quantile(fk_us, 0.5), quantile(visible_ms, 0.5), quantile(surface_ms, 0.5));
   }
 
-  if (!plot_dir.empty())
-  {
-    // Error against initial offset (log scale in mm), and the median time per stage.
-    vsc::RgbImage chart(640, 400);
-    const int x0 = 60, y0 = 340, w = 540, h = 300;
-    chart.line(x0, y0, x0 + w, y0, {0, 0, 0});
-    chart.line(x0, y0, x0, y0 - h, {0, 0, 0});
-    auto ymap = [&](double mm) { return y0 - static_cast<int>(h * (std::log10(std::max(mm, 0.1)) + 1.0) / 4.0); };
-    for (double mm : {0.1, 1.0, 10.0, 100.0, 1000.0})
-    {
-      chart.line(x0 - 4, ymap(mm), x0 + w, ymap(mm), {220, 220, 220});
-      char buf[16];
-      std::snprintf(buf, sizeof(buf), "%g", mm);
-      chart.text(8, ymap(mm) - 3, buf, {0, 0, 0});
-    }
-    chart.line(x0, ymap(5.0), x0 + w, ymap(5.0), {0, 160, 0});
-    std::mt19937 jitter(1);
-    for (const auto& p : scatter)
-    {
-      const int x = x0 + static_cast<int>(w * p.offset / 0.28) + (p.pipeline == "paper" ? -8 : 8) +
-                    static_cast<int>(std::uniform_int_distribution<int>(-5, 5)(jitter));
-      const auto c = p.pipeline == "paper" ? std::array<std::uint8_t, 3>{200, 60, 40} : std::array<std::uint8_t, 3>{30, 80, 200};
-      chart.fillRect(x - 1, ymap(p.t_mm) - 1, x + 1, ymap(p.t_mm) + 1, c);
-    }
-    for (const auto& level : levels)
-    {
-      const int x = x0 + static_cast<int>(w * level.distance_m / 0.28);
-      chart.text(x - 20, y0 + 8, level.name, {0, 0, 0});
-    }
-    chart.text(x0, 10, "POSITION ERROR MM (LOG) VS INITIAL OFFSET", {0, 0, 0});
-    chart.text(x0, 24, "RED PAPER  BLUE DEFAULT  GREEN 5 MM", {0, 0, 0});
-    vsc::writePng(plot_dir + "/error_vs_offset.png", chart);
-
-    vsc::RgbImage bars(640, 400);
-    const std::vector<std::pair<std::string, std::array<std::uint8_t, 3>>> stages = {
-        {"FK", {120, 120, 120}}, {"SCAN", {60, 160, 60}}, {"PREP", {230, 160, 30}}, {"REG", {40, 90, 200}}};
-    double max_total = 1.0;
-    for (const auto& p : {"paper", "default"})
-      for (const auto& level : levels)
-        max_total = std::max(max_total, quantile(samples[p][level.name].total, 0.5));
-    max_total /= 0.9;  // room above the tallest bar for its figure, below the legend
-    int col = 0;
-    for (const auto& p : {"paper", "default"})
-      for (const auto& level : levels)
-      {
-        const Samples& s = samples[p][level.name];
-        const double parts[4] = {quantile(s.fk, 0.5), quantile(s.scan, 0.5), quantile(s.pre, 0.5), quantile(s.reg, 0.5)};
-        int top = y0;
-        const int x = x0 + 20 + col * 85;
-        for (int k = 0; k < 4; ++k)
-        {
-          const int hgt = static_cast<int>(h * parts[k] / max_total);
-          bars.fillRect(x, top - hgt, x + 50, top, stages[k].second);
-          top -= hgt;
-        }
-        char buf[32];
-        std::snprintf(buf, sizeof(buf), "%.0f", quantile(s.total, 0.5));
-        bars.text(x + 5, top - 12, buf, {0, 0, 0});
-        bars.text(x, y0 + 8, p, {0, 0, 0});
-        bars.text(x, y0 + 20, level.name.substr(0, 6), {0, 0, 0});
-        ++col;
-      }
-    bars.line(x0, y0, x0 + w, y0, {0, 0, 0});
-    bars.text(x0, 10, "MEDIAN MS PER STAGE", {0, 0, 0});
-    int lx = x0;
-    for (const auto& s : stages)
-    {
-      bars.fillRect(lx, 26, lx + 10, 34, s.second);
-      bars.text(lx + 14, 27, s.first, {0, 0, 0});
-      lx += 80;
-    }
-    vsc::writePng(plot_dir + "/time_per_stage.png", bars);
-    std::cerr << "bench: wrote " << plot_dir << "/error_vs_offset.png and time_per_stage.png\n";
-  }
   return 0;
 }
