@@ -229,6 +229,13 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
   add_dependencies(test_nodelet_ros ${PROJECT_NAME}_nodelets)
 
+  add_rostest_gtest(test_bag_ros test/bag.test test/test_bag_ros.cpp)
+  target_include_directories(test_bag_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+  target_compile_definitions(test_bag_ros PRIVATE ${VSC_TEST_DEFS})
+  target_compile_options(test_bag_ros PRIVATE ${VSC_WARNINGS})
+  target_link_libraries(test_bag_ros ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+  add_dependencies(test_bag_ros ${PROJECT_NAME}_nodelets calibrate)
+
   add_rostest_gtest(test_sim_cell_ros test/sim_cell.test test/test_sim_cell_ros.cpp)
   target_include_directories(test_sim_cell_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   target_compile_definitions(test_sim_cell_ros PRIVATE ${VSC_TEST_DEFS})
