@@ -46,7 +46,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES ${PROJECT_NAME}_core ${PROJECT_NAME}_nodelets
+  LIBRARIES ${PROJECT_NAME}_core ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_sim_nodelets
   CATKIN_DEPENDS diagnostic_msgs diagnostic_updater geometry_msgs nodelet pcl_conversions pluginlib roscpp roslib
                  sensor_msgs std_srvs tf2 tf2_eigen tf2_ros tf2_msgs rosbag_storage
   DEPENDS EIGEN3 PCL urdfdom
@@ -76,7 +76,6 @@ add_library(${PROJECT_NAME}_core
   src/core/mesh_loader.cpp
   src/core/robot_model.cpp
   src/core/virtual_sensor.cpp
-  src/core/kinect_simulator.cpp
   src/core/settings.cpp
   src/core/preprocessor.cpp
   src/core/registration.cpp
@@ -109,13 +108,15 @@ target_link_libraries(${PROJECT_NAME}_core
   ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
   ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES})
 
-# ---- Realistic world: a simulated cell that differs from the model, for the bench and its test -----------
-# Not part of the core: the nodelets and the calibration never link it.
+# ---- Simulator: the simulated Kinect V2 and the realistic world (a cell that differs from the model) -------
+# Not part of the core: the calibration and its nodelet never link it; simulate, bench, the sim nodelets and
+# their tests do.
 add_library(${PROJECT_NAME}_sim STATIC
+  src/sim/kinect_simulator.cpp
   src/sim/ray_caster.cpp
   src/sim/realistic_world.cpp
 )
-target_include_directories(${PROJECT_NAME}_sim PUBLIC src)
+set_target_properties(${PROJECT_NAME}_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_options(${PROJECT_NAME}_sim PRIVATE ${VSC_WARNINGS})
 target_link_libraries(${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
 
@@ -134,12 +135,21 @@ add_library(${PROJECT_NAME}_nodelets
   src/ros/calibration_nodelet.cpp
   src/ros/calibration_nodelet_setup.cpp
   src/ros/calibration_nodelet_outputs.cpp
-  src/ros/sim_sensor_nodelet.cpp
-  src/ros/joint_motion_nodelet.cpp
 )
 target_include_directories(${PROJECT_NAME}_nodelets SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(${PROJECT_NAME}_nodelets PRIVATE ${VSC_WARNINGS})
 target_link_libraries(${PROJECT_NAME}_nodelets ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+
+# The simulated cell's nodelets (a simulated Kinect V2, a robot moving through poses): the only ROS code that
+# links the simulator.
+add_library(${PROJECT_NAME}_sim_nodelets
+  src/ros/sim_sensor_nodelet.cpp
+  src/ros/joint_motion_nodelet.cpp
+)
+target_include_directories(${PROJECT_NAME}_sim_nodelets SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+target_compile_options(${PROJECT_NAME}_sim_nodelets PRIVATE ${VSC_WARNINGS})
+target_link_libraries(${PROJECT_NAME}_sim_nodelets ${PROJECT_NAME}_sim ${PROJECT_NAME}_ros ${PROJECT_NAME}_core
+  ${catkin_LIBRARIES})
 endif()
 
 # ---- Tools -----------------------------------------------------------------------------------------------
@@ -164,6 +174,9 @@ target_link_libraries(calibrate ${PROJECT_NAME}_ros)
 target_include_directories(bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(bench opencv_core opencv_imgcodecs)
 target_link_libraries(bench ${PROJECT_NAME}_sim)
+# The search timing (--search-timing) replays the core's own neighbour search.
+target_include_directories(bench PRIVATE src)
+target_link_libraries(simulate ${PROJECT_NAME}_sim)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
   VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
 if(NOT VSC_CORE_ONLY)
@@ -174,7 +187,7 @@ target_link_libraries(demo_monitor ${PROJECT_NAME}_core ${catkin_LIBRARIES})
 add_executable(publish_result src/ros/publish_result_node.cpp)
 target_include_directories(publish_result SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(publish_result PRIVATE ${VSC_WARNINGS})
-target_link_libraries(publish_result ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+target_link_libraries(publish_result ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
 endif()
 
 install(TARGETS ${PROJECT_NAME}_core
@@ -184,7 +197,7 @@ install(TARGETS ${PROJECT_NAME}_core
 install(TARGETS calibrate simulate bench model_info
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 if(NOT VSC_CORE_ONLY)
-  install(TARGETS ${PROJECT_NAME}_nodelets
+  install(TARGETS ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_sim_nodelets
     ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
     LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
     RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
@@ -206,6 +219,10 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_options(${t} PRIVATE ${VSC_WARNINGS})
     target_link_libraries(${t} ${PROJECT_NAME}_core)
   endforeach()
+  # The tests that render with the simulated Kinect V2.
+  foreach(t test_simulator test_intrinsics test_tools)
+    target_link_libraries(${t} ${PROJECT_NAME}_sim)
+  endforeach()
   if(VSC_HAVE_NANOFLANN)
     catkin_add_gtest(test_kd_search test/test_kd_search.cpp)
     target_compile_definitions(test_kd_search PRIVATE ${VSC_TEST_DEFS})
@@ -226,7 +243,7 @@ if(CATKIN_ENABLE_TESTING)
   target_include_directories(test_nodelet_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   target_compile_definitions(test_nodelet_ros PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_nodelet_ros PRIVATE ${VSC_WARNINGS})
-  target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+  target_link_libraries(test_nodelet_ros ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
   add_dependencies(test_nodelet_ros ${PROJECT_NAME}_nodelets)
 
   add_rostest_gtest(test_bag_ros test/bag.test test/test_bag_ros.cpp)
@@ -234,20 +251,20 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_bag_ros PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_bag_ros PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_bag_ros ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
-  add_dependencies(test_bag_ros ${PROJECT_NAME}_nodelets calibrate)
+  add_dependencies(test_bag_ros ${PROJECT_NAME}_sim_nodelets calibrate)
 
   add_rostest_gtest(test_sim_cell_ros test/sim_cell.test test/test_sim_cell_ros.cpp)
   target_include_directories(test_sim_cell_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   target_compile_definitions(test_sim_cell_ros PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_sim_cell_ros PRIVATE ${VSC_WARNINGS})
-  target_link_libraries(test_sim_cell_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES})
-  add_dependencies(test_sim_cell_ros ${PROJECT_NAME}_nodelets)
+  target_link_libraries(test_sim_cell_ros ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES})
+  add_dependencies(test_sim_cell_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_sim_nodelets)
 
   add_rostest_gtest(test_publish_result_ros test/publish_result.test test/test_publish_result_ros.cpp)
   target_include_directories(test_publish_result_ros SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   target_compile_definitions(test_publish_result_ros PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_publish_result_ros PRIVATE ${VSC_WARNINGS})
-  target_link_libraries(test_publish_result_ros ${PROJECT_NAME}_nodelets ${PROJECT_NAME}_core ${catkin_LIBRARIES}
+  target_link_libraries(test_publish_result_ros ${PROJECT_NAME}_ros ${PROJECT_NAME}_core ${catkin_LIBRARIES}
                         ${VSC_YAML_LIBRARIES})
   add_dependencies(test_publish_result_ros publish_result)
   endif()

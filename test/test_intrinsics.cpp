@@ -6,7 +6,7 @@
 
 #include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/frame_io.h"
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <gtest/gtest.h>
 

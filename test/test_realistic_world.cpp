@@ -2,7 +2,7 @@
 // raster on a noise-free scene, the world robot's detail and its bounded, crack-free surface offset,
 // flying pixels at depth edges (and none on flat interiors), the depth offset and the true intrinsics
 // in the output, the encoder offsets, and determinism for a seed.
-#include "sim/realistic_world.h"
+#include "virtual_sensor_calibration/sim/realistic_world.h"
 
 #include "virtual_sensor_calibration/camera_info.h"
 

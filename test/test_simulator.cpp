@@ -2,7 +2,7 @@
 // ground-truth robot mask, the noise model against the published fit, and determinism for a seed.
 // Most scenes are a single large thin box facing the camera, with the cell's table, floor, wall and
 // clutter switched off, so the true depth of every pixel is known analytically.
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <gtest/gtest.h>
 

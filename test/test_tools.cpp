@@ -6,7 +6,7 @@
 #include "run_tool.h"
 
 #include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 #include "virtual_sensor_calibration/result_io.h"
 
 #include <gtest/gtest.h>

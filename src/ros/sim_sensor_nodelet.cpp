@@ -18,7 +18,7 @@
 // fresh stamps instead of new renders: a full-rate source on a machine too slow to render 30 noisy clouds a
 // second.
 
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 #include "virtual_sensor_calibration/robot_model.h"
 #include "virtual_sensor_calibration/joint_state_buffer.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"

@@ -1,4 +1,4 @@
-#include "sim/ray_caster.h"
+#include "virtual_sensor_calibration/sim/ray_caster.h"
 
 #include <algorithm>
 #include <array>

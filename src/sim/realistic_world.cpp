@@ -1,4 +1,4 @@
-#include "sim/realistic_world.h"
+#include "virtual_sensor_calibration/sim/realistic_world.h"
 
 #include <algorithm>
 #include <array>

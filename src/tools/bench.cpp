@@ -14,10 +14,10 @@
 #include "core/labelled_kd_search.h"
 #endif
 #include "core/pipeline.h"
-#include "sim/realistic_world.h"
+#include "virtual_sensor_calibration/sim/realistic_world.h"
 #include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <sys/resource.h>
 

@@ -4,7 +4,7 @@
 
 #include <pcl/console/print.h>
 #include "virtual_sensor_calibration/frame_io.h"
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <pcl/io/pcd_io.h>
 

@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <algorithm>
 #include <cmath>

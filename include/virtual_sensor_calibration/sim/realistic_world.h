@@ -18,8 +18,8 @@
 // factory calibration does). Everything random is drawn from seeds: the same seeds give the same bytes.
 #pragma once
 
-#include "sim/ray_caster.h"
-#include "virtual_sensor_calibration/kinect_simulator.h"
+#include "virtual_sensor_calibration/sim/ray_caster.h"
+#include "virtual_sensor_calibration/sim/kinect_simulator.h"
 #include "virtual_sensor_calibration/robot_model.h"
 
 #include <pcl/point_cloud.h>
