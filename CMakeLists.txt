@@ -31,6 +31,12 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# Mesh simplification when a model is loaded (RobotModelOptions::mesh_simplification_m). Debian 12 has it;
+# without it (Ubuntu 20.04), meshes are used as loaded.
+find_package(meshoptimizer QUIET)
+if(NOT meshoptimizer_FOUND)
+  message(WARNING "meshoptimizer not found: robot meshes are used as loaded, without simplification")
+endif()
 # nanoflann (header only; Debian 12 libnanoflann-dev): the registration's neighbour search. Ubuntu 20.04 has no
 # package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the registration uses PCL's kd-tree instead.
 find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
@@ -101,6 +107,10 @@ target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
   ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})
 target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${ASSIMP_INCLUDE_DIRS})
 target_compile_definitions(${PROJECT_NAME}_core PUBLIC ${PCL_DEFINITIONS})
+if(meshoptimizer_FOUND)
+  target_compile_definitions(${PROJECT_NAME}_core PRIVATE VSC_HAVE_MESHOPTIMIZER)
+  target_link_libraries(${PROJECT_NAME}_core meshoptimizer::meshoptimizer)
+endif()
 target_compile_options(${PROJECT_NAME}_core PRIVATE ${VSC_WARNINGS})
 target_link_libraries(${PROJECT_NAME}_core
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}

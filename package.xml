@@ -34,6 +34,8 @@
   <!-- nanoflann (header only): the registration's neighbour search. The rosdep key maps Ubuntu 20.04 to nothing
        (no such package there); without the header the build falls back to PCL's kd-tree (see README) -->
   <build_depend>libnanoflann-dev</build_depend>
+  <!-- meshoptimizer (mesh_simplification_m) is optional: Debian 12's libmeshoptimizer-dev, installed by
+       scripts/install_deps.sh; it has no rosdep key, and without it the meshes are used as loaded. -->
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>

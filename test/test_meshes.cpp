@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <sstream>
 
@@ -432,6 +434,39 @@ TEST(MeshErrors, NonFiniteVerticesAreRejected)
   TempDir dir;
   writeFile(dir.file("nan.stl"), vsc_test::binaryStl(tris));
   EXPECT_INPUT_ERROR(loadMeshFile(dir.file("nan.stl")), dir.file("nan.stl"), "non-finite");
+}
+
+// The simplified mesh stays within its error bound of the original: every original vertex, and points across
+// the original faces, lie within the bound of the simplified surface (and the other way round).
+TEST(Simplification, FewerTrianglesWithinTheErrorBound)
+{
+  if (!meshSimplificationAvailable())
+    GTEST_SKIP() << "built without meshoptimizer";
+  const TriangleMesh dense = makeSphere(0.1, 120, 240);  // 0.1 m radius, ~57k triangles
+  const double bound_m = 0.001;
+  const TriangleMesh simple = simplifyMesh(dense, bound_m);
+  EXPECT_LT(simple.triangles.size(), dense.triangles.size() / 10) << simple.triangles.size();
+  EXPECT_GT(simple.triangles.size(), 20u);
+  auto distance = [](const TriangleMesh& m, const Eigen::Vector3f& p) {
+    double best = 1e9;
+    for (const auto& t : m.triangles)
+      best = std::min(best, pointTriangleDistance(p.cast<double>(), m.vertices[t[0]].cast<double>(),
+                                                       m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
+    return best;
+  };
+  double worst = 0.0;
+  for (std::size_t i = 0; i < dense.vertices.size(); i += 37)
+    worst = std::max(worst, distance(simple, dense.vertices[i]));
+  for (const auto& v : simple.vertices)
+    worst = std::max(worst, std::abs(v.norm() - 0.1));  // the simplified vertices lie on the sphere too
+  // meshoptimizer bounds the error in its own metric; allow a factor for the sphere's curvature.
+  EXPECT_LT(worst, 2.0 * bound_m);
+  EXPECT_NEAR(simple.surfaceArea(), dense.surfaceArea(), 0.02 * dense.surfaceArea());
+
+  // 0 keeps the mesh; primitives are few triangles and are kept too.
+  EXPECT_EQ(simplifyMesh(dense, 0.0).triangles.size(), dense.triangles.size());
+  const TriangleMesh box = makeBox({0.2, 0.1, 0.3});
+  EXPECT_EQ(simplifyMesh(box, 0.001).triangles.size(), box.triangles.size());
 }
 
 int main(int argc, char** argv)

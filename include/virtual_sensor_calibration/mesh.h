@@ -34,6 +34,12 @@ TriangleMesh makeSphere(double radius_m, int rings = 12, int segments = 24);
 double pointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                              const Eigen::Vector3d& c);
 
+/// The mesh with fewer triangles, within `max_error_m` of the original surface (meshoptimizer's simplifier,
+/// its error bound converted from the mesh's extent to metres); the mesh as it is when max_error_m <= 0 or
+/// the package was built without meshoptimizer (meshSimplificationAvailable()).
+TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m);
+bool meshSimplificationAvailable();
+
 /// Loads every mesh of a file through assimp (STL binary/ASCII, COLLADA, OBJ, PLY, ...), in metres.
 /// Like rviz and MoveIt, the transform of assimp's root node (its up-axis conversion) is skipped, and a
 /// COLLADA <unit meter=...> is honoured. Throws InputError naming the file when it cannot be read or

@@ -31,6 +31,9 @@ struct RobotModelOptions
   /// Frame the poses are expressed in; empty means the URDF root link.
   std::string base_frame;
   int cylinder_segments = 32;
+  /// Meshes (not boxes, cylinders, spheres) are simplified when loaded, to this geometric error (m); 0 keeps
+  /// them as they are. See simplifyMesh().
+  double mesh_simplification_m = 0.0;
 };
 
 /// The geometry of one link (all its visuals, their origins and scales applied), in the link frame.

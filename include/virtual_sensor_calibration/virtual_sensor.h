@@ -78,6 +78,9 @@ struct VirtualSensorSettings
   int surface_points = 20000;
   double surface_density_per_m2 = 0.0;
   unsigned surface_seed = 42;
+  /// The robot's meshes are simplified when the model is loaded, to this geometric error (m; 0: as loaded), so
+  /// that a render costs about the same for a vendor mesh of 300k triangles as for a few thousand.
+  double mesh_simplification_m = 0.001;
 };
 
 /// Per-link data computed once (link frames); every scan moves it by the posed robot.

@@ -1,6 +1,12 @@
 #include "virtual_sensor_calibration/mesh.h"
 
 #include <cmath>
+#include <cstdint>
+#include <vector>
+
+#ifdef VSC_HAVE_MESHOPTIMIZER
+#include <meshoptimizer.h>
+#endif
 
 namespace virtual_sensor_calibration
 {
@@ -139,6 +145,57 @@ double pointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
     return (p - (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))))).norm();
   const double denom = 1.0 / (va + vb + vc);
   return (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm();
+}
+
+bool meshSimplificationAvailable()
+{
+#ifdef VSC_HAVE_MESHOPTIMIZER
+  return true;
+#else
+  return false;
+#endif
+}
+
+TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m)
+{
+#ifdef VSC_HAVE_MESHOPTIMIZER
+  if (!(max_error_m > 0.0) || mesh.triangles.size() < 64)
+    return mesh;
+  const float* positions = mesh.vertices.front().data();
+  const std::size_t stride = sizeof(Eigen::Vector3f);
+  const float scale = meshopt_simplifyScale(positions, mesh.vertices.size(), stride);
+  if (!(scale > 0.0f))
+    return mesh;
+  std::vector<unsigned int> indices(mesh.triangles.size() * 3);
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+    for (int k = 0; k < 3; ++k)
+      indices[3 * t + static_cast<std::size_t>(k)] = mesh.triangles[t][static_cast<std::size_t>(k)];
+  std::vector<unsigned int> kept(indices.size());
+  // Target no triangle at all: the error bound is what stops the simplifier.
+  const std::size_t count =
+      meshopt_simplify(kept.data(), indices.data(), indices.size(), positions, mesh.vertices.size(), stride, 0,
+                       static_cast<float>(max_error_m) / scale, 0, nullptr);
+  if (count == 0 || count >= indices.size())
+    return mesh;
+  // Only the vertices still used.
+  TriangleMesh out;
+  std::vector<std::uint32_t> remap(mesh.vertices.size(), UINT32_MAX);
+  out.triangles.resize(count / 3);
+  for (std::size_t i = 0; i < count; ++i)
+  {
+    std::uint32_t& r = remap[kept[i]];
+    if (r == UINT32_MAX)
+    {
+      r = static_cast<std::uint32_t>(out.vertices.size());
+      out.vertices.push_back(mesh.vertices[kept[i]]);
+    }
+    out.triangles[i / 3][i % 3] = r;
+  }
+  return out;
+#else
+  (void)max_error_m;
+  return mesh;
+#endif
 }
 
 }  // namespace virtual_sensor_calibration

@@ -347,6 +347,7 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           }
           part.scale(Eigen::Vector3f(static_cast<float>(m.scale.x), static_cast<float>(m.scale.y),
                                      static_cast<float>(m.scale.z)));
+          part = simplifyMesh(part, options.mesh_simplification_m);
           break;
         }
         default:

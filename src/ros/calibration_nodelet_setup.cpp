@@ -47,7 +47,8 @@ void CalibrationNodelet::onInit()
   {
     readParameters();
     std::string key;
-    model_ = loadRobotModelParam(getNodeHandle(), robot_description_param_, base_frame_, &key);
+    model_ = loadRobotModelParam(getNodeHandle(), robot_description_param_, base_frame_, &key,
+                                 settings_.virtual_sensor.mesh_simplification_m);
     base_frame_ = model_->baseFrame();
     ROS_INFO_NAMED(kLogger, "[%s] robot '%s' from %s: %zu links, %zu triangles, base frame %s", getName().c_str(),
                    model_->name().c_str(), key.c_str(), model_->linkNames().size(), model_->triangleCount(),

@@ -473,7 +473,8 @@ void installRosLogSink()
 }
 
 std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const std::string& param,
-                                                const std::string& base_frame, std::string* key_used)
+                                                const std::string& base_frame, std::string* key_used,
+                                                double mesh_simplification_m)
 {
   std::string key = param, urdf;
   if (key.empty() || key[0] != '/')
@@ -488,6 +489,7 @@ std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const
     *key_used = key;
   RobotModelOptions options;
   options.base_frame = base_frame;
+  options.mesh_simplification_m = mesh_simplification_m;
   options.package_resolver = [](const std::string& package) { return ros::package::getPath(package); };
   return RobotModel::fromUrdfString(urdf, options);
 }

@@ -259,6 +259,7 @@ int main(int argc, char** argv)
       vsc::loadParametersYaml(args.params, settings);
     vsc::RobotModelOptions options;
     options.base_frame = args.base_frame;
+    options.mesh_simplification_m = settings.virtual_sensor.mesh_simplification_m;
     model = vsc::RobotModel::fromUrdfFile(args.urdf, options);
     const auto known = model->jointNames();
     for (const auto& f : args.frames)

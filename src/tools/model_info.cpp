@@ -11,14 +11,24 @@ int main(int argc, char** argv)
 {
   if (argc < 2 || std::string(argv[1]) == "--help")
   {
-    std::cerr << "usage: model_info ROBOT.urdf [--collision]\n";
+    std::cerr << "usage: model_info ROBOT.urdf [--collision] [--simplify ERROR_M]\n"
+                 "  --simplify  simplify the meshes to this geometric error (m), as mesh_simplification_m does\n";
     return argc < 2 ? 2 : 0;
   }
   vsc::RobotModelOptions options;
-  options.use_collision = argc > 2 && std::string(argv[2]) == "--collision";
   std::shared_ptr<vsc::RobotModel> model;
   try
   {
+    for (int i = 2; i < argc; ++i)
+    {
+      const std::string a = argv[i];
+      if (a == "--collision")
+        options.use_collision = true;
+      else if (a == "--simplify" && i + 1 < argc)
+        options.mesh_simplification_m = vsc::tools::parseNumber(argv[++i], a, 0.0, 0.05);
+      else
+        throw vsc::InputError("unknown argument '" + a + "' (see --help)");
+    }
     model = vsc::RobotModel::fromUrdfFile(argv[1], options);
   }
   catch (const vsc::InputError& e)

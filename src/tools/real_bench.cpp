@@ -207,6 +207,10 @@ std::map<std::string, Eigen::Isometry3d> loadReferences(const std::string& path)
 Json runRealBench(const std::string& dir, const CalibrationSettings& settings, const RealBenchOptions& options,
                   std::FILE* text)
 {
+  // The calibration's model as the settings load it (meshes simplified); the scoring's with the meshes as given.
+  RobotModelOptions calibration_options;
+  calibration_options.mesh_simplification_m = settings.virtual_sensor.mesh_simplification_m;
+  const std::shared_ptr<RobotModel> calibration_model = RobotModel::fromUrdfFile(findUrdf(dir + "/robot"), calibration_options);
   const std::shared_ptr<RobotModel> model = RobotModel::fromUrdfFile(findUrdf(dir + "/robot"));
   const CameraIntrinsics K = loadCameraInfoYaml(dir + "/camera_info.yaml");
   const auto references = loadReferences(dir + "/reference_poses.yaml");
@@ -241,7 +245,7 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
   for (const auto& r : references)
     reference_residual.add(r.first, reference_residual_mm[r.first] = residualMm(frames, r.second));
 
-  Calibrator calibrator(model, settings, K);
+  Calibrator calibrator(calibration_model, settings, K);
   struct Level
   {
     const char* name;

@@ -89,8 +89,10 @@ void installRosLogSink();
 
 /// The robot model from the URDF in parameter `param` (a relative name is searched up the namespace),
 /// package:// URIs resolved through ros::package. `key_used` receives the parameter's full name.
-/// Throws InputError naming the parameter when it holds no URDF, or the URDF's own error.
+/// Meshes are simplified to `mesh_simplification_m` (RobotModelOptions). Throws InputError naming the parameter
+/// when it holds no URDF, or the URDF's own error.
 std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const std::string& param,
-                                                const std::string& base_frame, std::string* key_used = nullptr);
+                                                const std::string& base_frame, std::string* key_used = nullptr,
+                                                double mesh_simplification_m = 0.0);
 
 }  // namespace virtual_sensor_calibration
