@@ -174,6 +174,9 @@ target_link_libraries(${PROJECT_NAME}_report ${PROJECT_NAME}_core opencv_core op
 
 cmake_host_system_information(RESULT VSC_CORES QUERY NUMBER_OF_PHYSICAL_CORES)
 cmake_host_system_information(RESULT VSC_CPU QUERY PROCESSOR_DESCRIPTION)
+# The package's own directory, through the workspace's links: ../shared beside it holds the real frames.
+get_filename_component(VSC_PACKAGE_XML "${PROJECT_SOURCE_DIR}/package.xml" REALPATH)
+get_filename_component(VSC_PACKAGE_ROOT "${VSC_PACKAGE_XML}" DIRECTORY)
 foreach(tool calibrate simulate bench model_info)
   add_executable(${tool} src/tools/${tool}.cpp)
   target_compile_options(${tool} PRIVATE ${VSC_WARNINGS})
@@ -181,7 +184,7 @@ foreach(tool calibrate simulate bench model_info)
 endforeach()
 target_include_directories(calibrate SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(calibrate ${PROJECT_NAME}_report)
-target_sources(bench PRIVATE src/tools/real_bench.cpp)
+target_sources(bench PRIVATE src/tools/real_bench.cpp src/tools/workload_bench.cpp)
 target_sources(calibrate PRIVATE src/tools/bag_frames.cpp)
 target_link_libraries(calibrate ${PROJECT_NAME}_ros)
 target_include_directories(bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -191,6 +194,7 @@ target_link_libraries(bench ${PROJECT_NAME}_sim)
 target_include_directories(bench PRIVATE src)
 target_link_libraries(simulate ${PROJECT_NAME}_sim)
 target_compile_definitions(bench PRIVATE VSC_DEFAULT_URDF="${PROJECT_SOURCE_DIR}/urdf/sia5.urdf"
+  VSC_DETAILED_URDF="${VSC_PACKAGE_ROOT}/../shared/data/real/lbr_med7_zed2i/robot/med7.urdf"
   VSC_MACHINE_DESCRIPTION="${CMAKE_SYSTEM_NAME} ${CMAKE_SYSTEM_PROCESSOR}, ${VSC_CPU}, ${VSC_CORES} cores")
 if(NOT VSC_CORE_ONLY)
 add_executable(demo_monitor src/tools/demo_monitor.cpp)

@@ -80,7 +80,7 @@ struct VirtualSensorSettings
   unsigned surface_seed = 42;
   /// The robot's meshes are simplified when the model is loaded, to this geometric error (m; 0: as loaded), so
   /// that a render costs about the same for a vendor mesh of 300k triangles as for a few thousand.
-  double mesh_simplification_m = 0.001;
+  double mesh_simplification_m = 0.0002;
 };
 
 /// Per-link data computed once (link frames); every scan moves it by the posed robot.

@@ -7,6 +7,7 @@
 // - real (--real DIR): recorded frames of a fixed camera, scored without ground truth (real_bench.h).
 #include "bench_common.h"
 #include "real_bench.h"
+#include "workload_bench.h"
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
@@ -38,6 +39,8 @@ using vsc::tools::Json;
 using vsc::tools::msSince;
 using vsc::tools::perturb;
 using vsc::tools::quantile;
+using vsc::tools::randomCamera;
+using vsc::tools::randomJoints;
 
 namespace
 {
@@ -92,38 +95,6 @@ struct Samples
   int n() const { return static_cast<int>(t_mm.size()); }
   double rate(int count) const { return n() ? static_cast<double>(count) / n() : 0.0; }
 };
-
-const std::map<std::string, std::pair<double, double>> kJointRanges = {
-    {"joint_s", {-1.5, 1.5}}, {"joint_l", {-0.6, 0.7}}, {"joint_e", {-1.5, 1.5}}, {"joint_u", {-0.6, 1.2}},
-    {"joint_r", {-1.5, 1.5}}, {"joint_b", {-1.2, 1.2}}, {"joint_t", {-1.5, 1.5}}};
-
-/// A random pose of the arm, above the table (other robots' joints: +-0.5 rad).
-vsc::JointPositions randomJoints(const std::vector<std::string>& names, std::mt19937& rng)
-{
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  vsc::JointPositions joints;
-  for (const auto& n : names)
-  {
-    const auto it = kJointRanges.find(n);
-    const auto r = it == kJointRanges.end() ? std::make_pair(-0.5, 0.5) : it->second;
-    joints[n] = r.first + (r.second - r.first) * unit(rng);
-  }
-  return joints;
-}
-
-/// The camera 1.0 to 2.5 m from the robot, in front of it, looking at it (its optical frame in the base frame).
-Eigen::Isometry3d randomCamera(std::mt19937& rng, double& distance)
-{
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  distance = 1.0 + 1.5 * unit(rng);
-  const double azimuth = (-60.0 + 120.0 * unit(rng)) * vsc::kDegToRad;
-  const double elevation = (5.0 + 30.0 * unit(rng)) * vsc::kDegToRad;
-  const Eigen::Vector3d target(0.15, 0.0, 0.35);
-  const Eigen::Vector3d eye = target + distance * Eigen::Vector3d(std::cos(elevation) * std::cos(azimuth),
-                                                                  std::cos(elevation) * std::sin(azimuth),
-                                                                  std::sin(elevation));
-  return vsc::lookAtOptical(eye, target);
-}
 
 /// The paper's mount, base_link -> kinect2_link at xyz (1.02, 0.30, 0.36), rpy (0, 0.175, pi): about 1 m in
 /// front of the robot, facing it from above, tilted 10 deg down; moved by up to 5 cm and 3 deg, as a user
@@ -421,7 +392,9 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
-               "             [--suite ideal,realistic,multi] [--groups N] (multi-frame groups of 5 frames)\n"
+               "             [--suite ideal,realistic,multi,workloads] [--groups N] (multi-frame groups of 5 frames)\n"
+               "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
+               "             ../shared/data/real, skipped when absent)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
                "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
                "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n"
@@ -443,6 +416,7 @@ int main(int argc, char** argv)
   std::string params;
   std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   std::vector<std::string> real_dirs;
+  std::string detailed_urdf = VSC_DETAILED_URDF;
   bool real_singles_only = false;
   for (int i = 1; i < argc; ++i)
   {
@@ -457,6 +431,8 @@ int main(int argc, char** argv)
     };
     if (a == "--urdf")
       urdf = next();
+    else if (a == "--detailed-urdf")
+      detailed_urdf = next();
     else if (a == "--trials")
       trials = std::stoi(next());
     else if (a == "--groups")
@@ -495,9 +471,9 @@ int main(int argc, char** argv)
     std::string name;
     while (std::getline(ss, name, ','))
     {
-      if (name != "ideal" && name != "realistic" && name != "multi")
+      if (name != "ideal" && name != "realistic" && name != "multi" && name != "workloads")
       {
-        std::cerr << "bench: --suite: unknown suite '" << name << "' (ideal, realistic, multi)\n";
+        std::cerr << "bench: --suite: unknown suite '" << name << "' (ideal, realistic, multi, workloads)\n";
         return 2;
       }
       suites.insert(name);
@@ -682,6 +658,33 @@ int main(int argc, char** argv)
   const double ideal_s = msSince(bench_start) * 1e-3;
   if (suites.count("ideal"))
     std::cerr << "\n";
+
+  // ---- Workloads: detailed meshes and cameras of several resolutions, the two pipelines side by side ----------
+  Json workloads_json;
+  double workloads_s = 0.0;
+  if (suites.count("workloads"))
+  {
+    const auto t0 = Clock::now();
+    vsc::tools::WorkloadOptions wo;
+    wo.seed = seed;
+    wo.trials = std::max(1, std::min(trials, 8));
+    wo.robots.push_back({"sia5", urdf});
+    std::ifstream detailed(detailed_urdf);
+    if (detailed)
+      wo.robots.push_back({"detailed", detailed_urdf});
+    else
+      std::cerr << "bench: workloads: no detailed robot at '" << detailed_urdf << "' (--detailed-urdf), skipped\n";
+    try
+    {
+      workloads_json = vsc::tools::runWorkloadBench(wo, tuned, json ? nullptr : stdout);
+    }
+    catch (const vsc::InputError& e)
+    {
+      std::cerr << "bench: " << e.what() << "\n";
+      return 2;
+    }
+    workloads_s = msSince(t0) * 1e-3;
+  }
 
   // ---- Realistic suite: a world that differs from the model ------------------------------------------------
   std::unique_ptr<vsc::sim::RealisticWorld> world;
@@ -911,8 +914,10 @@ int main(int argc, char** argv)
     }
     if (search_timing)
       out.add("search_timing", search_json);
+    if (suites.count("workloads"))
+      out.add("workloads", workloads_json);
     Json secs;
-    secs.add("ideal", ideal_s).add("realistic", realistic_s).add("multi", multi_s);
+    secs.add("ideal", ideal_s).add("realistic", realistic_s).add("multi", multi_s).add("workloads", workloads_s);
     out.add("suite_seconds", secs);
     std::cout << out.str() << std::endl;
   }
