@@ -46,9 +46,9 @@ public:
     bag_.open(dir + "/cell.bag", rosbag::bagmode::Write);
     subs_.push_back(nh.subscribe("/kinect2/sd/points", 5, &Recorder::cloud, this));
     subs_.push_back(nh.subscribe("/joint_states", 200, &Recorder::joints, this));
-    subs_.push_back(nh.subscribe("/kinect2/sd/camera_info", 5, &Recorder::cameraInfo, this));
-    subs_.push_back(nh.subscribe("/tf", 200, &Recorder::tf, this));
-    subs_.push_back(nh.subscribe("/tf_static", 5, &Recorder::tfStatic, this));
+    record<sensor_msgs::CameraInfo>(nh, "/kinect2/sd/camera_info");
+    record<tf2_msgs::TFMessage>(nh, "/tf");
+    record<tf2_msgs::TFMessage>(nh, "/tf_static");
   }
   void close()
   {
@@ -76,11 +76,15 @@ public:
   }
 
 private:
-  void cameraInfo(const sensor_msgs::CameraInfo::ConstPtr& msg)
+  // Messages that only go into the bag.
+  template <typename M>
+  void record(ros::NodeHandle& nh, const std::string& topic)
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (bag_.isOpen())
-      bag_.write("/kinect2/sd/camera_info", ros::Time::now(), *msg);
+    subs_.push_back(nh.subscribe<M>(topic, 200, [this, topic](const typename M::ConstPtr& msg) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (bag_.isOpen())
+        bag_.write(topic, ros::Time::now(), *msg);
+    }));
   }
 
   void joints(const sensor_msgs::JointState::ConstPtr& msg)
@@ -90,18 +94,6 @@ private:
       return;
     bag_.write("/joint_states", ros::Time::now(), *msg);
     buffer_.add(msg->header.stamp.toSec(), msg->name, msg->position);
-  }
-  void tf(const tf2_msgs::TFMessage::ConstPtr& msg)
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (bag_.isOpen())
-      bag_.write("/tf", ros::Time::now(), *msg);
-  }
-  void tfStatic(const tf2_msgs::TFMessage::ConstPtr& msg)
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (bag_.isOpen())
-      bag_.write("/tf_static", ros::Time::now(), *msg);
   }
   void cloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
   {

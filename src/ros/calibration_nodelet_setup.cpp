@@ -7,7 +7,6 @@
 #include <pcl/console/print.h>
 #include <ros/names.h>
 
-#include <cstdlib>
 
 namespace virtual_sensor_calibration
 {
@@ -15,15 +14,6 @@ namespace
 {
 const char* const kLogger = kCalibrationLogger;
 
-std::string expandHome(const std::string& path)
-{
-  if (path.size() >= 2 && path[0] == '~' && path[1] == '/')
-  {
-    const char* home = std::getenv("HOME");
-    return std::string(home ? home : "") + path.substr(1);
-  }
-  return path;
-}
 }  // namespace
 
 CalibrationNodelet::~CalibrationNodelet()

@@ -23,15 +23,6 @@ namespace
 {
 constexpr int kExitBadInput = 2;
 
-std::string expandHome(const std::string& path)
-{
-  if (path.size() >= 2 && path[0] == '~' && path[1] == '/')
-  {
-    const char* home = std::getenv("HOME");
-    return std::string(home ? home : "") + path.substr(1);
-  }
-  return path;
-}
 }  // namespace
 
 int main(int argc, char** argv)
@@ -56,7 +47,7 @@ int main(int argc, char** argv)
     ROS_FATAL("publish_result: no result file: set ~result_file or give the file as the argument");
     return kExitBadInput;
   }
-  result_file = expandHome(result_file);
+  result_file = vsc::expandHome(result_file);
 
   vsc::ResultRecord record;
   try

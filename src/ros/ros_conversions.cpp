@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <sstream>
@@ -470,6 +471,16 @@ void installRosLogSink()
         break;
     }
   });
+}
+
+std::string expandHome(const std::string& path)
+{
+  if (path.size() >= 2 && path[0] == '~' && path[1] == '/')
+  {
+    const char* home = std::getenv("HOME");
+    return std::string(home ? home : "") + path.substr(1);
+  }
+  return path;
 }
 
 std::shared_ptr<RobotModel> loadRobotModelParam(const ros::NodeHandle& nh, const std::string& param,

@@ -87,6 +87,9 @@ void warnUnknownParams(const ros::NodeHandle& nh, const std::vector<std::string>
 /// Routes the core's log lines to rosconsole (logger name "<package>.core").
 void installRosLogSink();
 
+/// `path` with a leading "~/" replaced by $HOME (as a shell would; ROS parameters are not expanded).
+std::string expandHome(const std::string& path);
+
 /// The robot model from the URDF in parameter `param` (a relative name is searched up the namespace),
 /// package:// URIs resolved through ros::package. `key_used` receives the parameter's full name.
 /// Meshes are simplified to `mesh_simplification_m` (RobotModelOptions). Throws InputError naming the parameter
