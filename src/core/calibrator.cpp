@@ -349,8 +349,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     t0 = Clock::now();
-    auto hypotheses = clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess,
-                                        settings_.preprocess.max_range_m, 6);
+    auto hypotheses = clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6);
     for (const auto& T_h : coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4))
       hypotheses.push_back(T_h);
     result.ms.registration += msSince(t0);

@@ -223,19 +223,19 @@ std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const s
 
 std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const PosedRobot& posed,
                                                  const CalibrationFrame& frame, const CameraIntrinsics& intrinsics,
-                                                 const Eigen::Isometry3d& T_guess, double max_range_m, int count)
+                                                 const Eigen::Isometry3d& T_guess, int count)
 {
-  // The whole cloud in range, coarsely: big planes (table, floor, walls) removed, the rest clustered. The range
-  // bounds the voxel grid's extent (PCL's grid passes every point through when its indices would overflow).
+  // The whole cloud, coarsely: big planes (table, floor, walls) removed, the rest clustered. Only its finite
+  // points: where a far coordinate would overflow the grid's indices, PCL's voxel grid passes every input point
+  // through, and the clustering must never be asked to search around NaN.
   pcl::PointCloud<pcl::PointXYZ>::Ptr coarse(new pcl::PointCloud<pcl::PointXYZ>);
   {
-    pcl::PointCloud<pcl::PointXYZ>::Ptr in_range(new pcl::PointCloud<pcl::PointXYZ>);
-    const float max_sq = static_cast<float>(max_range_m * max_range_m);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr finite(new pcl::PointCloud<pcl::PointXYZ>);
     for (const auto& p : *frame.cloud)
-      if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && p.getVector3fMap().squaredNorm() <= max_sq)
-        in_range->push_back(p);
+      if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))
+        finite->push_back(p);
     pcl::VoxelGrid<pcl::PointXYZ> grid;
-    grid.setInputCloud(in_range);
+    grid.setInputCloud(finite);
     grid.setLeafSize(0.03f, 0.03f, 0.03f);
     grid.filter(*coarse);
   }

@@ -89,10 +89,10 @@ Eigen::Isometry3d refineStartPose(const RobotModel& model, const std::vector<Pos
 
 /// Start hypotheses for a large error from the real cloud itself: big planes removed, the remaining clusters of
 /// about the robot's size taken as where the robot may be; the camera is turned and moved so the model lands
-/// there, then refined by the depth search. Best first. Only the points within max_range_m of the camera count.
+/// there, then refined by the depth search. Best first.
 std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const PosedRobot& posed,
                                                  const CalibrationFrame& frame, const CameraIntrinsics& intrinsics,
-                                                 const Eigen::Isometry3d& T_guess, double max_range_m, int count);
+                                                 const Eigen::Isometry3d& T_guess, int count);
 
 /// Start hypotheses for a large initial error, best first: rotations about the camera centre and shifts
 /// along its axis, scored by how well a low-resolution render of the robot matches the real depth images.
