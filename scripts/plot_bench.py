@@ -169,7 +169,7 @@ def time_per_stage(bench, out_dir):
     handles, names = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, names, loc="lower center", bbox_to_anchor=(0.5, 0.04), ncol=len(names), fontsize=8,
                frameon=False)
-    fig.suptitle("Median milliseconds per stage (one frame, one core; figure on top: median total)", fontsize=11)
+    fig.suptitle("Median milliseconds per stage (one frame; figure on top: median total)", fontsize=11)
     footer(fig, bench)
     fig.tight_layout(rect=(0, 0.1, 1, 0.95))
     path = os.path.join(out_dir, "time_per_stage.png")
