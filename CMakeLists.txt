@@ -31,8 +31,6 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
-# Both cores for the renders (OMP_NUM_THREADS=1 runs on one).
-find_package(OpenMP REQUIRED)
 # Mesh simplification when a model is loaded (RobotModelOptions::mesh_simplification_m). Debian 12 has it;
 # without it (Ubuntu 20.04), meshes are used as loaded.
 find_package(meshoptimizer QUIET)
@@ -114,7 +112,6 @@ if(meshoptimizer_FOUND)
   target_link_libraries(${PROJECT_NAME}_core meshoptimizer::meshoptimizer)
 endif()
 target_compile_options(${PROJECT_NAME}_core PRIVATE ${VSC_WARNINGS})
-target_link_libraries(${PROJECT_NAME}_core OpenMP::OpenMP_CXX)
 target_link_libraries(${PROJECT_NAME}_core
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}
   ${PCL_SEARCH_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}

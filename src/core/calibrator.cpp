@@ -69,8 +69,6 @@ PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Iso
   return u;
 }
 
-// Checks every frame (a cloud, of the intrinsics' size) and poses the model for it; throws InputError naming the
-// frame.
 // The frames with screened clouds (frame_io.h): what no search can take is NaN. A frame without a usable
 // point is an input error; left-out points are a warning of the result.
 std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& frames,
@@ -94,6 +92,8 @@ std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& 
   return screened;
 }
 
+// Checks every frame (a cloud, of the intrinsics' size) and poses the model for it; throws InputError naming the
+// frame.
 void poseFrames(const RobotModel& model, const CameraIntrinsics& K, const std::vector<CalibrationFrame>& frames,
                 std::vector<PosedRobot>& posed)
 {

@@ -82,21 +82,8 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
   const float fx = static_cast<float>(K.fx), fy = static_cast<float>(K.fy);
   const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
 
-  // Set-up per triangle (projected box, edge functions, plane), then the raster in bands of rows: the bands
-  // are independent, so both run on every core, and each pixel is written by one band in the serial order.
-  struct Setup
+  for (std::size_t i = 0; i < scene.size(); ++i)
   {
-    int u0, u1, w0, w1;
-    Eigen::Vector3f e[3], n;
-    float orient, inv_c;
-  };
-  std::vector<Setup> setups(scene.size());
-  std::vector<char> visible(scene.size(), 0);
-  const long triangle_count = static_cast<long>(scene.size());
-#pragma omp parallel for schedule(static) if (triangle_count > 1024)
-  for (long ti = 0; ti < triangle_count; ++ti)
-  {
-    const std::size_t i = static_cast<std::size_t>(ti);
     const Eigen::Vector3f p[3] = {R * scene.v0[i] + t, R * scene.v1[i] + t, R * scene.v2[i] + t};
     const Eigen::Vector3f n = R * scene.normal[i];
     const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
@@ -131,56 +118,35 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     }
     if (in_front == 0 && umin > umax)
       continue;
-    Setup& su = setups[i];
-    su.u0 = std::max(0, static_cast<int>(std::ceil(umin)));
-    su.u1 = std::min(W - 1, static_cast<int>(std::floor(umax)));
-    su.w0 = std::max(0, static_cast<int>(std::ceil(vmin)));
-    su.w1 = std::min(H - 1, static_cast<int>(std::floor(vmax)));
-    if (su.u0 > su.u1 || su.w0 > su.w1)
+    const int u0 = std::max(0, static_cast<int>(std::ceil(umin))), u1 = std::min(W - 1, static_cast<int>(std::floor(umax)));
+    const int w0 = std::max(0, static_cast<int>(std::ceil(vmin))), w1 = std::min(H - 1, static_cast<int>(std::floor(vmax)));
+    if (u0 > u1 || w0 > w1)
       continue;
+
     // Edge functions e_k(d) = d . (p_k x p_k+1) for the pixel ray d = (x, y, 1): linear in x and y.
+    Eigen::Vector3f e[3];
     for (int k = 0; k < 3; ++k)
-      su.e[k] = p[k].cross(p[(k + 1) % 3]);
+      e[k] = p[k].cross(p[(k + 1) % 3]);
     // Inside when all three share the sign of det(p0, p1, p2) = n . p0, the triangle's orientation seen from the origin.
-    su.orient = plane_c < 0.0f ? -1.0f : 1.0f;
-    su.inv_c = 1.0f / plane_c;
-    su.n = n;
-    visible[i] = 1;
-  }
-  const int band_rows = 16;
-  const int bands = (H + band_rows - 1) / band_rows;
-#pragma omp parallel for schedule(dynamic, 1) if (static_cast<long>(W) * H >= 20000)
-  for (int band = 0; band < bands; ++band)
-  {
-    const int row_begin = band * band_rows, row_end = std::min(H - 1, row_begin + band_rows - 1);
-    for (std::size_t i = 0; i < setups.size(); ++i)
+    const float orient = plane_c < 0.0f ? -1.0f : 1.0f;
+    const float inv_c = 1.0f / plane_c;
+    for (int v = w0; v <= w1; ++v)
     {
-      if (!visible[i])
-        continue;
-      const Setup& su = setups[i];
-      const int w0 = std::max(su.w0, row_begin), w1 = std::min(su.w1, row_end);
-      if (w0 > w1)
-        continue;
-      const Eigen::Vector3f* e = su.e;
-      const Eigen::Vector3f& n = su.n;
-      for (int v = w0; v <= w1; ++v)
+      const float y = (static_cast<float>(v) - cy) / fy;
+      float* row_inv = &inv_depth[static_cast<std::size_t>(v) * W];
+      for (int u = u0; u <= u1; ++u)
       {
-        const float y = (static_cast<float>(v) - cy) / fy;
-        float* row_inv = &inv_depth[static_cast<std::size_t>(v) * W];
-        for (int u = su.u0; u <= su.u1; ++u)
-        {
-          const float x = (static_cast<float>(u) - cx) / fx;
-          const float s0 = su.orient * (e[0].x() * x + e[0].y() * y + e[0].z());
-          const float s1 = su.orient * (e[1].x() * x + e[1].y() * y + e[1].z());
-          const float s2 = su.orient * (e[2].x() * x + e[2].y() * y + e[2].z());
-          if (s0 < 0.0f || s1 < 0.0f || s2 < 0.0f)
-            continue;
-          const float iz = (n.x() * x + n.y() * y + n.z()) * su.inv_c;  // 1 / depth
-          if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
-            continue;
-          row_inv[u] = iz;
-          out.triangle[static_cast<std::size_t>(v) * W + u] = static_cast<std::int32_t>(i);
-        }
+        const float x = (static_cast<float>(u) - cx) / fx;
+        const float s0 = orient * (e[0].x() * x + e[0].y() * y + e[0].z());
+        const float s1 = orient * (e[1].x() * x + e[1].y() * y + e[1].z());
+        const float s2 = orient * (e[2].x() * x + e[2].y() * y + e[2].z());
+        if (s0 < 0.0f || s1 < 0.0f || s2 < 0.0f)
+          continue;
+        const float iz = (n.x() * x + n.y() * y + n.z()) * inv_c;  // 1 / depth
+        if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
+          continue;
+        row_inv[u] = iz;
+        out.triangle[static_cast<std::size_t>(v) * W + u] = static_cast<std::int32_t>(i);
       }
     }
   }
