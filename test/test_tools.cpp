@@ -877,6 +877,22 @@ TEST(CalibrateBadInput, NoFrameOrNoUrdf)
       {"--urdf"});
 }
 
+TEST(CalibrateBadInput, BagArguments)
+{
+  TempDir dir;
+  // No such bag, a file that is not a bag, and a bag beside PCD frames or an initial frame without a bag.
+  expectBadInput(calibrate({"--urdf", kUrdf, "--bag", dir.file("none.bag"), "--initial", multiGuess()}), {"none.bag"});
+  writeFile(dir.file("text.bag"), "not a bag\n");
+  expectBadInput(calibrate({"--urdf", kUrdf, "--bag", dir.file("text.bag"), "--initial", multiGuess()}), {"text.bag"});
+  expectBadInput(calibrate({"--urdf", kUrdf, "--bag", dir.file("text.bag"), "--frame", data("multi_0.yaml"),
+                            data("multi_0.pcd"), "--initial", multiGuess()}),
+                 {"--bag"});
+  expectBadInput(calibrate(goodArgs({"--initial-frame", "camera_mount"})), {"--initial-frame"});
+  expectBadInput(calibrate({"--urdf", kUrdf, "--bag", dir.file("text.bag")}), {"--initial"});
+  expectBadInput(calibrate({"--urdf", kUrdf, "--bag", dir.file("text.bag"), "--initial", multiGuess(), "--frames", "0"}),
+                 {"--frames"});
+}
+
 // ---- intrinsics: --camera-info, the fit from the organized cloud, the defaults -----------------------------
 
 const vsc::CameraIntrinsics& zedIntrinsics()
