@@ -66,6 +66,34 @@ TEST(DepthEdges, DepthStepsAreEdgesFlatSurfacesAndDropoutsAreNot)
   EXPECT_FALSE(vsc::atDepthEdge(cloud, 18, 15, 0, 0.02)) << "radius 0 is off";
 }
 
+// A camera of many pixels: the crop steps over pixels where a leaf spans many, yet every leaf of the surface
+// still gets points, and the crop's count stands for all the pixels it looked over.
+TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
+{
+  vsc::CameraIntrinsics K;
+  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
+  // A plane 1 m in front of the camera (the base frame is the camera's), and a box 0.6 x 0.4 m on it.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+      (*cloud)(u, v) = pcl::PointXYZ(static_cast<float>((u - K.cx) / K.fx), static_cast<float>((v - K.cy) / K.fy), 1.0f);
+  const Eigen::AlignedBox3d box(Eigen::Vector3d(-0.3, -0.2, 0.95), Eigen::Vector3d(0.3, 0.2, 1.05));
+  int in_box = 0;
+  for (const auto& p : *cloud)
+    in_box += box.contains(p.getVector3fMap().cast<double>());
+  vsc::PreprocessSettings s;
+  s.remove_table_plane = false;
+  s.max_points = 0;
+  vsc::RegCloud out;
+  const int cropped = vsc::preprocessReal(cloud, s, K, box, 0.0, Eigen::Isometry3d::Identity(), 0.0f, out);
+  EXPECT_NEAR(cropped, in_box, 0.1 * in_box);
+  const double leaves = (0.6 / s.voxel_leaf_m) * (0.4 / s.voxel_leaf_m);
+  EXPECT_GT(static_cast<double>(out.size()), 0.9 * leaves) << "leaves without points";
+  EXPECT_LT(static_cast<double>(out.size()), 1.2 * leaves);
+  for (const auto& p : out)
+    ASSERT_NEAR(p.z, 1.0f, 1e-4f);
+}
+
 TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
 {
   // Bands of the robot's pixels replaced by a surface 2 cm nearer the camera (cables, a hand): the robust weights

@@ -18,7 +18,8 @@ using RegTree = pcl::search::KdTree<RegPoint>;
 
 /// The real cloud of one frame, cropped around the robot seen through T_base_camera (box in the base frame
 /// grown by margin_m), downsampled, table removed, with normals; camera frame, `intensity` = label.
-/// Returns the number of points that passed the crop (before downsampling).
+/// Returns the number of points that passed the crop (before downsampling; in an image looked at every k-th
+/// pixel, where a downsampling leaf spans many pixels, each counts for the k x k it stands for).
 int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const PreprocessSettings& settings,
                    const CameraIntrinsics& intrinsics, const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
                    float label, RegCloud& out, pcl::PointCloud<pcl::PointXYZ>* cropped = nullptr);

@@ -165,8 +165,10 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   const bool image = cloud->isOrganized() && static_cast<int>(cloud->width) == K.width &&
                      static_cast<int>(cloud->height) == K.height;
   int u0 = 0, v0 = 0, u1 = static_cast<int>(cloud->width) - 1, v1 = static_cast<int>(cloud->height) - 1;
+  int stride = 1;  // pixels between the ones looked at, in both directions
   if (image)
   {
+    double z_far = 0.0;
     const Eigen::Isometry3d T_camera_base = T_base_camera.inverse();
     double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
     bool all_in_front = true;
@@ -180,7 +182,12 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       }
       const double u = K.fx * p.x() / p.z() + K.cx, v = K.fy * p.y() / p.z() + K.cy;
       umin = std::min(umin, u), umax = std::max(umax, u), vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+      z_far = std::max(z_far, p.z());
     }
+    // The downsampling keeps one point per leaf: two pixels a leaf along each axis, even at the far side of the
+    // box, are enough, so a camera of many pixels costs about what one of few does.
+    if (all_in_front && s.downsample != Downsample::None)
+      stride = std::max(1, static_cast<int>(std::floor(std::min(K.fx, K.fy) * s.voxel_leaf_m / (2.0 * z_far))));
     if (all_in_front)
     {
       u0 = std::max(u0, static_cast<int>(std::floor(umin)));
@@ -203,8 +210,8 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   };
   if (image)
   {
-    for (int v = v0; v <= v1; ++v)
-      for (int u = u0; u <= u1; ++u)
+    for (int v = v0; v <= v1; v += stride)
+      for (int u = u0; u <= u1; u += stride)
         if (std::isfinite((*cloud)[static_cast<std::size_t>(v) * cloud->width + u].z) &&
             !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction))
           consider(static_cast<std::size_t>(v) * cloud->width + u);
@@ -223,7 +230,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   crop.filter(*inside);
   if (cropped)
     pcl::copyPointCloud(*cloud, *inside, *cropped);
-  const int cropped_count = static_cast<int>(inside->size());
+  const int cropped_count = static_cast<int>(inside->size()) * stride * stride;  // the pixels they stand for
   if (inside->empty())
     return 0;
 
