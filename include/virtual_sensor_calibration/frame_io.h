@@ -23,6 +23,11 @@ inline bool usablePoint(const pcl::PointXYZ& p)
   return std::abs(p.x) < kMaxCoordinateM && std::abs(p.y) < kMaxCoordinateM && std::abs(p.z) < kMaxCoordinateM;
 }
 
+/// For messages: what makes a point unusable ("NaN, infinite, or beyond 10000 m"), and what screenCloud()
+/// replaced ("N points with infinite coordinates or beyond 10000 m").
+std::string unusablePointsText();
+std::string replacedPointsText(std::size_t replaced);
+
 /// A cloud that every search can take: points that are not usable are NaN, and is_dense says whether any is.
 struct ScreenedCloud
 {

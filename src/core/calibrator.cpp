@@ -82,11 +82,9 @@ std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& 
       throw InputError(name + ": the cloud is empty");
     const ScreenedCloud s = screenCloud(screened[f].cloud);
     if (s.usable == 0)
-      throw InputError(name + ": the cloud has no usable point (every point is NaN, infinite, or beyond " +
-                       std::to_string(static_cast<int>(kMaxCoordinateM)) + " m)");
+      throw InputError(name + ": the cloud has no usable point (every point is " + unusablePointsText() + ")");
     if (s.replaced > 0)
-      warnings.push_back(name + ": " + std::to_string(s.replaced) + " points with infinite coordinates or beyond " +
-                         std::to_string(static_cast<int>(kMaxCoordinateM)) + " m were left out");
+      warnings.push_back(name + ": " + replacedPointsText(s.replaced) + " were left out");
     screened[f].cloud = s.cloud;
   }
   return screened;

@@ -14,6 +14,17 @@
 
 namespace virtual_sensor_calibration
 {
+std::string unusablePointsText()
+{
+  return "NaN, infinite, or beyond " + std::to_string(static_cast<int>(kMaxCoordinateM)) + " m";
+}
+
+std::string replacedPointsText(std::size_t replaced)
+{
+  return std::to_string(replaced) + " points with infinite coordinates or beyond " +
+         std::to_string(static_cast<int>(kMaxCoordinateM)) + " m";
+}
+
 ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
 {
   ScreenedCloud out;
@@ -101,8 +112,7 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
   for (const auto& p : *cloud)
     usable += usablePoint(p);
   if (usable == 0)
-    throw InputError("cloud '" + path + "': has no usable point (every point is NaN, infinite, or beyond " +
-                     std::to_string(static_cast<int>(kMaxCoordinateM)) + " m)");
+    throw InputError("cloud '" + path + "': has no usable point (every point is " + unusablePointsText() + ")");
   return cloud;
 }
 

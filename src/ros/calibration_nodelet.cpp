@@ -264,9 +264,8 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
   const ScreenedCloud screened = screenCloud(cloud);
   if (screened.usable < static_cast<std::size_t>(settings_.quality.min_points))
   {
-    const std::string problem =
-        fmt("cloud ignored: only %zu valid points (the others are NaN, infinite or beyond %.0f m, or it is empty)",
-            screened.usable, kMaxCoordinateM);
+    const std::string problem = fmt("cloud ignored: only %zu valid points (the others are %s, or it is empty)",
+                                    screened.usable, unusablePointsText().c_str());
     ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
     setProblem(problem);
     return;
@@ -282,8 +281,7 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
   }
   if (screened.replaced > 0)
   {
-    const std::string problem = fmt("cloud used without %zu points with infinite coordinates or beyond %.0f m",
-                                    screened.replaced, kMaxCoordinateM);
+    const std::string problem = "cloud used without " + replacedPointsText(screened.replaced);
     ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
     setProblem(problem);
   }

@@ -36,7 +36,11 @@
 
 namespace vsc = virtual_sensor_calibration;
 using vsc::tools::Json;
+using vsc::tools::Errors;
+using vsc::tools::kSuccessDeg;
+using vsc::tools::kSuccessMm;
 using vsc::tools::msSince;
+using vsc::tools::poseErrors;
 using vsc::tools::perturb;
 using vsc::tools::quantile;
 using vsc::tools::randomCamera;
@@ -50,22 +54,6 @@ struct Level
   double distance_m;
   double angle_rad;
 };
-
-constexpr double kSuccessMm = 5.0;
-constexpr double kSuccessDeg = 0.5;
-
-struct Errors
-{
-  double t_mm = 0.0;
-  double r_deg = 0.0;
-  bool success() const { return t_mm < kSuccessMm && r_deg < kSuccessDeg; }
-};
-
-Errors poseErrors(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true)
-{
-  return {(T_est.translation() - T_true.translation()).norm() * 1e3,
-          vsc::rotationAngleRad(T_est.linear(), T_true.linear()) * vsc::kRadToDeg};
-}
 
 /// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet
 /// kSuccessMm or kSuccessDeg or more off.

@@ -19,6 +19,23 @@ namespace virtual_sensor_calibration
 {
 namespace tools
 {
+/// A trial succeeds within these of the truth.
+constexpr double kSuccessMm = 5.0;
+constexpr double kSuccessDeg = 0.5;
+
+struct Errors
+{
+  double t_mm = 0.0;
+  double r_deg = 0.0;
+  bool success() const { return t_mm < kSuccessMm && r_deg < kSuccessDeg; }
+};
+
+inline Errors poseErrors(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true)
+{
+  return {(T_est.translation() - T_true.translation()).norm() * 1e3,
+          rotationAngleRad(T_est.linear(), T_true.linear()) * kRadToDeg};
+}
+
 /// Milliseconds of the steady clock since t0.
 inline double msSince(std::chrono::steady_clock::time_point t0)
 {

@@ -43,10 +43,9 @@ struct Stages
     scan.push_back(r.ms.virtual_scan);
     pre.push_back(r.ms.preprocess);
     reg.push_back(r.ms.registration);
-    const Eigen::Isometry3d d = T_true.inverse() * r.T_base_camera;
-    const double error_mm = (r.T_base_camera.translation() - T_true.translation()).norm() * 1e3;
-    t_mm.push_back(error_mm);
-    success += error_mm < 5.0 && Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg < 0.5;
+    const Errors e = poseErrors(r.T_base_camera, T_true);
+    t_mm.push_back(e.t_mm);
+    success += e.success();
   }
   Json json() const
   {
