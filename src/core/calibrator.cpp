@@ -347,7 +347,13 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     t0 = Clock::now();
-    auto hypotheses = clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6);
+    // Best first: the robot's templates slid over the depth images, then clusters of the cloud, then turns
+    // and shifts of the guess.
+    const auto tt0 = Clock::now();
+    auto hypotheses = templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6);
+    if (std::getenv("VSC_TIME")) std::fprintf(stderr, "template %.1f ms\n", msSince(tt0));
+    for (const auto& T_h : clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6))
+      hypotheses.push_back(T_h);
     for (const auto& T_h : coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4))
       hypotheses.push_back(T_h);
     result.ms.registration += msSince(t0);

@@ -301,7 +301,6 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
   }
   std::sort(candidates.begin(), candidates.end(),
             [](const Candidate& a, const Candidate& b) { return a.points > b.points; });
-
   DepthScorer scorer(model, {posed}, {frame}, intrinsics);
   std::vector<std::pair<double, Eigen::Isometry3d>> scored;
   const double deg = M_PI / 180.0;
@@ -330,6 +329,235 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
   std::vector<Eigen::Isometry3d> out;
   for (std::size_t i = 0; i < scored.size() && static_cast<int>(out.size()) < count; ++i)
     out.push_back(scored[i].second);
+  return out;
+}
+
+
+namespace
+{
+// One template: the robot rendered from a turned and shifted guess, as pixels relative to its centre's pixel.
+struct TemplatePixel
+{
+  int du, dv;
+  float z;
+};
+struct RobotTemplate
+{
+  int roll, shift;
+  std::vector<std::vector<TemplatePixel>> frames;
+};
+struct TemplateMatch
+{
+  double score = -1e18;
+  double depth_m = 0.0;  ///< how much farther the real robot is than the template's
+};
+
+// The depth images at low resolution: the nearest and the farthest real depth around each pixel (3 x 3), so a
+// thin link one pixel off still meets its surface.
+struct DepthRange
+{
+  std::vector<float> near_m, far_m;
+};
+DepthRange depthRange(const std::vector<float>& real, int W, int H)
+{
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  DepthRange r;
+  r.near_m.assign(real.size(), nan);
+  r.far_m.assign(real.size(), nan);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u)
+    {
+      float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+      for (int vv = std::max(0, v - 1); vv <= std::min(H - 1, v + 1); ++vv)
+        for (int uu = std::max(0, u - 1); uu <= std::min(W - 1, u + 1); ++uu)
+        {
+          const float z = real[static_cast<std::size_t>(vv) * W + uu];
+          if (std::isfinite(z))
+            lo = std::min(lo, z), hi = std::max(hi, z);
+        }
+      if (std::isfinite(lo))
+      {
+        r.near_m[static_cast<std::size_t>(v) * W + u] = lo;
+        r.far_m[static_cast<std::size_t>(v) * W + u] = hi;
+      }
+    }
+  return r;
+}
+
+// The template with its centre at pixel (qu, qv): every pixel's real depth range, relative to its own depth, is
+// binned; the best bin's pixels (those whose range meets that depth) count against those seen through there
+// (the real surface farther than the template's at that depth) and a quarter of those with no return.
+TemplateMatch matchTemplate(const RobotTemplate& t, const std::vector<DepthRange>& real, int W, int H, int qu, int qv)
+{
+  constexpr int kBins = 32;
+  constexpr double kBinM = 0.02, kSpanM = 0.5 * kBins * kBinM;
+  int cover[kBins + 1] = {0}, nearest[kBins] = {0};
+  int far = 0, none = 0;
+  for (std::size_t f = 0; f < t.frames.size(); ++f)
+    for (const TemplatePixel& p : t.frames[f])
+    {
+      const int u = qu + p.du, v = qv + p.dv;
+      if (u < 0 || v < 0 || u >= W || v >= H)
+      {
+        ++none;  // the robot would be outside the image
+        continue;
+      }
+      const std::size_t k = static_cast<std::size_t>(v) * W + u;
+      if (!std::isfinite(real[f].near_m[k]))
+      {
+        ++none;
+        continue;
+      }
+      const double lo = real[f].near_m[k] - p.z, hi = real[f].far_m[k] - p.z;
+      if (lo >= kSpanM)
+      {
+        ++far;
+        continue;
+      }
+      if (hi <= -kSpanM)
+        continue;  // something in front of the robot
+      const int b_lo = std::max(0, static_cast<int>(std::floor((lo + kSpanM) / kBinM)) - 1);
+      const int b_hi = std::min(kBins - 1, static_cast<int>(std::floor((hi + kSpanM) / kBinM)) + 1);
+      ++cover[b_lo];
+      --cover[b_hi + 1];
+      if (lo > -kSpanM)
+        ++nearest[static_cast<int>((lo + kSpanM) / kBinM)];
+    }
+  int covered[kBins];
+  for (int b = 0, run = 0; b < kBins; ++b)
+    covered[b] = (run += cover[b]);
+  TemplateMatch best;
+  int beyond = far;  // pixels whose nearest real depth is beyond bin b + 1
+  for (int b = kBins - 1; b >= 0; --b)
+  {
+    const double score = covered[b] - beyond - 0.25 * none;
+    if (score > best.score)
+      best = {score, (b + 0.5) * kBinM - kSpanM};
+    if (b + 1 < kBins)
+      beyond += nearest[b + 1];
+  }
+  return best;
+}
+}  // namespace
+
+std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                                  const std::vector<CalibrationFrame>& frames,
+                                                  const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
+                                                  int count)
+{
+  const double deg = M_PI / 180.0;
+  constexpr double kPixelRad = 1.25 * M_PI / 180.0;  // the images' angular resolution, whatever the camera
+  constexpr double kRollStepRad = 10.0 * M_PI / 180.0, kShiftStepM = 0.2;
+  constexpr int kRolls = 3, kShifts = 1, kMaxTemplatePixels = 400;
+  const CameraIntrinsics K =
+      intrinsics.scaled(std::min(1.0, 1.0 / (std::max(intrinsics.fx, intrinsics.fy) * kPixelRad)));
+  const int W = K.width, H = K.height;
+  // The templates are rendered on a canvas three times the image, so the robot is in them even where the
+  // guess puts it outside the camera's view.
+  CameraIntrinsics canvas = K;
+  canvas.width = 3 * W;
+  canvas.height = 3 * H;
+  canvas.cx += W;
+  canvas.cy += H;
+  const std::size_t F = frames.size();
+  std::vector<DepthRange> real(F);
+  std::vector<TriangleScene> scenes(F);
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // the robot's, in the guessed camera
+  for (std::size_t f = 0; f < F; ++f)
+  {
+    real[f] = depthRange(realDepthImage(*frames[f].cloud, K), W, H);
+    scenes[f].addRobot(model, posed[f]);
+    centre += T_guess.inverse() * posed[f].bounds_base.center();
+  }
+  centre /= static_cast<double>(F);
+  if (!(centre.z() > 0.1))
+    return {};
+  const Eigen::Vector3d axis = centre.normalized();
+  auto turnAndShift = [&](int roll, int shift) {
+    Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+    delta.linear() = Eigen::AngleAxisd(roll * kRollStepRad, axis).toRotationMatrix();
+    delta.translation() = shift * kShiftStepM * axis;
+    return delta;
+  };
+
+  std::vector<RobotTemplate> templates;
+  DepthImage render;
+  for (int roll = -kRolls; roll <= kRolls; ++roll)
+    for (int shift = -kShifts; shift <= kShifts; ++shift)
+    {
+      const Eigen::Isometry3d delta = turnAndShift(roll, shift);
+      const Eigen::Vector3d c = delta.inverse() * centre;
+      const int Uc = static_cast<int>(std::lround(canvas.fx * c.x() / c.z() + canvas.cx));
+      const int Vc = static_cast<int>(std::lround(canvas.fy * c.y() / c.z() + canvas.cy));
+      RobotTemplate t{roll, shift, std::vector<std::vector<TemplatePixel>>(F)};
+      for (std::size_t f = 0; f < F; ++f)
+      {
+        renderDepth(scenes[f], canvas, T_guess * delta, true, render);
+        const auto n = std::count_if(render.depth_m.begin(), render.depth_m.end(), [](float z) { return std::isfinite(z); });
+        const int stride =
+            std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(n) / kMaxTemplatePixels))));
+        for (int V = 0; V < canvas.height; V += stride)
+          for (int U = 0; U < canvas.width; U += stride)
+          {
+            const float z = render.depth_m[static_cast<std::size_t>(V) * canvas.width + U];
+            if (std::isfinite(z))
+              t.frames[f].push_back({U - Uc, V - Vc, z});
+          }
+      }
+      templates.push_back(std::move(t));
+    }
+
+  // Every second pixel first, then the best places to the pixel.
+  struct Place
+  {
+    TemplateMatch match;
+    std::size_t t;
+    int qu, qv;
+  };
+  std::vector<Place> places;
+  for (std::size_t t = 0; t < templates.size(); ++t)
+    for (int qv = 0; qv < H; qv += 2)
+      for (int qu = 0; qu < W; qu += 2)
+      {
+        const TemplateMatch m = matchTemplate(templates[t], real, W, H, qu, qv);
+        if (m.score > 0.0)
+          places.push_back({m, t, qu, qv});
+      }
+  std::sort(places.begin(), places.end(), [](const Place& a, const Place& b) { return a.match.score > b.match.score; });
+  DepthScorer scorer(model, posed, frames, intrinsics);
+  std::vector<Place> taken;
+  std::vector<Eigen::Isometry3d> out;
+  for (Place p : places)
+  {
+    if (static_cast<int>(out.size()) >= count)
+      break;
+    const bool near_taken = std::any_of(taken.begin(), taken.end(), [&](const Place& o) {
+      return std::abs(o.qu - p.qu) <= 4 && std::abs(o.qv - p.qv) <= 4 &&
+             std::abs(templates[o.t].roll - templates[p.t].roll) <= 1;
+    });
+    if (near_taken)
+      continue;
+    taken.push_back(p);
+    const Place coarse = p;
+    for (int dv = -1; dv <= 1; ++dv)
+      for (int du = -1; du <= 1; ++du)
+      {
+        const TemplateMatch m = matchTemplate(templates[coarse.t], real, W, H, coarse.qu + du, coarse.qv + dv);
+        if (m.score > p.match.score)
+          p = {m, coarse.t, coarse.qu + du, coarse.qv + dv};
+      }
+    // Turn the camera so the robot's centre moves to the matched pixel, and move it along that direction to the
+    // matched depth.
+    const Eigen::Isometry3d delta = turnAndShift(templates[p.t].roll, templates[p.t].shift);
+    const Eigen::Vector3d c = (delta.inverse() * centre).normalized();
+    const Eigen::Vector3d q = Eigen::Vector3d((p.qu - K.cx) / K.fx, (p.qv - K.cy) / K.fy, 1.0).normalized();
+    Eigen::Isometry3d turn = Eigen::Isometry3d::Identity();
+    turn.linear() = Eigen::Quaterniond::FromTwoVectors(q, c).toRotationMatrix();
+    turn.translation() = -p.match.depth_m * c;
+    Eigen::Isometry3d T = T_guess * delta * turn;
+    double score = scorer.score(T);
+    out.push_back(refine(scorer, T, score, {3.0 * deg, 1.5 * deg, 0.75 * deg}, 0.04));
+  }
   return out;
 }
 

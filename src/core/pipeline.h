@@ -95,6 +95,15 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
                                                  const CalibrationFrame& frame, const CameraIntrinsics& intrinsics,
                                                  const Eigen::Isometry3d& T_guess, int count);
 
+/// Start hypotheses for a large initial error from the depth images: low-resolution renders of the robot, turned
+/// about its direction and moved along it, slid over each real depth image as templates; where they match best
+/// (with a depth of their own), the camera is turned and moved to put the robot there, then refined by the
+/// depth search. Best first.
+std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
+                                                  const std::vector<CalibrationFrame>& frames,
+                                                  const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
+                                                  int count);
+
 /// Start hypotheses for a large initial error, best first: rotations about the camera centre and shifts
 /// along its axis, scored by how well a low-resolution render of the robot matches the real depth images.
 std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
