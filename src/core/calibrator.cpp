@@ -33,6 +33,9 @@ struct Solution
   double fitness = 0.0;
   int cropped_points = 0;
   bool ok = false;
+  /// The last refinement was asked for, the clouds are images it can use, yet it did not refine: too few of the
+  /// robot's pixels meet the model, or its step left its own gate. The pose is then not where the robot is.
+  bool refinement_failed = false;
   RegCloud::Ptr source{new RegCloud};
   RegCloud::Ptr target{new RegCloud};
   PoseUncertainty uncertainty;
@@ -226,8 +229,13 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       break;
   }
   auto t0 = Clock::now();
+  const bool images = std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
+    return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
+           static_cast<int>(f.cloud->height) == K.height;
+  });
   if (r.projective_refinement)
   {
+    sol.refinement_failed = images;
     const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
     // Trusted only as a refinement: a step that moves the robot's points by more than the refinement's own gate
     // (the median point) is not one.
@@ -242,6 +250,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       sol.iterations += refined.iterations;
       sol.uncertainty = uncertaintyAt(refined, sol.T);
       sol.corrections = refined.corrections;
+      sol.refinement_failed = false;
     }
   }
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
@@ -279,6 +288,9 @@ std::string gateReason(const Solution& sol, const CalibrationSettings& s, std::s
   if (sol.agreement.match_ratio < q.min_depth_match)
     return fmt("only %.0f %% of the pixels where the robot should be seen have a matching depth (need %.0f %%)",
                sol.agreement.match_ratio * 100.0, q.min_depth_match * 100.0);
+  if (sol.refinement_failed)
+    return "the last refinement could not refine: too few of the robot's pixels meet the model, or its step moved "
+           "the robot by more than projective_gate_m (the pose is off)";
   if (sol.agreement.see_through_ratio > q.max_see_through)
     return fmt("the camera sees through the model at %.0f %% of the robot's pixels (at most %.0f %%): the pose is off",
                sol.agreement.see_through_ratio * 100.0, q.max_see_through * 100.0);
@@ -349,9 +361,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     t0 = Clock::now();
     // Best first: the robot's templates slid over the depth images, then clusters of the cloud, then turns
     // and shifts of the guess.
-    const auto tt0 = Clock::now();
     auto hypotheses = templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6);
-    if (std::getenv("VSC_TIME")) std::fprintf(stderr, "template %.1f ms\n", msSince(tt0));
     for (const auto& T_h : clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6))
       hypotheses.push_back(T_h);
     for (const auto& T_h : coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4))
