@@ -4,6 +4,8 @@
 // in the output, the encoder offsets, and determinism for a seed.
 #include "virtual_sensor_calibration/sim/realistic_world.h"
 
+#include "../src/core/pipeline.h"
+#include "virtual_sensor_calibration/calibrator.h"
 #include "virtual_sensor_calibration/camera_info.h"
 
 #include <gtest/gtest.h>
@@ -303,6 +305,53 @@ TEST(RealisticWorld, DeterministicForASeed)
   EXPECT_EQ(std::memcmp(a.cloud->points.data(), b.cloud->points.data(), bytes), 0);
   EXPECT_NE(std::memcmp(a.cloud->points.data(), c.cloud->points.data(), bytes), 0);
   EXPECT_EQ(a.robot_mask, b.robot_mask);
+}
+
+// From 25 cm and 25 deg off, in a world with flying pixels at every edge, a second robot, a cable, a tool and
+// boxes touching the base: the robot's templates slid over the depth image put the camera near the truth, and the
+// calibration ends at the world's systematic error (its encoder offsets, surface and depth offset), not in the
+// clutter.
+TEST(RealisticWorld, TemplatesFindTheRobotFromTwentyFiveCentimetresAmidClutter)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticScene scene = world.drawScene(5);
+  const RealisticFrame f = world.render(scene, armPose(), kCamera, 3);
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  const std::vector<CalibrationFrame> frames{{f.cloud, armPose()}};
+  const std::vector<PosedRobot> posed{sia5()->forwardKinematics(armPose())};
+  Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> offsets = {
+      {{1, -1, 0.5}, {0.2, 1, 0.3}}, {{-0.3, 0.8, -1}, {1, 0, -0.4}}, {{0.5, 0.5, 1}, {-0.6, 0.4, 1}},
+      {{0, 1, 0}, {0, 0, 1}}};
+  for (const auto& o : offsets)
+  {
+    Eigen::Isometry3d guess = kCamera;
+    guess.translation() += 0.25 * o.first.normalized();
+    guess.linear() = Eigen::AngleAxisd(25.0 * kDegToRad, o.second.normalized()).toRotationMatrix() * kCamera.linear();
+    const std::vector<Eigen::Isometry3d> hypotheses =
+        templateHypotheses(*sia5(), posed, frames, fit.intrinsics, guess, 6);
+    ASSERT_FALSE(hypotheses.empty());
+    double nearest_deg = 1e9, nearest_mm = 1e9;
+    for (const auto& T : hypotheses)
+    {
+      const Eigen::Isometry3d d = kCamera.inverse() * T;
+      if (Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg < nearest_deg)
+      {
+        nearest_deg = Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg;
+        nearest_mm = d.translation().norm() * 1e3;
+      }
+    }
+    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const Eigen::Isometry3d d = kCamera.inverse() * r.T_base_camera;
+    const double error_mm = d.translation().norm() * 1e3, error_deg = Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg;
+    std::printf("guess %.0f mm / %.0f deg: nearest template hypothesis %.1f mm / %.2f deg; result %.2f mm / %.3f deg\n",
+                (guess.translation() - kCamera.translation()).norm() * 1e3, 25.0, nearest_mm, nearest_deg, error_mm,
+                error_deg);
+    EXPECT_LT(nearest_deg, 15.0);
+    EXPECT_LT(error_mm, 20.0);
+    EXPECT_LT(error_deg, 1.0);
+  }
 }
 
 int main(int argc, char** argv)
