@@ -71,7 +71,7 @@ struct RegistrationSettings
   bool grid_search = true;  ///< nearest neighbours from nanoflann KD-trees (exact within each stage's distance); false: PCL's kd-tree
   double search_epsilon = 0.0;  ///< kd-tree only: approximate neighbours within (1 + this) of the nearest
   bool start_search = true;  ///< refine the guess by a depth-image search before ICP
-  bool coarse_init = true;  ///< try start hypotheses when the first solution scores badly
+  bool coarse_init = true;  ///< try start hypotheses when the first solution fails the quality gate
   double coarse_rotation_step_rad = 0.25;
   double coarse_translation_step_m = 0.12;
   double coarse_crop_margin_m = 0.30;
