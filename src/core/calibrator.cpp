@@ -156,6 +156,10 @@ const CameraIntrinsics& Calibrator::intrinsics() const { return impl_->intrinsic
 
 namespace
 {
+// Two solutions this close end in the same basin.
+constexpr double kSameEndM = 0.01;
+constexpr double kSameEndRad = 1.0 * kDegToRad;
+
 // One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving.
 Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
                    const std::vector<CalibrationFrame>& frames, const CalibrationSettings& s,
@@ -358,32 +362,59 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   if (!best_good && r.coarse_init)
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
-    t0 = Clock::now();
-    // Best first: the robot's templates slid over the depth images, then clusters of the cloud, then turns
-    // and shifts of the guess.
-    auto hypotheses = templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6);
-    for (const auto& T_h : clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6))
-      hypotheses.push_back(T_h);
-    for (const auto& T_h : coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4))
-      hypotheses.push_back(T_h);
-    result.ms.registration += msSince(t0);
     std::vector<double> wide = r.correspondence_schedule_m;
     if (wide.empty() || wide.front() < 0.15)
       wide.insert(wide.begin(), 0.15);
-    for (const auto& T_h : hypotheses)
-    {
-      ++result.hypotheses;
-      Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_h,
-                                     r.coarse_crop_margin_m, wide, r.max_rescans, false, result.ms, debug);
-      const bool candidate_good = gateReason(candidate, settings_, frames.size(), false).empty();
-      if (candidate.ok && ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
+    // The search stops at a good solution with a low residual, or at the second good solution that ends where
+    // an earlier one did: two starts that meet have found the basin, whatever the sensor's noise.
+    std::vector<Eigen::Isometry3d> good_ends;
+    if (best_good)
+      good_ends.push_back(best.T);
+    bool done = false;
+    auto tryStarts = [&](const std::vector<Eigen::Isometry3d>& starts) {
+      for (const auto& T_h : starts)
       {
-        best = std::move(candidate);
-        best_good = candidate_good;
+        if (done)
+          return;
+        ++result.hypotheses;
+        Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+                                       impl_->intrinsics, T_h, r.coarse_crop_margin_m, wide, r.max_rescans, false,
+                                       result.ms, debug);
+        const bool candidate_good = candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty();
+        const bool met = candidate_good && std::any_of(good_ends.begin(), good_ends.end(), [&](const Eigen::Isometry3d& T) {
+                           const Eigen::Isometry3d d = T.inverse() * candidate.T;
+                           return d.translation().norm() < kSameEndM && Eigen::AngleAxisd(d.linear()).angle() < kSameEndRad;
+                         });
+        if (candidate_good)
+          good_ends.push_back(candidate.T);
+        if (candidate.ok &&
+            ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
+        {
+          best = std::move(candidate);
+          best_good = candidate_good;
+        }
+        done = met || (best_good && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m);
       }
-      if (best_good && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m)
-        break;
-    }
+    };
+    // Best first, each kind made only when the ones before have not settled it: the robot's templates slid over
+    // the depth images, clusters of the cloud, turns and shifts of the guess.
+    auto timed = [&](auto make) {
+      const auto t_start = Clock::now();
+      std::vector<Eigen::Isometry3d> starts = make();
+      result.ms.registration += msSince(t_start);
+      return starts;
+    };
+    tryStarts(timed([&] {
+      return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6);
+    }));
+    if (!done)
+      tryStarts(timed([&] {
+        return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6);
+      }));
+    if (!done)
+      tryStarts(timed([&] {
+        return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4);
+      }));
     if (!best_good && frames.size() > 1)
     {
       // Views solved together from a guess that fails: each view alone first (linear in the views), then the

@@ -445,7 +445,6 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
                                                   const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
                                                   int count)
 {
-  const double deg = M_PI / 180.0;
   constexpr double kPixelRad = 1.25 * M_PI / 180.0;  // the images' angular resolution, whatever the camera
   constexpr double kRollStepRad = 10.0 * M_PI / 180.0, kShiftStepM = 0.2;
   constexpr int kRolls = 3, kShifts = 1, kMaxTemplatePixels = 400;
@@ -524,7 +523,6 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
           places.push_back({m, t, qu, qv});
       }
   std::sort(places.begin(), places.end(), [](const Place& a, const Place& b) { return a.match.score > b.match.score; });
-  DepthScorer scorer(model, posed, frames, intrinsics);
   std::vector<Place> taken;
   std::vector<Eigen::Isometry3d> out;
   for (Place p : places)
@@ -554,9 +552,9 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
     Eigen::Isometry3d turn = Eigen::Isometry3d::Identity();
     turn.linear() = Eigen::Quaterniond::FromTwoVectors(q, c).toRotationMatrix();
     turn.translation() = -p.match.depth_m * c;
-    Eigen::Isometry3d T = T_guess * delta * turn;
-    double score = scorer.score(T);
-    out.push_back(refine(scorer, T, score, {3.0 * deg, 1.5 * deg, 0.75 * deg}, 0.04));
+    // Not refined by the depth search: ICP's wide first stage takes it from here (a pattern search over the
+    // renders costs more than it gains, and with a detailed mesh it cost hundreds of milliseconds).
+    out.push_back(T_guess * delta * turn);
   }
   return out;
 }

@@ -97,8 +97,7 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
 
 /// Start hypotheses for a large initial error from the depth images: low-resolution renders of the robot, turned
 /// about its direction and moved along it, slid over each real depth image as templates; where they match best
-/// (with a depth of their own), the camera is turned and moved to put the robot there, then refined by the
-/// depth search. Best first.
+/// (with a depth of their own), the camera is turned and moved to put the robot there. Best first.
 std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                                   const std::vector<CalibrationFrame>& frames,
                                                   const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,

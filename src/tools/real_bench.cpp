@@ -256,7 +256,8 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     std::fprintf(text, "\nreal: %s (%d frames, %s, intrinsics from camera_info)\n", dir.c_str(), n,
                  model->name().c_str());
   int level_index = 0;
-  for (const Level& level : {Level{"zero", 0.0, 0.0}, Level{"small", 0.03, 3 * kDegToRad}, Level{"medium", 0.10, 10 * kDegToRad}})
+  for (const Level& level : {Level{"zero", 0.0, 0.0}, Level{"small", 0.03, 3 * kDegToRad}, Level{"medium", 0.10, 10 * kDegToRad},
+                            Level{"large", 0.25, 25 * kDegToRad}})
   {
     if (options.levels.find(level.name) == std::string::npos)
       continue;
