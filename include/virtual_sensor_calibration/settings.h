@@ -44,7 +44,7 @@ struct RegistrationSettings
 {
   IcpMethod method = IcpMethod::PointToPlane;
   /// Coarse-to-fine maximum correspondence distances, metres, one ICP stage each.
-  std::vector<double> correspondence_schedule_m{0.15, 0.06, 0.025, 0.012};
+  std::vector<double> correspondence_schedule_m{0.06, 0.025, 0.012};  ///< the start hypotheses add 0.15 in front
   double point_to_plane_below_m = 0.07;  ///< stages with a wider correspondence distance use point-to-point
   int max_iterations_per_stage = 12;
   double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
