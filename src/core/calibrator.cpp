@@ -368,8 +368,6 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     // The search stops at a good solution with a low residual, or at the second good solution that ends where
     // an earlier one did: two starts that meet have found the basin, whatever the sensor's noise.
     std::vector<Eigen::Isometry3d> good_ends;
-    if (best_good)
-      good_ends.push_back(best.T);
     bool done = false;
     auto tryStarts = [&](const std::vector<Eigen::Isometry3d>& starts) {
       for (const auto& T_h : starts)

@@ -301,6 +301,7 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
   }
   std::sort(candidates.begin(), candidates.end(),
             [](const Candidate& a, const Candidate& b) { return a.points > b.points; });
+
   DepthScorer scorer(model, {posed}, {frame}, intrinsics);
   std::vector<std::pair<double, Eigen::Isometry3d>> scored;
   const double deg = M_PI / 180.0;
@@ -331,7 +332,6 @@ std::vector<Eigen::Isometry3d> clusterHypotheses(const RobotModel& model, const 
     out.push_back(scored[i].second);
   return out;
 }
-
 
 namespace
 {
@@ -486,6 +486,8 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
     {
       const Eigen::Isometry3d delta = turnAndShift(roll, shift);
       const Eigen::Vector3d c = delta.inverse() * centre;
+      if (!(c.z() > 0.1))
+        continue;  // moved past the robot
       const int Uc = static_cast<int>(std::lround(canvas.fx * c.x() / c.z() + canvas.cx));
       const int Vc = static_cast<int>(std::lround(canvas.fy * c.y() / c.z() + canvas.cy));
       RobotTemplate t{roll, shift, std::vector<std::vector<TemplatePixel>>(F)};
