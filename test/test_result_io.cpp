@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <regex>
+
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -125,6 +127,70 @@ TEST(ResultIo, PreviousFileIsKeptAsBak)
   EXPECT_TRUE(vsc::readResultYaml(dir + "/cal.yaml").T_parent_child.isApprox(second.T_parent_child, 1e-9));
   // No temporary file is left behind.
   EXPECT_EQ(std::system(("ls " + dir + " | grep -q tmp").c_str()) == 0, false);
+}
+
+// The joint offsets get files of their own, and the corrected URDF origins pose each link at the reported joint
+// positions where the offsets put it: the snippet pasted into the URDF gives the same forward kinematics as the
+// offsets added to the joints.
+TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
+{
+  const std::string urdf_path = VSC_SOURCE_DIR "/urdf/sia5.urdf";
+  const auto model = vsc::RobotModel::fromUrdfFile(urdf_path);
+  vsc::CalibrationResult result = sampleResult();
+  const std::vector<std::pair<std::string, double>> offsets = {{"joint_u", 0.0042}, {"joint_e", -0.0031}, {"joint_r", 0.0025}};
+  for (const auto& o : offsets)
+    result.corrections.joints.push_back({o.first, true, o.second, 0.0004});
+  result.corrections.joints.push_back({"joint_t", false, 0.0, 0.02});  // not observed: held at 0
+  const vsc::ResultRecord record = vsc::makeRecord(result, "base_link", "kinect2_link");
+  ASSERT_TRUE(vsc::hasJointOffsets(record));
+
+  const std::string dir = tempDir();
+  vsc::writeResultFiles(record, dir + "/plain.yaml");  // without the model: only the pose files
+  EXPECT_FALSE(exists(dir + "/plain.joint_offsets.yaml"));
+  vsc::writeResultFiles(record, dir + "/cal.yaml", model.get());
+  const YAML::Node y = YAML::LoadFile(dir + "/cal.joint_offsets.yaml");
+  for (const auto& o : offsets)
+  {
+    EXPECT_NEAR(y["joint_offsets"][o.first]["value"].as<double>(), o.second, 1e-9) << o.first;
+    EXPECT_NEAR(y["joint_offsets"][o.first]["sigma"].as<double>(), 0.0004, 1e-9) << o.first;
+    EXPECT_TRUE(y["joint_offsets"][o.first]["estimated"].as<bool>()) << o.first;
+  }
+  EXPECT_FALSE(y["joint_offsets"]["joint_t"]["estimated"].as<bool>());
+
+  // Paste the snippet's origins into the URDF.
+  const std::string snippet = slurp(dir + "/cal.joints.urdf");
+  EXPECT_EQ(snippet.find("joint_t"), std::string::npos) << "a joint held at 0 is not corrected";
+  std::string urdf = slurp(urdf_path);
+  const std::regex joint_re("<joint name=\"([a-z_]+)\">[^\n]*\n\\s*(<origin[^>]*/>)");
+  int pasted = 0;
+  for (std::sregex_iterator it(snippet.begin(), snippet.end(), joint_re), end; it != end; ++it, ++pasted)
+  {
+    const std::string name = (*it)[1], origin = (*it)[2];
+    const std::size_t at = urdf.find("<joint name=\"" + name + "\"");
+    ASSERT_NE(at, std::string::npos) << name;
+    const std::size_t o0 = urdf.find("<origin", at), o1 = urdf.find("/>", o0) + 2;
+    urdf.replace(o0, o1 - o0, origin);
+  }
+  EXPECT_EQ(pasted, 3);
+  const auto corrected = vsc::RobotModel::fromUrdfString(urdf, {}, VSC_SOURCE_DIR "/urdf");
+
+  const vsc::JointPositions reported = {{"joint_s", 0.4}, {"joint_l", 0.3}, {"joint_e", -0.2}, {"joint_u", 0.5},
+                                        {"joint_r", 0.3}, {"joint_b", -0.6}, {"joint_t", 0.2}};
+  vsc::JointPositions shifted = reported;
+  for (const auto& o : offsets)
+    shifted[o.first] += o.second;
+  const vsc::PosedRobot a = corrected->forwardKinematics(reported), b = model->forwardKinematics(shifted),
+                        nominal = model->forwardKinematics(reported);
+  ASSERT_EQ(a.T_base_link.size(), b.T_base_link.size());
+  double moved = 0.0;
+  for (std::size_t k = 0; k < a.T_base_link.size(); ++k)
+  {
+    EXPECT_LT((a.T_base_link[k].translation() - b.T_base_link[k].translation()).norm(), 1e-7) << model->linkNames()[k];
+    EXPECT_LT((a.T_base_link[k].linear() - b.T_base_link[k].linear()).norm(), 1e-7) << model->linkNames()[k];
+    moved = std::max(moved, (nominal.T_base_link[k].translation() - b.T_base_link[k].translation()).norm());
+  }
+  EXPECT_GT(moved, 1e-3) << "the offsets must move the links for the comparison to mean anything";
+  EXPECT_THROW(model->jointOrigin("no_such_joint"), vsc::InputError);
 }
 
 TEST(ResultIo, BadFilesNameThemselves)

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/robot_model.h"
 
 #include <string>
 
@@ -31,9 +32,11 @@ struct ResultRecord
 ResultRecord makeRecord(const CalibrationResult& result, const std::string& parent_frame, const std::string& child_frame,
                         const Eigen::Isometry3d& T_camera_child = Eigen::Isometry3d::Identity());
 
-/// Writes `path` (YAML) plus `path` with .launch and .urdf suffixes replacing .yaml. Each write goes to a
-/// temporary file, then is renamed; an existing file is kept as `<file>.bak`. Throws InputError on I/O errors.
-void writeResultFiles(const ResultRecord& record, const std::string& path);
+/// Writes `path` (YAML) plus `path` with .launch and .urdf suffixes replacing .yaml. With `model` and joint
+/// offsets estimated in the record, also .joint_offsets.yaml and .joints.urdf (jointOffsetsYaml,
+/// correctedJointsUrdf). Each write goes to a temporary file, then is renamed; an existing file is kept as
+/// `<file>.bak`. Throws InputError on I/O errors.
+void writeResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model = nullptr);
 /// Reads a result YAML. Throws InputError naming the file and what is wrong: a missing key, frames that are
 /// empty or equal, a translation that is not finite, a rotation that is not a unit quaternion.
 ResultRecord readResultYaml(const std::string& path);
@@ -43,6 +46,15 @@ std::string resultYaml(const ResultRecord& record);
 /// the launch file itself ($(dirname)), so the two files can be moved together.
 std::string resultLaunchSnippet(const ResultRecord& record, const std::string& yaml_file_name);
 std::string resultUrdfSnippet(const ResultRecord& record);
+/// True when the record holds at least one estimated joint offset.
+bool hasJointOffsets(const ResultRecord& record);
+/// The joint offsets on their own (rad, or m for a prismatic joint): value, 1-sigma, and whether the frames
+/// observed the joint (held at 0 when not).
+std::string jointOffsetsYaml(const ResultRecord& record);
+/// A URDF snippet of the joints whose offset was estimated, each origin corrected so that the reported joint
+/// position poses the link where the calibration found it: a revolute joint's origin turned by the offset about
+/// its axis, a prismatic one's moved along it. Throws InputError for a joint the model lacks.
+std::string correctedJointsUrdf(const ResultRecord& record, const RobotModel& model);
 
 /// Atomic text write with a .bak of the previous file.
 void writeFileAtomic(const std::string& path, const std::string& content);

@@ -65,6 +65,15 @@ struct JointAxis
   std::vector<char> moves_link;  ///< indexed like RobotModel::linkNames(): 1 where the joint moves the link
 };
 
+/// A movable joint as the URDF gives it: its origin in the parent link and its axis in the joint frame.
+struct JointOrigin
+{
+  std::string name;
+  bool revolute = true;  ///< else prismatic
+  Eigen::Isometry3d T_parent_joint = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< unit
+};
+
 class RobotModel
 {
 public:
@@ -95,6 +104,8 @@ public:
   /// Every active joint (activeJointNames() order) at `posed`. A joint upstream of the base frame (when the
   /// base is not the root) moves no link here.
   std::vector<JointAxis> jointAxes(const PosedRobot& posed) const;
+  /// The URDF origin and axis of a movable joint. Throws InputError naming a joint that is unknown or fixed.
+  JointOrigin jointOrigin(const std::string& joint) const;
 
   /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found.
   static std::string resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options);

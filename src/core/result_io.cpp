@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cerrno>
 #include <cstdio>
@@ -37,6 +38,8 @@ std::string nowIso8601()
 
 std::string num(double v)
 {
+  if (v == 0.0)
+    v = 0.0;  // no "-0"
   std::ostringstream out;
   out << std::setprecision(9) << v;
   return out.str();
@@ -162,13 +165,64 @@ void writeFileAtomic(const std::string& path, const std::string& content)
   }
 }
 
-void writeResultFiles(const ResultRecord& record, const std::string& path)
+bool hasJointOffsets(const ResultRecord& record)
+{
+  const auto& joints = record.corrections.joints;
+  return std::any_of(joints.begin(), joints.end(), [](const JointOffsetEstimate& j) { return j.estimated; });
+}
+
+std::string jointOffsetsYaml(const ResultRecord& r)
+{
+  std::ostringstream out;
+  out << "# virtual_sensor_calibration joint offsets of " << r.stamp << " (" << r.frame_count << " frames)\n"
+      << "# true position = reported position + value (rad; m for a prismatic joint); sigma: 1-sigma. A joint the\n"
+      << "# frames did not observe is held at 0 (estimated: false), its sigma what the frames would have told.\n"
+      << "joint_offsets:\n";
+  for (const auto& j : r.corrections.joints)
+    out << "  " << j.joint << ": {value: " << num(j.offset_rad) << ", sigma: " << num(j.sigma_rad)
+        << ", estimated: " << (j.estimated ? "true" : "false") << "}\n";
+  return out.str();
+}
+
+std::string correctedJointsUrdf(const ResultRecord& r, const RobotModel& model)
+{
+  std::ostringstream out;
+  out << "<!-- virtual_sensor_calibration joint offsets of " << r.stamp
+      << ": replace the <origin> of these joints in the robot's URDF -->\n";
+  for (const auto& j : r.corrections.joints)
+  {
+    if (!j.estimated)
+      continue;
+    const JointOrigin o = model.jointOrigin(j.joint);
+    // The link is posed by T_parent_joint * motion(axis, q); with q + offset that is
+    // (T_parent_joint * motion(axis, offset)) * motion(axis, q).
+    Eigen::Isometry3d motion = Eigen::Isometry3d::Identity();
+    if (o.revolute)
+      motion.linear() = Eigen::AngleAxisd(j.offset_rad, o.axis).toRotationMatrix();
+    else
+      motion.translation() = j.offset_rad * o.axis;
+    const Eigen::Isometry3d T = o.T_parent_joint * motion;
+    const Eigen::Vector3d t = T.translation(), rpy = rpyFromRotation(T.linear());
+    out << "<joint name=\"" << j.joint << "\">  <!-- offset " << num(j.offset_rad) << " +- " << num(j.sigma_rad)
+        << (o.revolute ? " rad" : " m") << " -->\n"
+        << "  <origin xyz=\"" << num(t.x()) << " " << num(t.y()) << " " << num(t.z()) << "\" rpy=\"" << num(rpy.x())
+        << " " << num(rpy.y()) << " " << num(rpy.z()) << "\"/>\n</joint>\n";
+  }
+  return out.str();
+}
+
+void writeResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model)
 {
   const std::size_t slash = path.find_last_of('/');
   const std::string yaml_file_name = slash == std::string::npos ? path : path.substr(slash + 1);
   writeFileAtomic(path, resultYaml(record));
   writeFileAtomic(withSuffix(path, ".launch"), resultLaunchSnippet(record, yaml_file_name));
   writeFileAtomic(withSuffix(path, ".urdf"), resultUrdfSnippet(record));
+  if (model && hasJointOffsets(record))
+  {
+    writeFileAtomic(withSuffix(path, ".joint_offsets.yaml"), jointOffsetsYaml(record));
+    writeFileAtomic(withSuffix(path, ".joints.urdf"), correctedJointsUrdf(record, *model));
+  }
 }
 
 ResultRecord readResultYaml(const std::string& path)

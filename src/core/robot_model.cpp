@@ -372,6 +372,18 @@ bool RobotModel::hasJoint(const std::string& joint) const
   return std::any_of(joints_.begin(), joints_.end(), [&](const Joint& j) { return j.name == joint; });
 }
 
+JointOrigin RobotModel::jointOrigin(const std::string& joint) const
+{
+  for (const auto& j : joints_)
+    if (j.name == joint)
+    {
+      if (j.type == JointType::Fixed)
+        throw InputError("joint '" + joint + "' is fixed: it has no position to correct");
+      return {j.name, j.type == JointType::Revolute, j.T_parent_joint, j.axis};
+    }
+  throw InputError("joint '" + joint + "' is not in the robot model");
+}
+
 std::vector<std::string> RobotModel::jointNames() const
 {
   std::vector<std::string> names;

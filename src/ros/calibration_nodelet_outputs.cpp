@@ -105,7 +105,7 @@ bool CalibrationNodelet::saveResult(std::string& message)
   }
   try
   {
-    writeResultFiles(record, result_file_);
+    writeResultFiles(record, result_file_, model_.get());
   }
   catch (const std::exception& e)
   {

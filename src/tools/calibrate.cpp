@@ -386,8 +386,9 @@ int main(int argc, char** argv)
             bag.T_camera_cloud
                 ? vsc::makeRecord(result, model->baseFrame(), args.bag.camera_frame, bag.T_camera_cloud->inverse())
                 : vsc::makeRecord(result, model->baseFrame(), args.child_frame);
-        vsc::writeResultFiles(record, args.output);
-        std::cerr << "calibrate: wrote " << args.output << " (+ .launch, .urdf)\n";
+        vsc::writeResultFiles(record, args.output, model.get());
+        std::cerr << "calibrate: wrote " << args.output << " (+ .launch, .urdf"
+                  << (vsc::hasJointOffsets(record) ? ", .joint_offsets.yaml, .joints.urdf" : "") << ")\n";
       }
     }
     if (!args.report.empty())
