@@ -233,13 +233,13 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       break;
   }
   auto t0 = Clock::now();
-  const bool images = std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
-    return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
-           static_cast<int>(f.cloud->height) == K.height;
-  });
   if (r.projective_refinement)
   {
-    sol.refinement_failed = images;
+    // On clouds it can use, a refinement that does not refine means the pose is off (cleared below when it does).
+    sol.refinement_failed = std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
+      return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
+             static_cast<int>(f.cloud->height) == K.height;
+    });
     const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
     // Trusted only as a refinement: a step that moves the robot's points by more than the refinement's own gate
     // (the median point) is not one.
@@ -369,7 +369,13 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     // an earlier one did: two starts that meet have found the basin, whatever the sensor's noise.
     std::vector<Eigen::Isometry3d> good_ends;
     bool done = false;
-    auto tryStarts = [&](const std::vector<Eigen::Isometry3d>& starts) {
+    // One kind of hypothesis: made (timed with the registration), then tried until the search is done.
+    auto tryKind = [&](auto make) {
+      if (done)
+        return;
+      const auto t_make = Clock::now();
+      const std::vector<Eigen::Isometry3d> starts = make();
+      result.ms.registration += msSince(t_make);
       for (const auto& T_h : starts)
       {
         if (done)
@@ -396,23 +402,9 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     };
     // Best first, each kind made only when the ones before have not settled it: the robot's templates slid over
     // the depth images, clusters of the cloud, turns and shifts of the guess.
-    auto timed = [&](auto make) {
-      const auto t_start = Clock::now();
-      std::vector<Eigen::Isometry3d> starts = make();
-      result.ms.registration += msSince(t_start);
-      return starts;
-    };
-    tryStarts(timed([&] {
-      return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6);
-    }));
-    if (!done)
-      tryStarts(timed([&] {
-        return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6);
-      }));
-    if (!done)
-      tryStarts(timed([&] {
-        return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4);
-      }));
+    tryKind([&] { return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6); });
+    tryKind([&] { return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6); });
+    tryKind([&] { return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4); });
     if (!best_good && frames.size() > 1)
     {
       // Views solved together from a guess that fails: each view alone first (linear in the views), then the
