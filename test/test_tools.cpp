@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>
+#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cctype>
@@ -546,6 +547,41 @@ TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
   for (const auto& e : fs::directory_iterator(dir.path()))
     files += e.is_regular_file();
   EXPECT_LE(files, 6u) << "expected result.{yaml,launch,urdf} and backups only";
+}
+
+// With the joint offsets estimated, --output also writes them and the corrected joint origins; the fixtures have
+// no encoder offsets, so every estimate is near 0 for its sigma.
+TEST(Calibrate, OutputWritesJointOffsetsWhenTheyAreEstimated)
+{
+  TempDir dir;
+  const std::string params = dir.file("joints.yaml"), yaml = dir.file("cal.yaml");
+  std::ofstream(params) << "estimate_joint_offsets: true\n";
+  const RunResult r = calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--frame",
+                                 data("multi_1.yaml"), data("multi_1.pcd"), "--frame", data("multi_2.yaml"),
+                                 data("multi_2.pcd"), "--initial", multiGuess(), "--params", params, "--output", yaml});
+  ASSERT_EQ(r.code, 0) << r;
+  EXPECT_TRUE(contains(r.err, ".joint_offsets.yaml, .joints.urdf")) << r;
+  const YAML::Node offsets = YAML::LoadFile(dir.file("cal.joint_offsets.yaml"))["joint_offsets"];
+  const std::string urdf = readText(dir.file("cal.joints.urdf"));
+  ASSERT_EQ(offsets.size(), 7u) << "every active joint of the SIA5";
+  int estimated = 0;
+  for (const auto& j : offsets)
+  {
+    const std::string name = j.first.as<std::string>();
+    const bool observed = j.second["estimated"].as<bool>();
+    estimated += observed ? 1 : 0;
+    EXPECT_EQ(contains(urdf, "<joint name=\"" + name + "\">"), observed) << name << "\n" << urdf;
+    if (observed)
+      EXPECT_LT(std::abs(j.second["value"].as<double>()), 4.0 * j.second["sigma"].as<double>()) << name;
+    else
+      EXPECT_EQ(j.second["value"].as<double>(), 0.0) << name;
+  }
+  EXPECT_GT(estimated, 0);
+  // Without the estimation, none of them.
+  const RunResult plain = calibrate(goodArgs({"--output", dir.file("plain.yaml")}));
+  ASSERT_EQ(plain.code, 0) << plain;
+  EXPECT_FALSE(fs::exists(dir.file("plain.joint_offsets.yaml")));
+  EXPECT_FALSE(fs::exists(dir.file("plain.joints.urdf")));
 }
 
 TEST(Calibrate, ChildFrameNamesTheCloudFrameInTheOutputFiles)
