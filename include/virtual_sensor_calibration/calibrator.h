@@ -25,6 +25,9 @@ struct CalibrationFrame
 {
   pcl::PointCloud<pcl::PointXYZ>::ConstPtr cloud;
   JointPositions joints;
+  /// The joints' velocities at the stamp, rad/s (m/s for a prismatic joint); empty or absent joints: still.
+  /// With estimate_time_offset, the robot the cloud saw is taken at joints + velocity * time_offset_s.
+  JointPositions joint_velocities = {};
 };
 
 /// Milliseconds spent per stage (sums over frames, rescans and hypotheses).
@@ -68,17 +71,27 @@ struct JointOffsetEstimate
   bool estimated = false;
   double offset_rad = 0.0;  ///< rad (m for a prismatic joint)
   double sigma_rad = 0.0;   ///< 1-sigma; for a joint held at 0, the sigma the frames would have given it
+  /// For a joint held at 0: the change of the robot's pose that would have made it observable (empty if none found).
+  std::string observability_hint;
 };
 
 /// What the model gets wrong, estimated beside the camera pose by the last refinement (see settings.h:
-/// estimate_depth_offset, estimate_depth_scale, estimate_joint_offsets). Each depth z of the cloud is taken as
-/// depth_scale * z + depth_offset_m.
+/// estimate_depth_offset, estimate_depth_scale, estimate_time_offset, estimate_joint_offsets). Each depth z of the
+/// cloud is taken as depth_scale * z + depth_offset_m; the robot a cloud saw as the one at the cloud's stamp +
+/// time_offset_s.
+///
+/// Each quantity is `estimated` when asked for, and `observed` when the frames tell it better than its prior (its
+/// sigma, with the model's error between links counted, below the prior's). One not observed is held at 0 (1 for
+/// the scale) and its sigma is the one the frames would have given it (0 for a time offset from a still robot).
 struct ModelCorrections
 {
-  bool depth_offset_estimated = false;
+  bool depth_offset_estimated = false, depth_offset_observed = false;
   double depth_offset_m = 0.0, depth_offset_sigma_m = 0.0;
-  bool depth_scale_estimated = false;
+  bool depth_scale_estimated = false, depth_scale_observed = false;
   double depth_scale = 1.0, depth_scale_sigma = 0.0;
+  bool time_offset_estimated = false;
+  bool time_offset_observed = false;
+  double time_offset_s = 0.0, time_offset_sigma_s = 0.0;
   std::vector<JointOffsetEstimate> joints;  ///< every active joint, in the model's order (empty: not estimated)
 };
 

@@ -6,6 +6,7 @@
 #include "virtual_sensor_calibration/robot_model.h"
 
 #include <string>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
@@ -42,6 +43,10 @@ void writeResultFiles(const ResultRecord& record, const std::string& path, const
 ResultRecord readResultYaml(const std::string& path);
 
 std::string resultYaml(const ResultRecord& record);
+
+/// One line per estimate of `corrections` for a log ("depth offset 2.10 +- 0.31 mm", "joint joint_t offset held at 0
+/// (...)"); empty when nothing was estimated.
+std::vector<std::string> correctionsText(const ModelCorrections& corrections);
 /// A roslaunch file that runs publish_result on the YAML record `yaml_file_name`, found in the directory of
 /// the launch file itself ($(dirname)), so the two files can be moved together.
 std::string resultLaunchSnippet(const ResultRecord& record, const std::string& yaml_file_name);

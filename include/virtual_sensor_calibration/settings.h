@@ -62,6 +62,10 @@ struct RegistrationSettings
   double depth_offset_prior_m = 0.005;
   bool estimate_depth_scale = false;
   double depth_scale_prior = 0.005;  ///< of (scale - 1)
+  /// Camera-to-robot clock offset: the robot a cloud saw is the one at the cloud's stamp + time_offset_s, taken as
+  /// joints + velocity * time_offset_s (frames of a moving robot, with their joint velocities).
+  bool estimate_time_offset = false;
+  double time_offset_prior_s = 0.05;
   bool estimate_joint_offsets = false;
   double joint_offset_prior_rad = 0.005;
   int projective_max_points = 5000;  ///< pixels per frame, a regular grid over the model's image

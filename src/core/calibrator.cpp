@@ -102,6 +102,9 @@ void poseFrames(const RobotModel& model, const CameraIntrinsics& K, const std::v
   for (std::size_t f = 0; f < frames.size(); ++f)
   {
     checkIntrinsicsMatchCloud(K, *frames[f].cloud, "frame " + std::to_string(f));
+    for (const auto& v : frames[f].joint_velocities)
+      if (!std::isfinite(v.second))
+        throw InputError("frame " + std::to_string(f) + ": the velocity of joint '" + v.first + "' is not finite");
     try
     {
       model.forwardKinematics(frames[f].joints, posed[f]);
@@ -111,6 +114,43 @@ void poseFrames(const RobotModel& model, const CameraIntrinsics& K, const std::v
       throw InputError("frame " + std::to_string(f) + ": " + e.what());
     }
   }
+}
+
+// The frames as the estimated corrections say they are: each cloud's depths corrected (z' = s z + b along the
+// pixel's ray) and the robot posed at the corrected joints (joint offsets, and velocity times the time offset).
+// False, with nothing written, when the corrections change nothing.
+bool applyCorrections(const RobotModel& model, const ModelCorrections& c, const std::vector<CalibrationFrame>& frames,
+                      std::vector<CalibrationFrame>& corrected, std::vector<PosedRobot>& posed)
+{
+  const bool depth = c.depth_offset_m != 0.0 || c.depth_scale != 1.0;
+  const double dt = c.time_offset_observed ? c.time_offset_s : 0.0;
+  bool joints = dt != 0.0;
+  for (const auto& e : c.joints)
+    joints = joints || (e.estimated && e.offset_rad != 0.0);
+  if (!depth && !joints)
+    return false;
+  corrected = frames;
+  posed.resize(frames.size());
+  for (std::size_t f = 0; f < frames.size(); ++f)
+  {
+    if (depth)
+    {
+      pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(*frames[f].cloud));
+      for (auto& p : *cloud)
+        if (std::isfinite(p.z) && p.z > 0.0f)
+          p.getVector3fMap() *= static_cast<float>(c.depth_scale + c.depth_offset_m / p.z);
+      corrected[f].cloud = cloud;
+    }
+    JointPositions& q = corrected[f].joints;
+    for (const auto& e : c.joints)
+      if (e.estimated)
+        q[e.joint] += e.offset_rad;
+    for (const auto& v : frames[f].joint_velocities)
+      if (q.count(v.first))
+        q[v.first] += v.second * dt;
+    model.forwardKinematics(q, posed[f]);
+  }
+  return true;
 }
 
 std::string fmt(const char* format, double a, double b = 0.0)
@@ -174,22 +214,18 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   RegTree::Ptr tree;
   Eigen::Isometry3d T_cropped = T_start;
   RegCloud part;
-  for (int pass = 0; pass <= max_rescans; ++pass)
-  {
-    // The real cloud is cropped again only when the estimate has moved enough to change what the crop keeps.
-    const Eigen::Isometry3d moved = T_cropped.inverse() * sol.T;
-    const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
-                        Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
-    const double margin = pass == 0 ? first_margin_m : s.preprocess.crop_margin_m;
+  // The cropped real points and the virtual scan at sol.T, of the given frames and poses of the robot.
+  auto prepare = [&](const std::vector<CalibrationFrame>& fs, const std::vector<PosedRobot>& ps, bool recrop,
+                     double margin) {
     auto t0 = Clock::now();
     if (recrop)
     {
       sol.source->clear();
       sol.cropped_points = 0;
       T_cropped = sol.T;
-      for (std::size_t f = 0; f < frames.size(); ++f)
+      for (std::size_t f = 0; f < fs.size(); ++f)
       {
-        sol.cropped_points += preprocessReal(frames[f].cloud, s.preprocess, K, posed[f].bounds_base, margin, sol.T,
+        sol.cropped_points += preprocessReal(fs[f].cloud, s.preprocess, K, ps[f].bounds_base, margin, sol.T,
                                              static_cast<float>(f), part,
                                              debug && f == 0 ? &debug->cropped_camera : nullptr);
         *sol.source += part;
@@ -197,19 +233,27 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       ms.preprocess += msSince(t0);
     }
     sol.target->clear();
-    for (std::size_t f = 0; f < frames.size(); ++f)
+    for (std::size_t f = 0; f < fs.size(); ++f)
     {
       t0 = Clock::now();
-      sensor.scan(posed[f], sol.T, scan);
+      sensor.scan(ps[f], sol.T, scan);
       ms.virtual_scan += msSince(t0);
       t0 = Clock::now();
-      preprocessVirtual(scan, s.preprocess, posed[f].bounds_base, margin, static_cast<float>(f), part);
+      preprocessVirtual(scan, s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), part);
       *sol.target += part;
       if (debug && f == 0)
         debug->virtual_cloud_base = scan.points;
       ms.preprocess += msSince(t0);
     }
-    t0 = Clock::now();
+  };
+  for (int pass = 0; pass <= max_rescans; ++pass)
+  {
+    // The real cloud is cropped again only when the estimate has moved enough to change what the crop keeps.
+    const Eigen::Isometry3d moved = T_cropped.inverse() * sol.T;
+    const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
+                        Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
+    prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m);
+    auto t0 = Clock::now();
     if (sol.target->size() < 10 || sol.source->size() < 10)
     {
       ms.registration += msSince(t0);
@@ -233,6 +277,10 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       break;
   }
   auto t0 = Clock::now();
+  const std::vector<CalibrationFrame>* checked_frames = &frames;
+  const std::vector<PosedRobot>* checked_posed = &posed;
+  std::vector<CalibrationFrame> corrected_frames;
+  std::vector<PosedRobot> corrected_posed;
   if (r.projective_refinement)
   {
     // On clouds it can use, a refinement that does not refine means the pose is off (cleared below when it does).
@@ -255,11 +303,24 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       sol.uncertainty = uncertaintyAt(refined, sol.T);
       sol.corrections = refined.corrections;
       sol.refinement_failed = false;
+      // The checks of the result see the corrected sensor and robot: what was estimated is applied to the clouds
+      // and the robot's poses, and the clouds are cropped and the model scanned again.
+      if (applyCorrections(model, sol.corrections, frames, corrected_frames, corrected_posed))
+      {
+        ms.registration += msSince(t0);
+        prepare(corrected_frames, corrected_posed, true, s.preprocess.crop_margin_m);
+        t0 = Clock::now();
+        if (sol.target->size() < 10 || sol.source->size() < 10)
+          return sol;
+        tree = makeLabelledTree(sol.target, r.search_epsilon, r.grid_search);
+        checked_frames = &corrected_frames;
+        checked_posed = &corrected_posed;
+      }
     }
   }
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
   sol.tree = tree;
-  sol.agreement = depthAgreement(model, posed, frames, K, sol.T, s.quality.depth_tolerance_m);
+  sol.agreement = depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m);
   ms.registration += msSince(t0);
   sol.ok = true;
   return sol;

@@ -20,6 +20,9 @@ namespace
 {
 constexpr double kTukeyC = 4.685;  // 95 % efficiency for Gaussian residuals
 constexpr double kMadToSigma = 1.4826;
+// An unknown beyond the pose is estimated only where the frames tell it to half its prior's sigma or better (a
+// quarter of the prior's variance): the frames then carry at least four times the prior's information.
+constexpr double kObservedVarianceRatio = 0.25;
 struct Pair
 {
   Eigen::Vector3d source, target, normal;
@@ -68,6 +71,59 @@ double pairWeight(const Pair& q)
 {
   return tukeyWeight(q.residual, q.scale_m) / (q.scale_m * q.scale_m);
 }
+using MatX = Eigen::MatrixXd;
+using VecX = Eigen::VectorXd;
+/// Per group (a link over all frames): its share of the normal equations, sum w J J^T and sum w r J.
+using Groups = std::map<long, std::pair<MatX, VecX>>;
+
+// The delete-one-group jackknife covariance of the solution of M x = -g - pull: the spread of the solutions with
+// each group left out. Zero when fewer than three of them solve.
+MatX jackknifeCovariance(const MatX& M, const VecX& g, const VecX& pull, const Groups& groups)
+{
+  const int N = static_cast<int>(M.rows());
+  MatX jackknife = MatX::Zero(N, N);
+  std::vector<VecX> xs;
+  VecX mean = VecX::Zero(N);
+  for (const auto& grp : groups)
+  {
+    const Eigen::LDLT<MatX> part(M - grp.second.first);
+    if (part.info() != Eigen::Success)
+      continue;
+    const VecX xi = part.solve(-(g - grp.second.second) - pull);
+    if (!xi.allFinite())
+      continue;
+    xs.push_back(xi);
+    mean += xi;
+  }
+  if (xs.size() < 3)
+    return jackknife;
+  mean /= static_cast<double>(xs.size());
+  for (const auto& xi : xs)
+    jackknife.noalias() += (xi - mean) * (xi - mean).transpose();
+  const double G = static_cast<double>(groups.size());
+  return jackknife * ((G - 1.0) / G);
+}
+// The problem restricted to the unknowns `keep` (the others held at their current values): its matrix, gradient
+// and groups.
+void restrict(const MatX& A, const VecX& g, const Groups& groups, const std::vector<int>& keep, MatX& A_sub,
+              VecX& g_sub, Groups& groups_sub)
+{
+  const int n = static_cast<int>(keep.size());
+  auto pick = [&](const MatX& M, const VecX& v, MatX& M_sub, VecX& v_sub) {
+    M_sub.resize(n, n);
+    v_sub.resize(n);
+    for (int i = 0; i < n; ++i)
+    {
+      v_sub(i) = v(keep[i]);
+      for (int j = 0; j < n; ++j)
+        M_sub(i, j) = M(keep[i], keep[j]);
+    }
+  };
+  pick(A, g, A_sub, g_sub);
+  groups_sub.clear();
+  for (const auto& grp : groups)
+    pick(grp.second.first, grp.second.second, groups_sub[grp.first].first, groups_sub[grp.first].second);
+}
 }  // namespace
 
 bool atDepthEdge(const pcl::PointCloud<pcl::PointXYZ>& organized, int u, int v, int radius_px, double jump_fraction)
@@ -112,8 +168,6 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
                                    const Eigen::Isometry3d& T_init, const RegistrationSettings& s,
                                    const PreprocessSettings& pre)
 {
-  using MatX = Eigen::MatrixXd;
-  using VecX = Eigen::VectorXd;
   ProjectiveOutcome out;
   out.T_base_camera = T_init;
   const std::size_t F = frames.size();
@@ -150,26 +204,40 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   // The model's silhouette and depth steps, dilated: pairing along the ray is ambiguous there.
   const int border = std::max(1, (pre.edge_radius_px + stride - 1) / stride);
 
-  // The state beyond the pose: [depth offset, depth scale - 1, one offset per active joint]. Indices 0..5 of the
-  // linear system are the pose (rotation vector about the pairs' centre, translation), the rest follow.
+  // The state beyond the pose: [depth offset, depth scale - 1, time offset, one offset per active joint]. Indices
+  // 0..5 of the linear system are the pose (rotation vector about the pairs' centre, translation), the rest
+  // follow; extra(k - kExtra) is unknown k.
+  constexpr int kExtra = 6, kDepthOffset = 6, kDepthScale = 7, kTimeOffset = 8, kJoint0 = 9;
   const std::vector<std::string>& joint_names = model.activeJointNames();
   const int J = s.estimate_joint_offsets ? static_cast<int>(joint_names.size()) : 0;
-  const int N = 6 + 2 + J;
-  VecX extra = VecX::Zero(2 + J);
+  const int N = kJoint0 + J;
+  VecX extra = VecX::Zero(N - kExtra);
+  // Each frame's joint velocities in the model's order (0 for a joint without one).
+  std::vector<std::vector<double>> velocity(F, std::vector<double>(joint_names.size(), 0.0));
+  bool moving = false;
+  for (std::size_t f = 0; f < F; ++f)
+    for (std::size_t j = 0; j < joint_names.size(); ++j)
+    {
+      const auto it = frames[f].joint_velocities.find(joint_names[j]);
+      velocity[f][j] = it == frames[f].joint_velocities.end() ? 0.0 : it->second;
+      moving = moving || velocity[f][j] != 0.0;
+    }
+  const bool time_offset = s.estimate_time_offset && moving;
   VecX prior = VecX::Zero(N);  // inverse prior variances; 0 = no prior (the pose), a huge value = held at 0
   constexpr double kHeld = 1e12;
-  prior(6) = s.estimate_depth_offset ? 1.0 / (s.depth_offset_prior_m * s.depth_offset_prior_m) : kHeld;
-  prior(7) = s.estimate_depth_scale ? 1.0 / (s.depth_scale_prior * s.depth_scale_prior) : kHeld;
+  prior(kDepthOffset) = s.estimate_depth_offset ? 1.0 / (s.depth_offset_prior_m * s.depth_offset_prior_m) : kHeld;
+  prior(kDepthScale) = s.estimate_depth_scale ? 1.0 / (s.depth_scale_prior * s.depth_scale_prior) : kHeld;
+  prior(kTimeOffset) = time_offset ? 1.0 / (s.time_offset_prior_s * s.time_offset_prior_s) : kHeld;
   for (int j = 0; j < J; ++j)
-    prior(8 + j) = 1.0 / (s.joint_offset_prior_rad * s.joint_offset_prior_rad);
-  std::vector<char> joint_observed(J, 0);
+    prior(kJoint0 + j) = 1.0 / (s.joint_offset_prior_rad * s.joint_offset_prior_rad);
+  // Each unknown beyond the pose is estimated only where the frames tell it better than its prior (gated each
+  // iteration); otherwise it is held at 0.
+  std::vector<char> observed(N, 1);
+  auto gated = [&](int k) { return prior(k) < kHeld; };
   VecX data_sigma = VecX::Zero(N);
-  // The prior weight of unknown k >= 6 as the solve uses it: kHeld for one held at 0 (not asked for, or a joint
-  // the frames do not observe).
-  auto priorWeight = [&](int k) {
-    const bool held = prior(k) >= kHeld || (k >= 8 && !joint_observed[k - 8]);
-    return held ? kHeld : prior(k);
-  };
+  // The prior weight of unknown k >= kExtra as the solve uses it: kHeld for one held at 0 (not asked for, or not
+  // observed by the frames).
+  auto priorWeight = [&](int k) { return prior(k) >= kHeld || !observed[k] ? kHeld : prior(k); };
 
   std::vector<Pair> pairs;
   std::vector<VecX> rows;
@@ -177,24 +245,29 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   MatX A(N, N), B(N, N);
   VecX g(N);
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  MatX data_cov = MatX::Zero(N, N);  // the inverse information of the data alone (the unknowns held at 0 pinned)
+  VecX inflation = VecX::Ones(N);  // per unknown: its variance with the links counted / its pixels' variance
+  VecX posterior_sigma = VecX::Zero(N);  // of the last step, data and priors fused
   for (int it = 0; it < s.projective_iterations; ++it)
   {
     const Eigen::Isometry3d T = out.T_base_camera;
     const Eigen::Matrix3d R = T.linear();
-    // Re-pose the model with the joint offsets found so far.
+    // Re-pose the model with the joint and time offsets found so far.
     std::vector<std::vector<JointAxis>> axes(F);
+    const bool reposed = extra.tail(N - kTimeOffset).cwiseAbs().maxCoeff() > 0.0;
     for (std::size_t f = 0; f < F; ++f)
     {
-      if (J > 0 && extra.tail(J).cwiseAbs().maxCoeff() > 0.0)
+      if (reposed)
       {
         JointPositions q = frames[f].joints;
-        for (int j = 0; j < J; ++j)
-          q[joint_names[j]] += extra(2 + j);
+        for (std::size_t j = 0; j < joint_names.size(); ++j)
+          q[joint_names[j]] += velocity[f][j] * extra(kTimeOffset - kExtra) +
+                               (static_cast<int>(j) < J ? extra(kJoint0 - kExtra + static_cast<int>(j)) : 0.0);
         model.forwardKinematics(q, posed[f]);
         scenes[f].clear();
         scenes[f].addRobot(model, posed[f]);
       }
-      if (J > 0)
+      if (J > 0 || time_offset)
         axes[f] = model.jointAxes(posed[f]);
     }
     pairs.clear();
@@ -230,7 +303,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             continue;
           // The corrected depth: z' = (1 + s) z + b, along the pixel's ray.
           const Eigen::Vector3d p_raw = p.getVector3fMap().cast<double>();
-          const double factor = 1.0 + extra(1) + extra(0) / p_raw.z();
+          const double factor = 1.0 + extra(kDepthScale - kExtra) + extra(kDepthOffset - kExtra) / p_raw.z();
           const Eigen::Vector3d p_cam = factor * p_raw;
           if (std::abs(p_cam.z() - zr) > s.projective_gate_m)
             continue;
@@ -243,16 +316,20 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
                            incidence, 0.0});
           VecX row = VecX::Zero(N);
           row.segment<3>(3) = n;  // the pose part is completed about the centre below
-          row(6) = n.dot(R * (p_raw / p_raw.z()));
-          row(7) = n.dot(R * p_raw);
-          for (int j = 0; j < J; ++j)
+          row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
+          row(kDepthScale) = n.dot(R * p_raw);
+          for (std::size_t j = 0; j < axes[f].size(); ++j)
           {
-            const JointAxis& a = axes[f][static_cast<std::size_t>(j)];
+            const JointAxis& a = axes[f][j];
             if (link < 0 || !a.moves_link[static_cast<std::size_t>(link)])
               continue;
-            // The model point moves by a x (m - o) per radian (a per metre for a prismatic joint).
+            // The model point moves by a x (m - o) per radian (a per metre for a prismatic joint); by that times
+            // the joint's velocity per second of time offset.
             const Eigen::Vector3d dm = a.revolute ? Eigen::Vector3d(a.axis_base.cross(target - a.origin_base)) : a.axis_base;
-            row(8 + j) = -n.dot(dm);
+            const double d = -n.dot(dm);
+            if (static_cast<int>(j) < J)
+              row(kJoint0 + static_cast<int>(j)) = d;
+            row(kTimeOffset) += velocity[f][j] * d;
           }
           rows.push_back(std::move(row));
         }
@@ -268,6 +345,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     A.setZero();
     B.setZero();
     g.setZero();
+    Groups iteration_groups;
+    const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
     for (std::size_t i = 0; i < pairs.size(); ++i)
     {
       const Pair& q = pairs[i];
@@ -277,38 +356,89 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         continue;
       A.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
       g.noalias() += (w * q.residual) * rows[i];
+      if (any_gated)
+      {
+        auto& grp = iteration_groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+        grp.first.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
+        grp.second.noalias() += (w * q.residual) * rows[i];
+      }
     }
     {
       const MatX full = A.selfadjointView<Eigen::Lower>();
       A = full;
+      for (auto& grp : iteration_groups)
+      {
+        const MatX part = grp.second.first.selfadjointView<Eigen::Lower>();
+        grp.second.first = part;
+      }
     }
-    // A joint offset is estimated only where the frames tell it better than its prior: its data-only sigma,
-    // marginal over everything else, is below the prior's.
+    // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
+    // marginal over everything else, is below half the prior's. The pixels are not independent, and model error (a link's mesh,
+    // its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the inverse information)
+    // widened by the ratio of the camera pose's variance with the links counted (a delete-one-link jackknife) to
+    // its pixels' variance, as if there were only as many independent pixels as that ratio leaves. (The unknowns'
+    // own jackknife is no measure: with one link left out, the joints before it lose what tells them.) A depth
+    // offset or scale that only the links' sizes tell apart from the camera's motion is then not told by them.
+    // In the step, the priors weigh against the data at that sigma: each prior is strengthened by the ratio, which
+    // is the data's information divided by it.
+    if (any_gated)
     {
       MatX data = A;
-      for (int k = 6; k < 8; ++k)
-        data(k, k) += prior(k) >= kHeld ? kHeld : 0.0;
-      for (int j = 0; j < J; ++j)
-        data(8 + j, 8 + j) += 1e-12 * (1.0 + data(8 + j, 8 + j));
+      for (int k = kExtra; k < N; ++k)
+        data(k, k) += gated(k) ? 1e-12 * (1.0 + data(k, k)) : kHeld;
       const Eigen::LDLT<MatX> ldlt(data);
-      const MatX cov = ldlt.solve(MatX::Identity(N, N));
+      data_cov = ldlt.solve(MatX::Identity(N, N));
+      // The ratio, of the pose alone (the other unknowns held): with one link left out and the joint offsets free,
+      // a joint's offset and the camera's turn about its axis can become one.
+      MatX pose_only = A;
+      for (int k = kExtra; k < N; ++k)
+        pose_only(k, k) += kHeld;
+      const MatX pose_cov = Eigen::LDLT<MatX>(pose_only).solve(MatX::Identity(N, N));
+      const MatX jack = jackknifeCovariance(pose_only, g, VecX::Zero(N), iteration_groups);
+      const double pose_pixels = pose_cov.topLeftCorner<6, 6>().trace(), pose_links = jack.topLeftCorner<6, 6>().trace();
+      const double pose_ratio =
+          pose_pixels > 0.0 && std::isfinite(pose_links) ? std::max(1.0, pose_links / pose_pixels) : 1.0;
       for (int k = 0; k < N; ++k)
-        data_sigma(k) = cov(k, k) > 0.0 && std::isfinite(cov(k, k)) ? std::sqrt(cov(k, k)) : 1e9;
-      for (int j = 0; j < J; ++j)
-        joint_observed[j] = data_sigma(8 + j) < s.joint_offset_prior_rad ? 1 : 0;
+      {
+        double var = pose_ratio * data_cov(k, k);
+        if (k >= kExtra && gated(k))
+        {
+          // The unknown's own jackknife, with the pose alone beside it: model error that the pose's spread does
+          // not show (the links' sizes, for a depth offset or scale; the one link that tells a joint's offset).
+          std::vector<int> keep{0, 1, 2, 3, 4, 5, k};
+          MatX A_k;
+          VecX g_k;
+          Groups groups_k;
+          restrict(A, g, iteration_groups, keep, A_k, g_k, groups_k);
+          A_k(6, 6) += 1e-12 * (1.0 + A_k(6, 6));
+          const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(7), groups_k);
+          var = std::max(var, jack_k(6, 6));
+        }
+        data_sigma(k) = var > 0.0 && std::isfinite(var) ? std::sqrt(var) : 1e9;
+        inflation(k) = k >= kExtra && data_cov(k, k) > 0.0 ? std::max(1.0, var / data_cov(k, k)) : 1.0;
+      }
+      for (int k = kExtra; k < N; ++k)
+        if (gated(k))
+          observed[k] = data_sigma(k) * data_sigma(k) * prior(k) < kObservedVarianceRatio ? 1 : 0;
     }
     MatX M = A;
     VecX rhs = -g;
-    for (int k = 6; k < N; ++k)
+    for (int k = kExtra; k < N; ++k)
     {
-      const double lambda = priorWeight(k);
+      const double lambda = priorWeight(k) * inflation(k);
       M(k, k) += lambda;
-      rhs(k) -= lambda * extra(k - 6);
+      rhs(k) -= lambda * extra(k - kExtra);
     }
     const Eigen::LDLT<MatX> solver(M);
     VecX x = solver.solve(rhs);
     if (solver.info() != Eigen::Success || !x.allFinite())
       return out;
+    if (any_gated)
+    {
+      const MatX posterior = solver.solve(MatX::Identity(N, N));
+      for (int k = 0; k < N; ++k)
+        posterior_sigma(k) = posterior(k, k) > 0.0 ? std::sqrt(inflation(k) * posterior(k, k)) : 0.0;
+    }
     Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
     const Eigen::Vector3d w = x.head<3>();
     if (w.norm() > 0.0)
@@ -316,12 +446,12 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     delta.translation() = centre + x.segment<3>(3) - delta.linear() * centre;
     out.T_base_camera = delta * T;
     out.T_base_camera.linear() = Eigen::Quaterniond(out.T_base_camera.linear()).normalized().toRotationMatrix();
-    for (int k = 6; k < N; ++k)
-      extra(k - 6) = priorWeight(k) >= kHeld ? 0.0 : extra(k - 6) + x(k);
+    for (int k = kExtra; k < N; ++k)
+      extra(k - kExtra) = priorWeight(k) >= kHeld ? 0.0 : extra(k - kExtra) + x(k);
     ++out.iterations;
     out.ok = true;
     if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
-        (x.tail(N - 6).cwiseAbs().maxCoeff() < 1e-6))
+        (x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6))
       break;
   }
 
@@ -338,7 +468,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   A.setZero();
   B.setZero();
   g.setZero();
-  std::map<long, std::pair<MatX, VecX>> groups;
+  Groups groups;
   out.robot_points_base.clear();
   for (std::size_t i = 0; i < pairs.size(); ++i)
   {
@@ -358,12 +488,12 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     out.robot_points_base.push_back(q.target);
   }
   VecX lambda = VecX::Zero(N);
-  for (int k = 6; k < N; ++k)
-    lambda(k) = priorWeight(k);
+  for (int k = kExtra; k < N; ++k)
+    lambda(k) = priorWeight(k) * inflation(k);
   const MatX M = A + MatX(lambda.asDiagonal());
   VecX prior_pull = VecX::Zero(N);
-  for (int k = 6; k < N; ++k)
-    prior_pull(k) = lambda(k) * extra(k - 6);
+  for (int k = kExtra; k < N; ++k)
+    prior_pull(k) = lambda(k) * extra(k - kExtra);
   out.inliers = static_cast<int>(out.robot_points_base.size());
   out.residual_scale_m = scale_m;
   MatX covariance = MatX::Zero(N, N);
@@ -372,51 +502,35 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   {
     const MatX M_inv = ldlt.solve(MatX::Identity(N, N));
     const MatX sandwich = M_inv * B * M_inv;
-    MatX jackknife = MatX::Zero(N, N);
-    const double G = static_cast<double>(groups.size());
-    if (groups.size() >= 3)
-    {
-      std::vector<VecX> xs;
-      VecX mean = VecX::Zero(N);
-      for (const auto& grp : groups)
-      {
-        const Eigen::LDLT<MatX> part(M - grp.second.first);
-        if (part.info() != Eigen::Success)
-          continue;
-        const VecX xi = part.solve(-(g - grp.second.second) - prior_pull);
-        if (!xi.allFinite())
-          continue;
-        xs.push_back(xi);
-        mean += xi;
-      }
-      if (xs.size() >= 3)
-      {
-        mean /= static_cast<double>(xs.size());
-        for (const auto& xi : xs)
-          jackknife.noalias() += (xi - mean) * (xi - mean).transpose();
-        jackknife *= (G - 1.0) / G;
-      }
-    }
+    const MatX jackknife = jackknifeCovariance(M, g, prior_pull, groups);
     covariance = jackknife.topLeftCorner<6, 6>().trace() > sandwich.topLeftCorner<6, 6>().trace() ? jackknife : sandwich;
     out.covariance = covariance.topLeftCorner<6, 6>();
     out.covariance_valid = out.covariance.allFinite();
   }
-  auto sigma = [&](int k) { return covariance(k, k) > 0.0 ? std::sqrt(covariance(k, k)) : 0.0; };
   ModelCorrections& c = out.corrections;
+  // An estimated unknown reports the sigma of the last step (data and prior fused), one held at 0 the sigma the
+  // frames would have given it.
+  auto reported = [&](int k) { return prior(k) >= kHeld ? 0.0 : observed[k] ? posterior_sigma(k) : data_sigma(k); };
   c.depth_offset_estimated = s.estimate_depth_offset;
-  c.depth_offset_m = extra(0);
-  c.depth_offset_sigma_m = s.estimate_depth_offset ? sigma(6) : 0.0;
+  c.depth_offset_observed = s.estimate_depth_offset && observed[kDepthOffset];
+  c.depth_offset_m = extra(kDepthOffset - kExtra);
+  c.depth_offset_sigma_m = reported(kDepthOffset);
   c.depth_scale_estimated = s.estimate_depth_scale;
-  c.depth_scale = 1.0 + extra(1);
-  c.depth_scale_sigma = s.estimate_depth_scale ? sigma(7) : 0.0;
+  c.depth_scale_observed = s.estimate_depth_scale && observed[kDepthScale];
+  c.depth_scale = 1.0 + extra(kDepthScale - kExtra);
+  c.depth_scale_sigma = reported(kDepthScale);
+  c.time_offset_estimated = s.estimate_time_offset;
+  c.time_offset_observed = time_offset && observed[kTimeOffset];
+  c.time_offset_s = extra(kTimeOffset - kExtra);
+  c.time_offset_sigma_s = reported(kTimeOffset);
   c.joints.clear();
   for (int j = 0; j < J; ++j)
   {
     JointOffsetEstimate e;
     e.joint = joint_names[j];
-    e.estimated = joint_observed[j] != 0;
-    e.offset_rad = extra(2 + j);
-    e.sigma_rad = e.estimated ? sigma(8 + j) : data_sigma(8 + j);
+    e.estimated = observed[kJoint0 + j] != 0;
+    e.offset_rad = extra(kJoint0 - kExtra + j);
+    e.sigma_rad = reported(kJoint0 + j);
     c.joints.push_back(e);
   }
   out.stride_px = stride;

@@ -89,15 +89,21 @@ std::string resultYaml(const ResultRecord& r)
         << "uncertainty: {translation_m: " << num(r.sigma_translation_m) << ", rotation_rad: " << num(r.sigma_rotation_rad)
         << ", displacement_at_robot_m: " << num(r.sigma_displacement_m) << "}\n";
   const ModelCorrections& c = r.corrections;
-  if (c.depth_offset_estimated || c.depth_scale_estimated || !c.joints.empty())
+  if (c.depth_offset_estimated || c.depth_scale_estimated || c.time_offset_estimated || !c.joints.empty())
   {
-    out << "# estimated beside the pose: each depth z is taken as depth_scale z + depth_offset_m; joint offsets are added\n"
-        << "# to the reported joint positions (held at 0 where the frames do not observe them)\n"
+    out << "# estimated beside the pose: each depth z is taken as depth_scale z + depth_offset_m; the robot a cloud saw as\n"
+        << "# the one at the cloud's stamp + time_offset_s; joint offsets are added to the reported joint positions\n"
+        << "# (each held at 0, or 1 for the scale, with estimated: false where the frames do not observe it)\n"
         << "corrections:\n";
     if (c.depth_offset_estimated)
-      out << "  depth_offset_m: {value: " << num(c.depth_offset_m) << ", sigma: " << num(c.depth_offset_sigma_m) << "}\n";
+      out << "  depth_offset_m: {value: " << num(c.depth_offset_m) << ", sigma: " << num(c.depth_offset_sigma_m)
+          << ", estimated: " << (c.depth_offset_observed ? "true" : "false") << "}\n";
     if (c.depth_scale_estimated)
-      out << "  depth_scale: {value: " << num(c.depth_scale) << ", sigma: " << num(c.depth_scale_sigma) << "}\n";
+      out << "  depth_scale: {value: " << num(c.depth_scale) << ", sigma: " << num(c.depth_scale_sigma)
+          << ", estimated: " << (c.depth_scale_observed ? "true" : "false") << "}\n";
+    if (c.time_offset_estimated)
+      out << "  time_offset_s: {value: " << num(c.time_offset_s) << ", sigma: " << num(c.time_offset_sigma_s)
+          << ", estimated: " << (c.time_offset_observed ? "true" : "false") << "}\n";
     if (!c.joints.empty())
     {
       out << "  joint_offsets_rad:\n";
@@ -108,6 +114,52 @@ std::string resultYaml(const ResultRecord& r)
   }
   out << "stamp: \"" << r.stamp << "\"\n";
   return out.str();
+}
+
+std::vector<std::string> correctionsText(const ModelCorrections& c)
+{
+  std::vector<std::string> lines;
+  char buf[256];
+  if (c.depth_offset_estimated)
+  {
+    if (c.depth_offset_observed)
+      std::snprintf(buf, sizeof(buf), "depth offset %.2f +- %.2f mm", c.depth_offset_m * 1e3, c.depth_offset_sigma_m * 1e3);
+    else
+      std::snprintf(buf, sizeof(buf), "depth offset held at 0 (the frames would tell it to %.2f mm only)",
+                    c.depth_offset_sigma_m * 1e3);
+    lines.push_back(buf);
+  }
+  if (c.depth_scale_estimated)
+  {
+    if (c.depth_scale_observed)
+      std::snprintf(buf, sizeof(buf), "depth scale %.5f +- %.5f", c.depth_scale, c.depth_scale_sigma);
+    else
+      std::snprintf(buf, sizeof(buf), "depth scale held at 1 (the frames would tell it to %.5f only)", c.depth_scale_sigma);
+    lines.push_back(buf);
+  }
+  if (c.time_offset_estimated)
+  {
+    if (c.time_offset_observed)
+      std::snprintf(buf, sizeof(buf), "time offset %.2f +- %.2f ms (the robot a cloud saw: at its stamp + the offset)",
+                    c.time_offset_s * 1e3, c.time_offset_sigma_s * 1e3);
+    else if (c.time_offset_sigma_s > 0.0)
+      std::snprintf(buf, sizeof(buf), "time offset held at 0 (the frames' motion would tell it to %.2f ms only)",
+                    c.time_offset_sigma_s * 1e3);
+    else
+      std::snprintf(buf, sizeof(buf), "time offset held at 0 (the robot was still in every frame)");
+    lines.push_back(buf);
+  }
+  for (const auto& e : c.joints)
+  {
+    if (e.estimated)
+      std::snprintf(buf, sizeof(buf), "joint %s offset %.4f +- %.4f deg", e.joint.c_str(), e.offset_rad * kRadToDeg,
+                    e.sigma_rad * kRadToDeg);
+    else
+      std::snprintf(buf, sizeof(buf), "joint %s offset held at 0 (the frames would tell it to %.4f deg only)",
+                    e.joint.c_str(), e.sigma_rad * kRadToDeg);
+    lines.push_back(buf + (e.observability_hint.empty() ? std::string() : "; " + e.observability_hint));
+  }
+  return lines;
 }
 
 std::string resultLaunchSnippet(const ResultRecord& r, const std::string& yaml_file_name)

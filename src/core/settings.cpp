@@ -110,6 +110,8 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("depth_offset_prior_m", T::Double, "m", 1e-5, 1, "1-sigma of the zero-mean prior of the depth offset", registration.depth_offset_prior_m));
   t.push_back(VSC_NUM("estimate_depth_scale", T::Bool, "", 0, 1, "last refinement: estimate the sensor's depth scale s", registration.estimate_depth_scale));
   t.push_back(VSC_NUM("depth_scale_prior", T::Double, "", 1e-6, 0.5, "1-sigma of the prior of s - 1", registration.depth_scale_prior));
+  t.push_back(VSC_NUM("estimate_time_offset", T::Bool, "", 0, 1, "last refinement: estimate the camera-to-robot clock offset from frames of a moving robot (the robot a cloud saw is the one at its stamp + the offset)", registration.estimate_time_offset));
+  t.push_back(VSC_NUM("time_offset_prior_s", T::Double, "s", 1e-5, 1, "1-sigma of the zero-mean prior of the time offset; frames that tell it less well than this (a still robot) hold it at 0", registration.time_offset_prior_s));
   t.push_back(VSC_NUM("estimate_joint_offsets", T::Bool, "", 0, 1, "last refinement: estimate each observable joint's encoder offset", registration.estimate_joint_offsets));
   t.push_back(VSC_NUM("joint_offset_prior_rad", T::Double, "rad", 1e-6, 0.5, "1-sigma of the zero-mean prior of a joint offset; a joint the frames tell less well than this is held at 0", registration.joint_offset_prior_rad));
   t.push_back(VSC_NUM("projective_max_points", T::Int, "points", 100, 1e6, "last refinement: pixels per frame, a regular grid over the model's image", registration.projective_max_points));

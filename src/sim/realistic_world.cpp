@@ -781,7 +781,7 @@ RealisticFrame RealisticWorld::render(const RealisticScene& scene, const JointPo
         if (s.multipath && !flying)
           z += multipathBias(u, v);
         Rng pattern(hashPair(scene.fixed_pattern_seed, k));
-        z += scene.depth_offset_m + s.fixed_pattern_sigma_m * pattern.gaussian();
+        z = scene.depth_scale * z + scene.depth_offset_m + s.fixed_pattern_sigma_m * pattern.gaussian();
         double sigma = s.axial_sigma_base_m +
                        s.axial_sigma_quadratic_m * z * z / std::max(cos_grazing_cap, static_cast<double>(cos_incidence[k]));
         if (r_tail < s.axial_outlier_fraction)

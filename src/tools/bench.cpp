@@ -7,6 +7,7 @@
 // - real (--real DIR): recorded frames of a fixed camera, scored without ground truth (real_bench.h).
 #include "bench_common.h"
 #include "real_bench.h"
+#include "mismatch_bench.h"
 #include "workload_bench.h"
 #include "tool_common.h"
 
@@ -37,11 +38,16 @@
 namespace vsc = virtual_sensor_calibration;
 using vsc::tools::Json;
 using vsc::tools::Errors;
+using vsc::tools::Samples;
+using vsc::tools::levelJson;
+using vsc::tools::medianP95;
 using vsc::tools::kSuccessDeg;
 using vsc::tools::kSuccessMm;
 using vsc::tools::msSince;
 using vsc::tools::poseErrors;
 using vsc::tools::perturb;
+using vsc::tools::paperMountCamera;
+using vsc::tools::intrinsicsFromCloud;
 using vsc::tools::quantile;
 using vsc::tools::randomCamera;
 using vsc::tools::randomJoints;
@@ -54,59 +60,6 @@ struct Level
   double distance_m;
   double angle_rad;
 };
-
-/// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet
-/// kSuccessMm or kSuccessDeg or more off.
-struct Samples
-{
-  std::vector<double> t_mm, r_deg, total, fk, scan, pre, reg;
-  std::vector<double> actual_over_predicted;  ///< translation error / predicted 1-sigma, where valid
-  int success = 0, accepted = 0, wrongly_accepted = 0;
-
-  Errors add(const vsc::CalibrationResult& r, const Eigen::Isometry3d& T_true)
-  {
-    const Errors e = poseErrors(r.T_base_camera, T_true);
-    t_mm.push_back(e.t_mm);
-    r_deg.push_back(e.r_deg);
-    total.push_back(r.ms.total);
-    fk.push_back(r.ms.forward_kinematics);
-    scan.push_back(r.ms.virtual_scan);
-    pre.push_back(r.ms.preprocess);
-    reg.push_back(r.ms.registration);
-    success += e.success() ? 1 : 0;
-    accepted += r.converged ? 1 : 0;
-    wrongly_accepted += (r.converged && !e.success()) ? 1 : 0;
-    if (r.uncertainty.valid && r.uncertainty.translation_m > 0.0)
-      actual_over_predicted.push_back(e.t_mm * 1e-3 / r.uncertainty.translation_m);
-    return e;
-  }
-  int n() const { return static_cast<int>(t_mm.size()); }
-  double rate(int count) const { return n() ? static_cast<double>(count) / n() : 0.0; }
-};
-
-/// The paper's mount, base_link -> kinect2_link at xyz (1.02, 0.30, 0.36), rpy (0, 0.175, pi): about 1 m in
-/// front of the robot, facing it from above, tilted 10 deg down; moved by up to 5 cm and 3 deg, as a user
-/// would place it.
-Eigen::Isometry3d paperMountCamera(std::mt19937& rng, double& distance)
-{
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  const Eigen::Vector3d xyz(1.02 + 0.05 * u(rng), 0.30 + 0.05 * u(rng), 0.36 + 0.05 * u(rng));
-  const Eigen::Vector3d rpy(0.0, 0.175 + 3.0 * vsc::kDegToRad * u(rng), M_PI + 3.0 * vsc::kDegToRad * u(rng));
-  const Eigen::Isometry3d T = vsc::poseFromXyzRpy(xyz, rpy) * vsc::tools::T_body_optical();
-  distance = (T.translation() - Eigen::Vector3d(0.15, 0.0, 0.35)).norm();
-  return T;
-}
-
-/// The pinhole model fitted from the organized cloud, as the calibrate tool does without --camera-info; the
-/// nominal Kinect V2 intrinsics when the fit fails (counted in `failures`).
-vsc::CameraIntrinsics intrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, int& failures)
-{
-  const vsc::IntrinsicsFit fit = vsc::fitIntrinsicsFromCloud(cloud);
-  if (fit.ok)
-    return fit.intrinsics;
-  ++failures;
-  return vsc::CameraIntrinsics{};
-}
 
 /// Turns off the named parts of the realistic world (--realistic-off), to see what each one costs.
 bool switchOff(const std::string& list, vsc::sim::RealisticWorldSettings& w)
@@ -380,7 +333,8 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
 void usage()
 {
   std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
-               "             [--suite ideal,realistic,multi,workloads] [--groups N] (multi-frame groups of 5 frames)\n"
+               "             [--suite ideal,realistic,multi,mismatch,workloads] [--groups N] (multi-frame and mismatch\n"
+               "             groups of 5 frames) [--mismatch-estimate depth_offset,depth_scale,joint_offsets]\n"
                "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
                "             ../shared/data/real, skipped when absent)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
@@ -401,7 +355,7 @@ int main(int argc, char** argv)
   unsigned seed = 2026;
   bool json = false, verbose = false, search_timing = false;
   int search_repeats = 7;
-  std::string params;
+  std::string params, mismatch_estimate;
   std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
   std::vector<std::string> real_dirs;
   std::string detailed_urdf = VSC_DETAILED_URDF;
@@ -447,6 +401,8 @@ int main(int argc, char** argv)
       suite_filter = next();
     else if (a == "--realistic-off")
       realistic_off = next();
+    else if (a == "--mismatch-estimate")
+      mismatch_estimate = next();
     else
     {
       usage();
@@ -459,9 +415,9 @@ int main(int argc, char** argv)
     std::string name;
     while (std::getline(ss, name, ','))
     {
-      if (name != "ideal" && name != "realistic" && name != "multi" && name != "workloads")
+      if (name != "ideal" && name != "realistic" && name != "multi" && name != "mismatch" && name != "workloads")
       {
-        std::cerr << "bench: --suite: unknown suite '" << name << "' (ideal, realistic, multi, workloads)\n";
+        std::cerr << "bench: --suite: unknown suite '" << name << "' (ideal, realistic, multi, mismatch, workloads)\n";
         return 2;
       }
       suites.insert(name);
@@ -677,7 +633,7 @@ int main(int argc, char** argv)
   // ---- Realistic suite: a world that differs from the model ------------------------------------------------
   std::unique_ptr<vsc::sim::RealisticWorld> world;
   double world_build_ms = 0.0;
-  if (suites.count("realistic") || suites.count("multi"))
+  if (suites.count("realistic") || suites.count("multi") || suites.count("mismatch"))
   {
     const auto t0 = Clock::now();
     world.reset(new vsc::sim::RealisticWorld(model, world_settings, seed));
@@ -783,6 +739,37 @@ int main(int argc, char** argv)
   if (suites.count("multi"))
     std::cerr << "\n";
 
+  // ---- Mismatch trials: what the model gets wrong, estimated beside the camera (mismatch_bench.h) -------------
+  Json mismatch_json;
+  std::string mismatch_text;
+  if (suites.count("mismatch"))
+  {
+    vsc::tools::MismatchOptions options;
+    options.groups = groups;
+    options.seed = seed;
+    options.verbose = verbose;
+    if (!mismatch_estimate.empty())
+      options.estimate = mismatch_estimate;
+    char* buffer = nullptr;
+    std::size_t size = 0;
+    std::FILE* text = json ? nullptr : open_memstream(&buffer, &size);
+    try
+    {
+      mismatch_json = vsc::tools::runMismatchBench(model, *world, tuned, options, text);
+    }
+    catch (const vsc::InputError& e)
+    {
+      std::cerr << "bench: --mismatch-estimate: " << e.what() << "\n";
+      return 2;
+    }
+    if (text)
+    {
+      std::fclose(text);
+      mismatch_text.assign(buffer, size);
+      std::free(buffer);
+    }
+  }
+
   Json search_json;
 #ifdef VSC_HAVE_NANOFLANN
   if (search_timing)
@@ -794,34 +781,6 @@ int main(int argc, char** argv)
   }
 #endif
 
-  auto medianP95 = [](const std::vector<double>& v) {
-    Json j;
-    j.add("median", quantile(v, 0.5)).add("p95", quantile(v, 0.95));
-    return j;
-  };
-  auto levelJson = [&](const Samples& s) {
-    Json ms;
-    ms.add("total", quantile(s.total, 0.5))
-        .add("forward_kinematics", quantile(s.fk, 0.5))
-        .add("virtual_scan", quantile(s.scan, 0.5))
-        .add("preprocess", quantile(s.pre, 0.5))
-        .add("registration", quantile(s.reg, 0.5));
-    Json l;
-    l.add("trials", s.n())
-        .add("success_rate", s.rate(s.success))
-        .add("translation_mm", medianP95(s.t_mm))
-        .add("rotation_deg", medianP95(s.r_deg))
-        .add("ms", ms)
-        .add("accepted_rate", s.rate(s.accepted))
-        .add("wrongly_accepted_rate", s.rate(s.wrongly_accepted));
-    if (!s.actual_over_predicted.empty())
-      l.add("actual_over_predicted", medianP95(s.actual_over_predicted));
-    // Every trial's errors and time, in trial order (for charts, e.g. scripts/plot_bench.py).
-    Json each;
-    each.add("translation_mm", s.t_mm).add("rotation_deg", s.r_deg).add("total_ms", s.total);
-    l.add("per_trial", each);
-    return l;
-  };
   auto pipelinesJson = [&](std::map<std::string, std::map<std::string, Samples>>& suite) {
     Json pipes;
     for (const auto& p : {"paper", "default"})
@@ -900,6 +859,8 @@ int main(int argc, char** argv)
           .add("single", levelJson(single_all));
       out.add("realistic_multi", rm);
     }
+    if (suites.count("mismatch"))
+      out.add("mismatch", mismatch_json);
     if (search_timing)
       out.add("search_timing", search_json);
     if (suites.count("workloads"))
@@ -954,6 +915,7 @@ int main(int argc, char** argv)
                   quantile(best_single_t, 0.5), quantile(best_single_t, 0.95), quantile(best_single_r, 0.5),
                   quantile(median_single_t, 0.5), quantile(median_single_t, 0.95), quantile(median_single_r, 0.5));
     }
+    std::fputs(mismatch_text.c_str(), stdout);
     if (world)
       std::printf("\nrealistic world: %s; built in %.0f ms, render median %.0f ms; intrinsics fit failures %d\n",
                   world_text.c_str(), world_build_ms, quantile(render_ms, 0.5), fit_failures);

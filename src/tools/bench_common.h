@@ -1,7 +1,11 @@
 // Helpers shared by the bench's suites: quantiles, the levels' initial guesses (DESIGN.md), random robot poses
-// and cameras.
+// and cameras, a level's samples and their JSON.
 #pragma once
 
+#include "tool_common.h"
+
+#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/camera_info.h"
 #include "virtual_sensor_calibration/common.h"
 
 #include <Eigen/Geometry>
@@ -101,6 +105,93 @@ inline Eigen::Isometry3d randomCamera(std::mt19937& rng, double& distance)
                                                                   std::cos(elevation) * std::sin(azimuth),
                                                                   std::sin(elevation));
   return lookAtOptical(eye, target);
+}
+
+/// The paper's mount, base_link -> kinect2_link at xyz (1.02, 0.30, 0.36), rpy (0, 0.175, pi): about 1 m in
+/// front of the robot, facing it from above, tilted 10 deg down; moved by up to 5 cm and 3 deg, as a user
+/// would place it.
+inline Eigen::Isometry3d paperMountCamera(std::mt19937& rng, double& distance)
+{
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Eigen::Vector3d xyz(1.02 + 0.05 * u(rng), 0.30 + 0.05 * u(rng), 0.36 + 0.05 * u(rng));
+  const Eigen::Vector3d rpy(0.0, 0.175 + 3.0 * kDegToRad * u(rng), M_PI + 3.0 * kDegToRad * u(rng));
+  const Eigen::Isometry3d T = poseFromXyzRpy(xyz, rpy) * T_body_optical();
+  distance = (T.translation() - Eigen::Vector3d(0.15, 0.0, 0.35)).norm();
+  return T;
+}
+
+/// The pinhole model fitted from the organized cloud, as the calibrate tool does without --camera-info; the
+/// nominal Kinect V2 intrinsics when the fit fails (counted in `failures`).
+inline CameraIntrinsics intrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, int& failures)
+{
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(cloud);
+  if (fit.ok)
+    return fit.intrinsics;
+  ++failures;
+  return CameraIntrinsics{};
+}
+
+/// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet
+/// kSuccessMm or kSuccessDeg or more off.
+struct Samples
+{
+  std::vector<double> t_mm, r_deg, total, fk, scan, pre, reg;
+  std::vector<double> actual_over_predicted;  ///< translation error / predicted 1-sigma, where valid
+  int success = 0, accepted = 0, wrongly_accepted = 0;
+
+  Errors add(const CalibrationResult& r, const Eigen::Isometry3d& T_true)
+  {
+    const Errors e = poseErrors(r.T_base_camera, T_true);
+    t_mm.push_back(e.t_mm);
+    r_deg.push_back(e.r_deg);
+    total.push_back(r.ms.total);
+    fk.push_back(r.ms.forward_kinematics);
+    scan.push_back(r.ms.virtual_scan);
+    pre.push_back(r.ms.preprocess);
+    reg.push_back(r.ms.registration);
+    success += e.success() ? 1 : 0;
+    accepted += r.converged ? 1 : 0;
+    wrongly_accepted += (r.converged && !e.success()) ? 1 : 0;
+    if (r.uncertainty.valid && r.uncertainty.translation_m > 0.0)
+      actual_over_predicted.push_back(e.t_mm * 1e-3 / r.uncertainty.translation_m);
+    return e;
+  }
+  int n() const { return static_cast<int>(t_mm.size()); }
+  double rate(int count) const { return n() ? static_cast<double>(count) / n() : 0.0; }
+};
+
+/// {"median": ..., "p95": ...} of the samples.
+inline Json medianP95(const std::vector<double>& v)
+{
+  Json j;
+  j.add("median", quantile(v, 0.5)).add("p95", quantile(v, 0.95));
+  return j;
+}
+
+/// The level object L of DESIGN.md's `bench --json`, with the keys added since.
+inline Json levelJson(const Samples& s)
+{
+  Json ms;
+  ms.add("total", quantile(s.total, 0.5))
+      .add("forward_kinematics", quantile(s.fk, 0.5))
+      .add("virtual_scan", quantile(s.scan, 0.5))
+      .add("preprocess", quantile(s.pre, 0.5))
+      .add("registration", quantile(s.reg, 0.5));
+  Json l;
+  l.add("trials", s.n())
+      .add("success_rate", s.rate(s.success))
+      .add("translation_mm", medianP95(s.t_mm))
+      .add("rotation_deg", medianP95(s.r_deg))
+      .add("ms", ms)
+      .add("accepted_rate", s.rate(s.accepted))
+      .add("wrongly_accepted_rate", s.rate(s.wrongly_accepted));
+  if (!s.actual_over_predicted.empty())
+    l.add("actual_over_predicted", medianP95(s.actual_over_predicted));
+  // Every trial's errors and time, in trial order (for charts, e.g. scripts/plot_bench.py).
+  Json each;
+  each.add("translation_mm", s.t_mm).add("rotation_deg", s.r_deg).add("total_ms", s.total);
+  l.add("per_trial", each);
+  return l;
 }
 
 }  // namespace tools

@@ -202,13 +202,22 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::Resolved
     j.add("uncertainty", u);
   }
   const vsc::ModelCorrections& c = r.corrections;
-  if (c.depth_offset_estimated || c.depth_scale_estimated || !c.joints.empty())
+  if (c.depth_offset_estimated || c.depth_scale_estimated || c.time_offset_estimated || !c.joints.empty())
   {
     Json corr;
     if (c.depth_offset_estimated)
-      corr.add("depth_offset_m", Json().add("value", c.depth_offset_m).add("sigma", c.depth_offset_sigma_m));
+      corr.add("depth_offset_m", Json()
+                                     .add("value", c.depth_offset_m)
+                                     .add("sigma", c.depth_offset_sigma_m)
+                                     .add("estimated", c.depth_offset_observed));
     if (c.depth_scale_estimated)
-      corr.add("depth_scale", Json().add("value", c.depth_scale).add("sigma", c.depth_scale_sigma));
+      corr.add("depth_scale",
+               Json().add("value", c.depth_scale).add("sigma", c.depth_scale_sigma).add("estimated", c.depth_scale_observed));
+    if (c.time_offset_estimated)
+      corr.add("time_offset_s", Json()
+                                    .add("value", c.time_offset_s)
+                                    .add("sigma", c.time_offset_sigma_s)
+                                    .add("estimated", c.time_offset_observed));
     if (!c.joints.empty())
     {
       Json joints;
@@ -361,15 +370,8 @@ int main(int argc, char** argv)
                  "  predicted 1-sigma: %.2f mm at the camera centre, %.3f deg, %.2f mm displacement at the robot\n",
                  result.uncertainty.translation_m * 1e3, result.uncertainty.rotation_rad * vsc::kRadToDeg,
                  result.uncertainty.displacement_m * 1e3);
-  if (result.corrections.depth_offset_estimated)
-    std::fprintf(stderr, "  depth offset %.2f +- %.2f mm\n", result.corrections.depth_offset_m * 1e3,
-                 result.corrections.depth_offset_sigma_m * 1e3);
-  if (result.corrections.depth_scale_estimated)
-    std::fprintf(stderr, "  depth scale %.5f +- %.5f\n", result.corrections.depth_scale, result.corrections.depth_scale_sigma);
-  for (const auto& e : result.corrections.joints)
-    std::fprintf(stderr, "  joint %s offset %s\n", e.joint.c_str(),
-                 e.estimated ? (std::to_string(e.offset_rad * vsc::kRadToDeg) + " +- " + std::to_string(e.sigma_rad * vsc::kRadToDeg) + " deg").c_str()
-                             : ("held at 0 (the frames would tell it to " + std::to_string(e.sigma_rad * vsc::kRadToDeg) + " deg only)").c_str());
+  for (const auto& line : vsc::correctionsText(result.corrections))
+    std::cerr << "  " << line << "\n";
   for (const auto& w : result.warnings)
     std::cerr << "  warning: " << w << "\n";
 

@@ -122,6 +122,7 @@ struct RealisticScene
 {
   CameraIntrinsics intrinsics;  ///< the camera's true intrinsics
   double depth_offset_m = 0.0;
+  double depth_scale = 1.0;  ///< a depth z is reported as depth_scale z + depth_offset_m
   JointPositions joint_offsets_rad;  ///< encoder offsets, per active joint
   Eigen::Isometry3d T_base_second_robot = Eigen::Isometry3d::Identity();
   JointPositions second_robot_joints;
