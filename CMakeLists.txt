@@ -88,6 +88,7 @@ add_library(${PROJECT_NAME}_core
   src/core/projective_refinement.cpp
   src/core/coarse_search.cpp
   src/core/calibrator.cpp
+  src/core/pose_suggestion.cpp
   src/core/tracker.cpp
   src/core/joint_state_buffer.cpp
   src/core/session.cpp

@@ -109,7 +109,7 @@ private:
     std::string problem;
     vsc::SessionOptions rules;
     const double stamp = msg->header.stamp.toSec();
-    if (!vsc::stillJointsAt(buffer_, active_joints_, stamp, rules, frame.joints, problem) ||
+    if (!vsc::frameJointsAt(buffer_, active_joints_, stamp, rules, frame, problem) ||
         buffer_.maxVelocity(stamp - 3.0 * rules.velocity_window_s, stamp) > rules.max_joint_velocity ||
         !vsc::distinctPose(kept_, frame.joints, rules.min_pose_change_rad))
       return;

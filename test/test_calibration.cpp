@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 namespace vsc = virtual_sensor_calibration;
 
 namespace
@@ -208,4 +210,63 @@ int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
+}
+
+// The suggested next pose is one of the frames' poses with one joint moved by the step, keeps the robot in view,
+// and predicts a smaller uncertainty of the camera; a joint offset held at 0 says what view would tell it.
+TEST(Calibration, SuggestsTheNextPoseThatAddsTheMost)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::CalibrationSettings settings;
+  vsc::Calibrator calibrator(sia5(), settings);
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0")};
+  vsc::CalibrationResult r = calibrator.calibrate(frames, T_true);
+  ASSERT_TRUE(r.uncertainty.valid) << r.reason;
+  EXPECT_FALSE(r.next_pose.valid) << "only when asked";
+  calibrator.suggestNextPose(frames, r);
+  const vsc::PoseSuggestion& p = r.next_pose;
+  ASSERT_TRUE(p.valid);
+  // The frames alone predict the result's own uncertainty; the view at the suggestion lowers it.
+  EXPECT_NEAR(p.camera_sigma_m, r.uncertainty.translation_m, 0.05 * r.uncertainty.translation_m);
+  EXPECT_LT(p.camera_sigma_after_m, 0.8 * p.camera_sigma_m);
+  EXPECT_NEAR(p.displacement_m, r.uncertainty.displacement_m, 0.5 * r.uncertainty.displacement_m);
+  EXPECT_LT(p.displacement_after_m, 0.8 * p.displacement_m);
+  int moved = 0;
+  std::string moved_joint;
+  for (const auto& q : frames[0].joints)
+    if (std::abs(p.joints.at(q.first) - q.second) > 1e-9)
+    {
+      ++moved;
+      moved_joint = q.first;
+      EXPECT_NEAR(std::abs(p.joints.at(q.first) - q.second), settings.quality.suggestion_step_rad, 1e-9) << q.first;
+    }
+  EXPECT_EQ(moved, 1);
+  EXPECT_NE(p.change.find(moved_joint), std::string::npos) << p.change;
+  // Against the wrist's best move on its own (turning the wrist changes the view least): clearly better.
+  vsc::CalibrationResult wrist = r;
+  calibrator.suggestNextPose(frames, wrist, {"joint_t"});
+  ASSERT_TRUE(wrist.next_pose.valid);
+  EXPECT_LT(p.displacement_after_m, 0.9 * wrist.next_pose.displacement_after_m) << p.change;
+}
+
+TEST(Calibration, AJointOffsetHeldAtZeroSaysWhatViewWouldTellIt)
+{
+  vsc::CalibrationSettings settings;
+  settings.registration.estimate_joint_offsets = true;
+  vsc::Calibrator calibrator(sia5(), settings);
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0")};
+  vsc::CalibrationResult r = calibrator.calibrate(frames, truth("multi"));
+  ASSERT_TRUE(r.uncertainty.valid) << r.reason;
+  calibrator.suggestNextPose(frames, r);
+  ASSERT_TRUE(r.next_pose.valid);
+  int held = 0;
+  for (const auto& e : r.corrections.joints)
+    if (!e.estimated)
+    {
+      ++held;
+      EXPECT_FALSE(e.observability_hint.empty()) << e.joint;
+    }
+    else
+      EXPECT_TRUE(e.observability_hint.empty()) << e.joint;
+  EXPECT_GT(held, 0) << "one frame cannot tell every joint's offset";
 }

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <map>
 #include <random>
 
 namespace vsc = virtual_sensor_calibration;
@@ -253,4 +254,60 @@ int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
+}
+
+TEST(ProjectiveRefinement, EstimatesTheTimeOffsetOfFramesOfAMovingRobot)
+{
+  // Each fixture view saw the robot at its stored joints; the joint states report them 25 ms early, with the robot
+  // moving: the joints at the stamp are q - v dt. With the time offset estimated it comes back as about 25 ms and
+  // the camera stays where it is; without it, the camera takes up the motion.
+  const Eigen::Isometry3d T_true = truth();
+  constexpr double kDt = 0.025;
+  const std::vector<std::map<std::string, double>> speeds = {
+      {{"joint_s", 0.3}, {"joint_l", -0.25}, {"joint_e", 0.3}},
+      {{"joint_u", 0.3}, {"joint_r", -0.3}, {"joint_s", -0.2}},
+      {{"joint_b", 0.3}, {"joint_l", 0.25}, {"joint_e", -0.3}}};
+  std::vector<vsc::CalibrationFrame> frames;
+  std::vector<vsc::PosedRobot> posed;
+  int i = 0;
+  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
+  {
+    vsc::CalibrationFrame f = frame(stem);
+    for (const auto& v : speeds[static_cast<std::size_t>(i)])
+    {
+      f.joint_velocities[v.first] = v.second;
+      f.joints[v.first] -= v.second * kDt;
+    }
+    posed.push_back(sia5()->forwardKinematics(f.joints));
+    frames.push_back(f);
+    ++i;
+  }
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 20;
+  s.estimate_time_offset = true;
+  const vsc::ProjectiveOutcome on = vsc::refineProjective(*sia5(), posed, frames, {}, T_true, s, {});
+  ASSERT_TRUE(on.ok);
+  ASSERT_TRUE(on.corrections.time_offset_observed) << "sigma " << on.corrections.time_offset_sigma_s;
+  EXPECT_NEAR(on.corrections.time_offset_s, kDt, 0.002);
+  EXPECT_GT(on.corrections.time_offset_sigma_s, 0.0);
+  EXPECT_LT(on.corrections.time_offset_sigma_s, 0.01);
+  s.estimate_time_offset = false;
+  const vsc::ProjectiveOutcome off = vsc::refineProjective(*sia5(), posed, frames, {}, T_true, s, {});
+  ASSERT_TRUE(off.ok);
+  EXPECT_FALSE(off.corrections.time_offset_estimated);
+  EXPECT_LT(errorMm(on.T_base_camera, T_true), errorMm(off.T_base_camera, T_true));
+  EXPECT_LT(errorMm(on.T_base_camera, T_true), 0.5);
+  // Still frames tell no time offset: asked for, it is held at 0.
+  std::vector<vsc::CalibrationFrame> still;
+  for (auto f : frames)
+  {
+    f.joint_velocities.clear();
+    still.push_back(f);
+  }
+  s.estimate_time_offset = true;
+  const vsc::ProjectiveOutcome held = vsc::refineProjective(*sia5(), posed, still, {}, T_true, s, {});
+  ASSERT_TRUE(held.ok);
+  EXPECT_TRUE(held.corrections.time_offset_estimated);
+  EXPECT_FALSE(held.corrections.time_offset_observed);
+  EXPECT_EQ(held.corrections.time_offset_s, 0.0);
 }

@@ -62,7 +62,7 @@ void addPose(vsc::JointStateBuffer& buffer, const vsc::JointPositions& q, double
 }
 }  // namespace
 
-TEST(StillJoints, AStillRobotGivesItsJointsAMovingOneIsRefused)
+TEST(FrameJoints, AStillRobotGivesItsJointsAMovingOneIsRefused)
 {
   const auto model = sia5();
   const vsc::CalibrationFrame f = frame("multi_0");
@@ -70,16 +70,36 @@ TEST(StillJoints, AStillRobotGivesItsJointsAMovingOneIsRefused)
   addPose(buffer, f.joints, 0.0, 2.0);
   addPose(buffer, f.joints, 2.02, 4.0, 0.3);  // then joint_s turns at 0.3 rad/s
   vsc::SessionOptions o;
-  vsc::JointPositions q;
+  vsc::CalibrationFrame q;
   std::string problem;
-  ASSERT_TRUE(vsc::stillJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
+  ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
   for (const auto& kv : f.joints)
-    EXPECT_NEAR(q.at(kv.first), kv.second, 1e-9) << kv.first;
-  EXPECT_FALSE(vsc::stillJointsAt(buffer, model->activeJointNames(), 3.0, o, q, problem));
+    EXPECT_NEAR(q.joints.at(kv.first), kv.second, 1e-9) << kv.first;
+  EXPECT_TRUE(q.joint_velocities.empty()) << "a still frame";
+  EXPECT_FALSE(vsc::frameJointsAt(buffer, model->activeJointNames(), 3.0, o, q, problem));
   EXPECT_NE(problem.find("robot moving (joint_s at 0.300 rad/s"), std::string::npos) << problem;
   // A stamp the buffer never saw.
-  EXPECT_FALSE(vsc::stillJointsAt(buffer, model->activeJointNames(), 10.0, o, q, problem));
+  EXPECT_FALSE(vsc::frameJointsAt(buffer, model->activeJointNames(), 10.0, o, q, problem));
   EXPECT_FALSE(problem.empty());
+}
+
+TEST(FrameJoints, WithMovingFramesTheMovingRobotGivesItsJointsAndTheirVelocities)
+{
+  const auto model = sia5();
+  const vsc::CalibrationFrame f = frame("multi_0");
+  vsc::JointStateBuffer buffer(5.0, 0.25);
+  addPose(buffer, f.joints, 0.0, 2.0);
+  addPose(buffer, f.joints, 2.02, 4.0, 0.3);  // then joint_s turns at 0.3 rad/s
+  vsc::SessionOptions o;
+  o.moving_frames = true;
+  vsc::CalibrationFrame q;
+  std::string problem;
+  ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 3.0, o, q, problem)) << problem;
+  for (const auto& kv : f.joints)
+    EXPECT_NEAR(q.joint_velocities.at(kv.first), kv.first == "joint_s" ? 0.3 : 0.0, 1e-6) << kv.first;
+  ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
+  EXPECT_NEAR(q.joint_velocities.at("joint_s"), 0.0, 1e-9) << "still there";
+  EXPECT_FALSE(vsc::frameJointsAt(buffer, model->activeJointNames(), 10.0, o, q, problem));
 }
 
 TEST(Session, OnceModeCollectsDistinctPosesThenCalibratesThemTogether)

@@ -95,6 +95,19 @@ struct ModelCorrections
   std::vector<JointOffsetEstimate> joints;  ///< every active joint, in the model's order (empty: not estimated)
 };
 
+/// The robot pose that would help the calibration most as its next view (see suggestNextPose).
+struct PoseSuggestion
+{
+  bool valid = false;
+  JointPositions joints;  ///< the suggested pose
+  std::string change;  ///< how to reach it, e.g. "joint_r +28.6 deg from the pose of frame 2"
+  double camera_sigma_m = 0.0;  ///< predicted 1-sigma at the camera centre, now ...
+  double camera_sigma_after_m = 0.0;  ///< ... and with a view at the suggested pose
+  double displacement_m = 0.0;  ///< predicted 1-sigma displacement at the robot (RMS over its points seen), now ...
+  double displacement_after_m = 0.0;  ///< ... and with the view: the suggestion makes this the smallest
+  std::vector<std::string> newly_observable;  ///< unknowns held at 0 now that the view would make observable
+};
+
 /// The one result type of the package.
 struct CalibrationResult
 {
@@ -122,6 +135,7 @@ struct CalibrationResult
   Observability observability;
   PoseUncertainty uncertainty;
   ModelCorrections corrections;
+  PoseSuggestion next_pose;  ///< filled by Calibrator::suggestNextPose
   StageTimings ms;
   std::vector<std::string> warnings;
 };
@@ -153,6 +167,11 @@ public:
   CalibrationResult track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
                           CalibrationDebug* debug = nullptr);
 
+  /// The next robot pose that would help this calibration most (see the free function suggestNextPose): fills
+  /// result.next_pose and the observability hints of its held joint offsets.
+  void suggestNextPose(const std::vector<CalibrationFrame>& frames, CalibrationResult& result,
+                       const std::vector<std::string>& movable_joints = {}) const;
+
   /// Other intrinsics from now on (the camera's camera_info arrived, or the camera changed resolution).
   void setIntrinsics(const CameraIntrinsics& intrinsics);
   const CameraIntrinsics& intrinsics() const;
@@ -166,6 +185,18 @@ private:
   CalibrationSettings settings_;
   std::unique_ptr<Impl> impl_;
 };
+
+/// The next robot pose that would add the most to a solved calibration: candidate views, each a pose of the
+/// frames with one joint moved by `step_rad` either way (within the URDF limits, robot still in view), are compared
+/// by what they add to the information of the frames' unknowns (the camera pose and the corrections asked for): the
+/// one with the smallest predicted displacement at the robot (the corrections marginalised with their priors). The information is scaled so that
+/// the frames alone predict the result's own uncertainty. Each joint offset held at 0 gets an observability_hint:
+/// the candidate that would tell it best, and whether that would make it observable. Needs a result with a valid
+/// uncertainty (else returns an invalid suggestion). `movable_joints`: only these joints are moved (empty: all).
+PoseSuggestion suggestNextPose(const RobotModel& model, const std::vector<CalibrationFrame>& frames,
+                               const CameraIntrinsics& intrinsics, const RegistrationSettings& settings,
+                               CalibrationResult& result, double step_rad = 0.5,
+                               const std::vector<std::string>& movable_joints = {});
 
 /// Indices of the points of an organized or unorganized cloud (camera frame) that lie on the posed robot
 /// seen from T_base_camera: within `distance_m` of the virtual visible surface.

@@ -36,6 +36,11 @@ public:
   bool lookup(double stamp_s, JointPositions& out, const std::vector<std::string>& joints = {},
               std::string* error = nullptr) const;
 
+  /// Velocities of `joints` (or of every joint seen) at `stamp_s`, rad/s (or m/s): the slope of the interpolated
+  /// positions over stamp_s +- 0.02 s. Returns false, with the reason, as lookup() does.
+  bool velocities(double stamp_s, JointPositions& out, const std::vector<std::string>& joints = {},
+                  std::string* error = nullptr) const;
+
   /// Largest |dq/dt| of any joint over [from_s, to_s], rad/s (or m/s), from consecutive samples; the
   /// segments that contain the window's ends count too. 0 without at least two samples.
   double maxVelocity(double from_s, double to_s, std::string* fastest_joint = nullptr) const;

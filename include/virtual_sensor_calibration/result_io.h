@@ -47,6 +47,10 @@ std::string resultYaml(const ResultRecord& record);
 /// One line per estimate of `corrections` for a log ("depth offset 2.10 +- 0.31 mm", "joint joint_t offset held at 0
 /// (...)"); empty when nothing was estimated.
 std::vector<std::string> correctionsText(const ModelCorrections& corrections);
+
+/// "next pose: joint_r +28.6 deg from the pose of frame 2 (camera 1-sigma 0.80 -> 0.55 mm; makes ... observable)";
+/// empty for an invalid suggestion.
+std::string nextPoseText(const PoseSuggestion& suggestion);
 /// A roslaunch file that runs publish_result on the YAML record `yaml_file_name`, found in the directory of
 /// the launch file itself ($(dirname)), so the two files can be moved together.
 std::string resultLaunchSnippet(const ResultRecord& record, const std::string& yaml_file_name);

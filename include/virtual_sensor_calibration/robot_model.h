@@ -106,6 +106,8 @@ public:
   std::vector<JointAxis> jointAxes(const PosedRobot& posed) const;
   /// The URDF origin and axis of a movable joint. Throws InputError naming a joint that is unknown or fixed.
   JointOrigin jointOrigin(const std::string& joint) const;
+  /// A joint's URDF limits. False when it has none (continuous); throws InputError for an unknown joint.
+  bool jointLimits(const std::string& joint, double& lower, double& upper) const;
 
   /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found.
   static std::string resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options);

@@ -1,6 +1,7 @@
 // The calibration session of one camera: which frames are used, when a calibration runs, and what the
 // estimate in force is. It holds the rules that the nodelet and `calibrate --bag` share, with no ROS in it:
-//  - a frame is used only when the robot holds still at its stamp (joint velocity within a window);
+//  - a frame is used only when the robot holds still at its stamp (joint velocity within a window), unless the
+//    time offset is estimated: frames of a moving robot are then used, with the joint velocities at their stamps;
 //  - once mode collects frames at distinct robot poses and calibrates them together, or with what it has
 //    after the collect timeout; a rejected calibration collects again;
 //  - continuous mode hands every usable frame to the Tracker (single-frame calibration, then tracking).
@@ -27,12 +28,15 @@ struct SessionOptions
   double collect_timeout_s = 20.0;  ///< from the first collected frame: then calibrate with what there is
   double max_joint_velocity = 0.05;  ///< rad/s (or m/s): faster and the frame is not used
   double velocity_window_s = 0.2;  ///< either side of a cloud's stamp
+  /// Frames of a moving robot are used too, with their joint velocities (set when estimate_time_offset is on).
+  bool moving_frames = false;
 };
 
-/// The robot's joints at `stamp_s` when it holds still there. False, with the reason in `problem`, when the
-/// joints are not known at that stamp or a joint moves faster than the options allow.
-bool stillJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
-                   const SessionOptions& options, JointPositions& out, std::string& problem);
+/// The robot's joints at `stamp_s` (frame.joints), and with moving_frames their velocities there
+/// (frame.joint_velocities). False, with the reason in `problem`, when the joints are not known at that stamp, or,
+/// without moving_frames, a joint moves faster than the options allow.
+bool frameJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
+                   const SessionOptions& options, CalibrationFrame& frame, std::string& problem);
 
 /// True when `joints` differ from every collected frame's by at least `min_pose_change_rad` in some joint.
 bool distinctPose(const std::vector<CalibrationFrame>& collected, const JointPositions& joints,

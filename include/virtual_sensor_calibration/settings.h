@@ -97,6 +97,10 @@ struct QualitySettings
   /// realistic suite the actual error reaches 5 times the predicted one (p95), hence a fifth of each.
   double max_predicted_translation_m = 0.001;  ///< at the camera centre
   double max_predicted_rotation_rad = 0.00175;
+  /// After a full calibration, the calibrate tool and the nodelet say which next robot pose would help most
+  /// (Calibrator::suggestNextPose), and for each joint offset held at 0 the view that would make it observable.
+  bool suggest_next_pose = true;
+  double suggestion_step_rad = 0.5;  ///< the candidates: each joint moved by this either way from each frame's pose
 };
 
 struct TrackingSettings

@@ -530,6 +530,14 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   return result;
 }
 
+void Calibrator::suggestNextPose(const std::vector<CalibrationFrame>& frames, CalibrationResult& result,
+                                 const std::vector<std::string>& movable_joints) const
+{
+  result.next_pose = virtual_sensor_calibration::suggestNextPose(*model_, frames, impl_->intrinsics, settings_.registration,
+                                                                 result, settings_.quality.suggestion_step_rad,
+                                                                 movable_joints);
+}
+
 CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::Isometry3d& T_base_camera_last,
                                     CalibrationDebug* debug)
 {

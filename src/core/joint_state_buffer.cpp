@@ -103,6 +103,19 @@ bool JointStateBuffer::interpolate(const Series& s, double stamp_s, double& valu
   return true;
 }
 
+bool JointStateBuffer::velocities(double stamp_s, JointPositions& out, const std::vector<std::string>& joints,
+                                  std::string* error) const
+{
+  constexpr double kHalfSpan = 0.02;
+  JointPositions before, after;
+  out.clear();
+  if (!lookup(stamp_s - kHalfSpan, before, joints, error) || !lookup(stamp_s + kHalfSpan, after, joints, error))
+    return false;
+  for (const auto& b : before)
+    out[b.first] = (after.at(b.first) - b.second) / (2.0 * kHalfSpan);
+  return true;
+}
+
 bool JointStateBuffer::lookup(double stamp_s, JointPositions& out, const std::vector<std::string>& joints,
                               std::string* error) const
 {

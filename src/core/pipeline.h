@@ -40,6 +40,10 @@ RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, 
 using LabelledSearchFactory = std::function<RegTree::Ptr(const RegCloud::ConstPtr& target)>;
 void setLabelledSearchFactory(LabelledSearchFactory factory);
 
+/// An unknown beyond the pose is estimated only where the frames tell it to half its prior's sigma or better (a
+/// quarter of the prior's variance): the frames then carry at least four times the prior's information.
+constexpr double kObservedVarianceRatio = 0.25;
+
 struct AlignOutcome
 {
   Eigen::Isometry3d T_base_camera = Eigen::Isometry3d::Identity();

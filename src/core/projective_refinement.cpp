@@ -20,9 +20,6 @@ namespace
 {
 constexpr double kTukeyC = 4.685;  // 95 % efficiency for Gaussian residuals
 constexpr double kMadToSigma = 1.4826;
-// An unknown beyond the pose is estimated only where the frames tell it to half its prior's sigma or better (a
-// quarter of the prior's variance): the frames then carry at least four times the prior's information.
-constexpr double kObservedVarianceRatio = 0.25;
 struct Pair
 {
   Eigen::Vector3d source, target, normal;
@@ -403,15 +400,19 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         double var = pose_ratio * data_cov(k, k);
         if (k >= kExtra && gated(k))
         {
-          // The unknown's own jackknife, with the pose alone beside it: model error that the pose's spread does
+          // The unknown's own jackknife, with the pose beside it (and the other of the depth pair, the two being
+          // told apart from each other only by the robot's depth range): model error that the pose's spread does
           // not show (the links' sizes, for a depth offset or scale; the one link that tells a joint's offset).
           std::vector<int> keep{0, 1, 2, 3, 4, 5, k};
+          if ((k == kDepthOffset || k == kDepthScale) && gated(kDepthOffset) && gated(kDepthScale))
+            keep.push_back(k == kDepthOffset ? kDepthScale : kDepthOffset);
           MatX A_k;
           VecX g_k;
           Groups groups_k;
           restrict(A, g, iteration_groups, keep, A_k, g_k, groups_k);
-          A_k(6, 6) += 1e-12 * (1.0 + A_k(6, 6));
-          const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(7), groups_k);
+          for (int i = 6; i < static_cast<int>(keep.size()); ++i)
+            A_k(i, i) += 1e-12 * (1.0 + A_k(i, i));
+          const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(A_k.rows()), groups_k);
           var = std::max(var, jack_k(6, 6));
         }
         data_sigma(k) = var > 0.0 && std::isfinite(var) ? std::sqrt(var) : 1e9;

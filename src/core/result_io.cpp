@@ -162,6 +162,20 @@ std::vector<std::string> correctionsText(const ModelCorrections& c)
   return lines;
 }
 
+std::string nextPoseText(const PoseSuggestion& p)
+{
+  if (!p.valid)
+    return "";
+  char buf[200];
+  std::snprintf(buf, sizeof(buf), "next pose: %s (1-sigma at the robot %.2f -> %.2f mm, at the camera %.2f -> %.2f mm",
+                p.change.c_str(), p.displacement_m * 1e3, p.displacement_after_m * 1e3, p.camera_sigma_m * 1e3,
+                p.camera_sigma_after_m * 1e3);
+  std::string text = buf;
+  for (std::size_t i = 0; i < p.newly_observable.size(); ++i)
+    text += (i ? ", " : "; makes observable: ") + p.newly_observable[i];
+  return text + ")";
+}
+
 std::string resultLaunchSnippet(const ResultRecord& r, const std::string& yaml_file_name)
 {
   const Eigen::Vector3d t = r.T_parent_child.translation();

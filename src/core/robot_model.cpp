@@ -372,6 +372,18 @@ bool RobotModel::hasJoint(const std::string& joint) const
   return std::any_of(joints_.begin(), joints_.end(), [&](const Joint& j) { return j.name == joint; });
 }
 
+bool RobotModel::jointLimits(const std::string& joint, double& lower, double& upper) const
+{
+  for (const auto& j : joints_)
+    if (j.name == joint)
+    {
+      lower = j.lower;
+      upper = j.upper;
+      return j.has_limits;
+    }
+  throw InputError("robot model '" + name_ + "': no joint '" + joint + "'");
+}
+
 JointOrigin RobotModel::jointOrigin(const std::string& joint) const
 {
   for (const auto& j : joints_)

@@ -1,6 +1,7 @@
 #include "virtual_sensor_calibration/session.h"
 
 #include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/result_io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -40,11 +41,14 @@ bool distinctPose(const std::vector<CalibrationFrame>& collected, const JointPos
   });
 }
 
-bool stillJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
-                   const SessionOptions& options, JointPositions& out, std::string& problem)
+bool frameJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
+                   const SessionOptions& options, CalibrationFrame& frame, std::string& problem)
 {
-  if (!joints.lookup(stamp_s, out, active_joints, &problem))
+  frame.joint_velocities.clear();
+  if (!joints.lookup(stamp_s, frame.joints, active_joints, &problem))
     return false;
+  if (options.moving_frames)
+    return joints.velocities(stamp_s, frame.joint_velocities, active_joints, &problem);
   std::string fastest;
   const double velocity =
       joints.maxVelocity(stamp_s - options.velocity_window_s, stamp_s + options.velocity_window_s, &fastest);
@@ -147,10 +151,16 @@ CalibrationSession::Update CalibrationSession::calibrateCollected(CalibrationDeb
   update.ran = true;
   update.full_calibration = true;
   update.result = calibrator_.calibrate(collected_, T_base_cloud_, debug);
+  if (calibrator_.settings().quality.suggest_next_pose)
+    calibrator_.suggestNextPose(collected_, update.result);
   collected_.clear();
   const CalibrationResult& result = update.result;
   for (const auto& w : result.warnings)
     logMessage(LogLevel::Warn, w);
+  for (const auto& line : correctionsText(result.corrections))
+    logMessage(LogLevel::Info, line);
+  if (result.next_pose.valid)
+    logMessage(LogLevel::Info, nextPoseText(result.next_pose));
   if (result.converged)
   {
     logMessage(LogLevel::Info, "calibrated " + describe(result));

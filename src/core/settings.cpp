@@ -136,6 +136,8 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_see_through", T::Double, "", 0, 1, "quality gate: largest fraction of the robot's pixels where the camera sees through the model", quality.max_see_through));
   t.push_back(VSC_NUM("weak_observability_ratio", T::Double, "", 0, 1, "warn when the smallest / largest information eigenvalue is below this", quality.weak_observability_ratio));
   t.push_back(VSC_NUM("max_predicted_translation_m", T::Double, "m", 1e-6, 10, "quality gate: largest accepted predicted 1-sigma uncertainty of the camera centre (organized clouds)", quality.max_predicted_translation_m));
+  t.push_back(VSC_NUM("suggest_next_pose", T::Bool, "", 0, 1, "after a calibration: say which next robot pose would help most (each joint moved by suggestion_step_rad either way from each frame's pose, compared by the information they add)", quality.suggest_next_pose));
+  t.push_back(VSC_NUM("suggestion_step_rad", T::Double, "rad", 0.01, 3.1416, "the candidate poses of suggest_next_pose: one joint moved by this from a frame's pose", quality.suggestion_step_rad));
   t.push_back(VSC_NUM("max_predicted_rotation_rad", T::Double, "rad", 1e-6, 3.1416, "quality gate: largest accepted predicted 1-sigma uncertainty of the orientation (organized clouds)", quality.max_predicted_rotation_rad));
   t.push_back(VSC_NUM("tracking_smoothing", T::Double, "", 0.01, 1.0, "weight of a new tracking estimate", tracking.smoothing));
   t.push_back(VSC_NUM("bump_rmse_m", T::Double, "m", 0.0005, 0.5, "tracking residual that counts as a jump (camera knocked)", tracking.bump_rmse_m));

@@ -238,12 +238,12 @@ void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& 
   const double stamp = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
   CalibrationFrame frame_data;
   std::string problem;
-  bool still;
+  bool usable;
   {
     std::lock_guard<std::mutex> lock(joint_mutex_);
-    still = stillJointsAt(joints_, model_->activeJointNames(), stamp, session_options_, frame_data.joints, problem);
+    usable = frameJointsAt(joints_, model_->activeJointNames(), stamp, session_options_, frame_data, problem);
   }
-  if (!still)
+  if (!usable)
   {
     ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: %s", getName().c_str(), problem.c_str());
     setProblem(problem);

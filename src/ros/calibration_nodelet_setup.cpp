@@ -157,6 +157,7 @@ void CalibrationNodelet::readParameters()
     ROS_INFO_NAMED(kLogger, "image_width, image_height, fx, fy, cx, cy: not set (the intrinsics come from camera_info "
                             "or are fitted from the organized cloud)");
   readCoreParameters(pnh, settings_, L);
+  session_options_.moving_frames = settings_.registration.estimate_time_offset;
   joints_ = JointStateBuffer(5.0, joint_hold_s_);
   warnUnknownParams(pnh,
                     {"robot_description", "base_frame", "camera_frame", "cloud_frame", "initial_frame", "initial_pose",

@@ -103,7 +103,7 @@ BagFrames readBagFrames(const BagOptions& o, const RobotModel& model, std::ostre
       const double stamp = msg->header.stamp.isZero() ? m.getTime().toSec() : msg->header.stamp.toSec();
       CalibrationFrame frame;
       std::string problem;
-      if (!stillJointsAt(joints, model.activeJointNames(), stamp, o.rules, frame.joints, problem))
+      if (!frameJointsAt(joints, model.activeJointNames(), stamp, o.rules, frame, problem))
       {
         ++out.moving;
         continue;
@@ -132,8 +132,9 @@ BagFrames readBagFrames(const BagOptions& o, const RobotModel& model, std::ostre
       out.frames.push_back(frame);
       out.stamps_s.push_back(stamp);
       char line[160];
-      std::snprintf(line, sizeof(line), "calibrate: frame %zu of %d: cloud %zu at %.2f s into the bag, robot still\n",
-                    out.frames.size(), o.max_frames, out.clouds, stamp - whole.getBeginTime().toSec());
+      std::snprintf(line, sizeof(line), "calibrate: frame %zu of %d: cloud %zu at %.2f s into the bag, robot %s\n",
+                    out.frames.size(), o.max_frames, out.clouds, stamp - whole.getBeginTime().toSec(),
+                    frame.joint_velocities.empty() ? "still" : "moving (its joint velocities kept)");
       progress << line;
       if (static_cast<int>(out.frames.size()) >= o.max_frames)
         break;

@@ -1,5 +1,5 @@
 // Frames for `calibrate --bag`: the clouds of a recorded bag at which the robot held still, at distinct poses,
-// chosen by the rules of the nodelet (CalibrationSession: stillJointsAt, distinctPose), with the bag's
+// chosen by the rules of the nodelet (CalibrationSession: frameJointsAt, distinctPose), with the bag's
 // camera_info and TF.
 #pragma once
 

@@ -227,6 +227,24 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::Resolved
     }
     j.add("corrections", corr);
   }
+  if (r.next_pose.valid)
+  {
+    const vsc::PoseSuggestion& p = r.next_pose;
+    Json joints;
+    for (const auto& q : p.joints)
+      joints.add(q.first, q.second);
+    std::string observable = "[";
+    for (std::size_t i = 0; i < p.newly_observable.size(); ++i)
+      observable += (i ? ", " : "") + Json::quote(p.newly_observable[i]);
+    j.add("next_pose", Json()
+                           .add("change", p.change)
+                           .add("joints", joints)
+                           .add("camera_sigma_m", p.camera_sigma_m)
+                           .add("camera_sigma_after_m", p.camera_sigma_after_m)
+                           .add("displacement_m", p.displacement_m)
+                           .add("displacement_after_m", p.displacement_after_m)
+                           .raw("newly_observable", observable + "]"));
+  }
   std::string warnings = "[";
   for (std::size_t i = 0; i < r.warnings.size(); ++i)
     warnings += (i ? ", " : "") + Json::quote(r.warnings[i]);
@@ -291,6 +309,7 @@ int main(int argc, char** argv)
     if (!args.bag.path.empty())
     {
       args.bag.base_frame = model->baseFrame();
+      args.bag.rules.moving_frames = settings.registration.estimate_time_offset;
       bag = vsc::tools::readBagFrames(args.bag, *model, std::cerr);
       frames = bag.frames;
       for (std::size_t k = 0; k < frames.size(); ++k)
@@ -347,6 +366,8 @@ int main(int argc, char** argv)
     std::cerr << "calibrate: " << frames.size() << " frame(s), initial guess " << vsc::tools::poseText(T_initial) << "\n";
     vsc::Calibrator calibrator(model, settings, intrinsics.intrinsics);
     result = calibrator.calibrate(frames, T_initial);
+    if (settings.quality.suggest_next_pose)
+      calibrator.suggestNextPose(frames, result);
   }
   catch (const vsc::InputError& e)
   {
@@ -372,6 +393,8 @@ int main(int argc, char** argv)
                  result.uncertainty.displacement_m * 1e3);
   for (const auto& line : vsc::correctionsText(result.corrections))
     std::cerr << "  " << line << "\n";
+  if (result.next_pose.valid)
+    std::cerr << "  " << vsc::nextPoseText(result.next_pose) << "\n";
   for (const auto& w : result.warnings)
     std::cerr << "  warning: " << w << "\n";
 
