@@ -248,3 +248,42 @@ int main(int argc, char** argv)
   testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
 }
+
+// Every estimate goes into the YAML with its sigma and whether the frames observed it, and into the log lines.
+TEST(ResultIo, CorrectionsAreInTheYamlAndTheLogWithTheirSigmas)
+{
+  vsc::CalibrationResult result = sampleResult();
+  vsc::ModelCorrections& c = result.corrections;
+  c.depth_offset_estimated = c.depth_offset_observed = true;
+  c.depth_offset_m = -0.0021;
+  c.depth_offset_sigma_m = 0.0004;
+  c.depth_scale_estimated = true;  // asked for, not observed: held at 1
+  c.depth_scale_sigma = 0.003;
+  c.time_offset_estimated = c.time_offset_observed = true;
+  c.time_offset_s = 0.0123;
+  c.time_offset_sigma_s = 0.0011;
+  const std::string dir = tempDir();
+  vsc::writeResultFiles(vsc::makeRecord(result, "base_link", "kinect2_link"), dir + "/c.yaml");
+  const YAML::Node corrections = YAML::LoadFile(dir + "/c.yaml")["corrections"];
+  ASSERT_TRUE(corrections.IsMap());
+  EXPECT_DOUBLE_EQ(corrections["depth_offset_m"]["value"].as<double>(), -0.0021);
+  EXPECT_DOUBLE_EQ(corrections["depth_offset_m"]["sigma"].as<double>(), 0.0004);
+  EXPECT_TRUE(corrections["depth_offset_m"]["estimated"].as<bool>());
+  EXPECT_DOUBLE_EQ(corrections["depth_scale"]["value"].as<double>(), 1.0);
+  EXPECT_FALSE(corrections["depth_scale"]["estimated"].as<bool>());
+  EXPECT_DOUBLE_EQ(corrections["time_offset_s"]["value"].as<double>(), 0.0123);
+  EXPECT_DOUBLE_EQ(corrections["time_offset_s"]["sigma"].as<double>(), 0.0011);
+  EXPECT_TRUE(corrections["time_offset_s"]["estimated"].as<bool>());
+  const std::vector<std::string> lines = vsc::correctionsText(c);
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_EQ(lines[0], "depth offset -2.10 +- 0.40 mm");
+  EXPECT_NE(lines[1].find("depth scale held at 1"), std::string::npos) << lines[1];
+  EXPECT_NE(lines[2].find("time offset 12.30 +- 1.10 ms"), std::string::npos) << lines[2];
+  c.time_offset_observed = false;
+  c.time_offset_sigma_s = 0.0;
+  EXPECT_NE(vsc::correctionsText(c)[2].find("the robot was still"), std::string::npos);
+  // Nothing asked for: no corrections block.
+  vsc::writeResultFiles(vsc::makeRecord(sampleResult(), "base_link", "kinect2_link"), dir + "/plain.yaml");
+  EXPECT_FALSE(YAML::LoadFile(dir + "/plain.yaml")["corrections"]);
+  EXPECT_TRUE(vsc::correctionsText(vsc::ModelCorrections()).empty());
+}
