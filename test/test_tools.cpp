@@ -549,30 +549,47 @@ TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)
   EXPECT_LE(files, 6u) << "expected result.{yaml,launch,urdf} and backups only";
 }
 
-// With the joint offsets estimated, --output also writes them and the corrected joint origins; the fixtures have
-// no encoder offsets, so every estimate is near 0 for its sigma.
+// With the joint offsets estimated, --output also writes them and the corrected joint origins. The fixtures'
+// joint states are given with joint_l and joint_u reported 0.3 and 0.25 deg short: those offsets, where estimated,
+// come back within their sigmas, and every other joint is held at 0 or estimated near 0.
 TEST(Calibrate, OutputWritesJointOffsetsWhenTheyAreEstimated)
 {
   TempDir dir;
   const std::string params = dir.file("joints.yaml"), yaml = dir.file("cal.yaml");
   std::ofstream(params) << "estimate_joint_offsets: true\n";
-  const RunResult r = calibrate({"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"), "--frame",
-                                 data("multi_1.yaml"), data("multi_1.pcd"), "--frame", data("multi_2.yaml"),
-                                 data("multi_2.pcd"), "--initial", multiGuess(), "--params", params, "--output", yaml});
+  const std::map<std::string, double> offsets = {{"joint_l", 0.3 * vsc::kDegToRad}, {"joint_u", 0.25 * vsc::kDegToRad}};
+  std::vector<std::string> args = {"--urdf", kUrdf};
+  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
+  {
+    YAML::Node joints = YAML::LoadFile(data(std::string(stem) + ".yaml"));
+    for (std::size_t i = 0; i < joints["name"].size(); ++i)
+    {
+      const auto it = offsets.find(joints["name"][i].as<std::string>());
+      if (it != offsets.end())
+        joints["position"][i] = joints["position"][i].as<double>() - it->second;
+    }
+    const std::string file = dir.file(std::string(stem) + ".yaml");
+    std::ofstream(file) << joints;
+    args.insert(args.end(), {"--frame", file, data(std::string(stem) + ".pcd")});
+  }
+  args.insert(args.end(), {"--initial", multiGuess(), "--params", params, "--output", yaml});
+  const RunResult r = calibrate(args);
   ASSERT_EQ(r.code, 0) << r;
   EXPECT_TRUE(contains(r.err, ".joint_offsets.yaml, .joints.urdf")) << r;
-  const YAML::Node offsets = YAML::LoadFile(dir.file("cal.joint_offsets.yaml"))["joint_offsets"];
+  const YAML::Node estimates = YAML::LoadFile(dir.file("cal.joint_offsets.yaml"))["joint_offsets"];
   const std::string urdf = readText(dir.file("cal.joints.urdf"));
-  ASSERT_EQ(offsets.size(), 7u) << "every active joint of the SIA5";
+  ASSERT_EQ(estimates.size(), 7u) << "every active joint of the SIA5";
   int estimated = 0;
-  for (const auto& j : offsets)
+  for (const auto& j : estimates)
   {
     const std::string name = j.first.as<std::string>();
     const bool observed = j.second["estimated"].as<bool>();
     estimated += observed ? 1 : 0;
     EXPECT_EQ(contains(urdf, "<joint name=\"" + name + "\">"), observed) << name << "\n" << urdf;
+    const double truth = offsets.count(name) ? offsets.at(name) : 0.0;
     if (observed)
-      EXPECT_LT(std::abs(j.second["value"].as<double>()), 4.0 * j.second["sigma"].as<double>()) << name;
+      EXPECT_LT(std::abs(j.second["value"].as<double>() - truth), 3.0 * j.second["sigma"].as<double>() + 2e-4)
+          << name << " " << r;
     else
       EXPECT_EQ(j.second["value"].as<double>(), 0.0) << name;
   }

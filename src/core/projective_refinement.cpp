@@ -20,6 +20,7 @@ namespace
 {
 constexpr double kTukeyC = 4.685;  // 95 % efficiency for Gaussian residuals
 constexpr double kMadToSigma = 1.4826;
+constexpr double kSignificanceSigmas = 2.0;
 struct Pair
 {
   Eigen::Vector3d source, target, normal;
@@ -245,6 +246,11 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   MatX data_cov = MatX::Zero(N, N);  // the inverse information of the data alone (the unknowns held at 0 pinned)
   VecX inflation = VecX::Ones(N);  // per unknown: its variance with the links counted / its pixels' variance
   VecX posterior_sigma = VecX::Zero(N);  // of the last step, data and priors fused
+  // A second pass holds at 0 what the first estimated but found indistinguishable from 0 (within
+  // kSignificanceSigmas of its data-only sigma): an unknown that is not there only adds the camera variance.
+  std::vector<char> insignificant(N, 0);
+  for (int pass = 0; pass < 2; ++pass)
+  {
   for (int it = 0; it < s.projective_iterations; ++it)
   {
     const Eigen::Isometry3d T = out.T_base_camera;
@@ -420,7 +426,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       }
       for (int k = kExtra; k < N; ++k)
         if (gated(k))
-          observed[k] = data_sigma(k) * data_sigma(k) * prior(k) < kObservedVarianceRatio ? 1 : 0;
+          observed[k] = !insignificant[k] && data_sigma(k) * data_sigma(k) * prior(k) < kObservedVarianceRatio ? 1 : 0;
     }
     MatX M = A;
     VecX rhs = -g;
@@ -454,6 +460,18 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
         (x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6))
       break;
+  }
+  bool held_more = false;
+  for (int k = kExtra; k < N; ++k)
+    if (priorWeight(k) < kHeld && std::abs(extra(k - kExtra)) < kSignificanceSigmas * data_sigma(k))
+    {
+      insignificant[k] = 1;
+      observed[k] = 0;
+      extra(k - kExtra) = 0.0;
+      held_more = true;
+    }
+  if (!held_more)
+    break;
   }
 
   // The uncertainty of the result, from the last association, for the whole state (the pose as a small motion
