@@ -261,12 +261,12 @@ TEST(Calibration, AJointOffsetHeldAtZeroSaysWhatViewWouldTellIt)
   ASSERT_TRUE(r.next_pose.valid);
   int held = 0;
   for (const auto& e : r.corrections.joints)
-    if (!e.estimated)
+    if (!e.estimated && !e.observable)
     {
       ++held;
       EXPECT_FALSE(e.observability_hint.empty()) << e.joint;
     }
     else
-      EXPECT_TRUE(e.observability_hint.empty()) << e.joint;
+      EXPECT_TRUE(e.observability_hint.empty()) << e.joint << ": " << e.observability_hint;
   EXPECT_GT(held, 0) << "one frame cannot tell every joint's offset";
 }

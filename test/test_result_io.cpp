@@ -139,8 +139,8 @@ TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
   vsc::CalibrationResult result = sampleResult();
   const std::vector<std::pair<std::string, double>> offsets = {{"joint_u", 0.0042}, {"joint_e", -0.0031}, {"joint_r", 0.0025}};
   for (const auto& o : offsets)
-    result.corrections.joints.push_back({o.first, true, o.second, 0.0004, ""});
-  result.corrections.joints.push_back({"joint_t", false, 0.0, 0.02, ""});  // not observed: held at 0
+    result.corrections.joints.push_back({o.first, true, true, o.second, 0.0004, ""});
+  result.corrections.joints.push_back({"joint_t", false, false, 0.0, 0.02, ""});  // not observed: held at 0
   const vsc::ResultRecord record = vsc::makeRecord(result, "base_link", "kinect2_link");
   ASSERT_TRUE(vsc::hasJointOffsets(record));
 

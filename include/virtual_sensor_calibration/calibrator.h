@@ -69,6 +69,8 @@ struct JointOffsetEstimate
 {
   std::string joint;
   bool estimated = false;
+  /// The frames tell it well enough (to half its prior's sigma); one observable yet held was not told apart from 0.
+  bool observable = false;
   double offset_rad = 0.0;  ///< rad (m for a prismatic joint)
   double sigma_rad = 0.0;   ///< 1-sigma; for a joint held at 0, the sigma the frames would have given it
   /// For a joint held at 0: the change of the robot's pose that would have made it observable (empty if none found).

@@ -165,18 +165,18 @@ double displacementSigma(const MatX& cov, const std::vector<Eigen::Vector3d>& po
   return std::sqrt(sum / static_cast<double>(points.size()));
 }
 
-// Each unknown's variance as the frames alone tell it, as the refinement's gate sees it: with every link, and with
-// each link left out in turn (the larger), so that an unknown that one link alone tells apart from the camera's
-// motion (a joint's offset seen only through the base, or only through the links after it) is not counted as told:
-// that link's mesh error would pass into it whole.
+// Each unknown's variance as the frames alone tell it, as the refinement's gate sees it: for a depth offset or
+// scale, also with each link left out in turn (the larger), since the links' sizes tell them apart from the
+// camera's motion and a link's mesh error changes its size.
 VecX dataVariances(const Information& info, double kappa, const Unknowns& u)
 {
   VecX var = covarianceOf(info.total, kappa, u, true).diagonal();
   for (const auto& l : info.per_link)
   {
     const VecX without = covarianceOf(info.total - l.second, kappa, u, true).diagonal();
-    for (int k = 6; k < u.n; ++k)
-      var(k) = std::max(var(k), std::isfinite(without(k)) ? without(k) : std::numeric_limits<double>::infinity());
+    for (const int k : {u.depth_offset, u.depth_scale})
+      if (k >= 0)
+        var(k) = std::max(var(k), std::isfinite(without(k)) ? without(k) : std::numeric_limits<double>::infinity());
   }
   return var;
 }
@@ -314,12 +314,12 @@ PoseSuggestion suggestNextPose(const RobotModel& model, const std::vector<Calibr
   {
     const auto it = std::find(names.begin(), names.end(), e.joint);
     const std::size_t j = static_cast<std::size_t>(it - names.begin());
-    if (e.estimated || it == names.end() || u.joint[j] < 0)
-      continue;
+    if (e.estimated || e.observable || it == names.end() || u.joint[j] < 0)
+      continue;  // estimated, or told and found to be 0
     const double sigma = std::sqrt(best_joint_var[j]);
     if (!std::isfinite(sigma) || best_joint_change[j].empty() || sigma * sigma * u.prior(u.joint[j]) > 1e4)
-      std::snprintf(buf, sizeof(buf), "no view tells it apart from the camera's motion but through one link alone (its "
-                                      "mesh error would pass into the offset whole)");
+      std::snprintf(buf, sizeof(buf), "no single move of one joint by %.0f deg tells it apart from the camera's motion",
+                    step_rad * kRadToDeg);
     else if (observable(best_joint_var[j], u.prior(u.joint[j])))
       std::snprintf(buf, sizeof(buf), "a view at %s would make it observable (to %.3f deg)", best_joint_change[j].c_str(),
                     sigma * kRadToDeg);

@@ -246,10 +246,13 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   MatX data_cov = MatX::Zero(N, N);  // the inverse information of the data alone (the unknowns held at 0 pinned)
   VecX inflation = VecX::Ones(N);  // per unknown: its variance with the links counted / its pixels' variance
   VecX posterior_sigma = VecX::Zero(N);  // of the last step, data and priors fused
-  // A second pass holds at 0 what the first estimated but found indistinguishable from 0 (within
-  // kSignificanceSigmas of its data-only sigma): an unknown that is not there only adds the camera variance.
+  bool scenes_offset = false;  // the scenes are posed with time or joint offsets
+  // Another pass holds at 0 what the one before estimated but found indistinguishable from 0 (within
+  // kSignificanceSigmas of its data-only sigma): an unknown that is not there only adds camera variance. Each
+  // pass starts over from T_init; the last keeps what it estimates.
+  constexpr int kMaxPasses = 3;
   std::vector<char> insignificant(N, 0);
-  for (int pass = 0; pass < 2; ++pass)
+  for (int pass = 0; pass < kMaxPasses; ++pass)
   {
   for (int it = 0; it < s.projective_iterations; ++it)
   {
@@ -257,7 +260,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     const Eigen::Matrix3d R = T.linear();
     // Re-pose the model with the joint and time offsets found so far.
     std::vector<std::vector<JointAxis>> axes(F);
-    const bool reposed = extra.tail(N - kTimeOffset).cwiseAbs().maxCoeff() > 0.0;
+    // (Also when they went back to 0: the scenes still show the last offsets.)
+    const bool offsets_now = extra.tail(N - kTimeOffset).cwiseAbs().maxCoeff() > 0.0;
+    const bool reposed = offsets_now || scenes_offset;
+    scenes_offset = offsets_now;
     for (std::size_t f = 0; f < F; ++f)
     {
       if (reposed)
@@ -379,9 +385,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     // marginal over everything else, is below half the prior's. The pixels are not independent, and model error (a link's mesh,
     // its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the inverse information)
     // widened by the ratio of the camera pose's variance with the links counted (a delete-one-link jackknife) to
-    // its pixels' variance, as if there were only as many independent pixels as that ratio leaves. (The unknowns'
-    // own jackknife is no measure: with one link left out, the joints before it lose what tells them.) A depth
-    // offset or scale that only the links' sizes tell apart from the camera's motion is then not told by them.
+    // its pixels' variance, as if there were only as many independent pixels as that ratio leaves. A depth offset
+    // and scale also get their own such jackknife (below). A joint's would be no measure: with the one link left
+    // out that tells it (the base for the first joint, the flange for the last), it is not told at all, even where
+    // the mesh is right.
     // In the step, the priors weigh against the data at that sigma: each prior is strengthened by the ratio, which
     // is the data's information divided by it.
     if (any_gated)
@@ -404,11 +411,11 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       for (int k = 0; k < N; ++k)
       {
         double var = pose_ratio * data_cov(k, k);
-        if (k >= kExtra && gated(k))
+        if (gated(k) && (k == kDepthOffset || k == kDepthScale))
         {
-          // The unknown's own jackknife, with the pose beside it (and the other of the depth pair, the two being
-          // told apart from each other only by the robot's depth range): model error that the pose's spread does
-          // not show (the links' sizes, for a depth offset or scale; the one link that tells a joint's offset).
+          // The depth offset's or scale's own jackknife, with the pose beside it (and the other of the pair, the
+          // two being told apart only by the robot's depth range): the links' sizes, which tell them apart from
+          // the camera's motion, carry the links' mesh error, which the pose's spread does not show.
           std::vector<int> keep{0, 1, 2, 3, 4, 5, k};
           if ((k == kDepthOffset || k == kDepthScale) && gated(kDepthOffset) && gated(kDepthScale))
             keep.push_back(k == kDepthOffset ? kDepthScale : kDepthOffset);
@@ -462,7 +469,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       break;
   }
   bool held_more = false;
-  for (int k = kExtra; k < N; ++k)
+  for (int k = kExtra; k < N && pass + 1 < kMaxPasses; ++k)
     if (priorWeight(k) < kHeld && std::abs(extra(k - kExtra)) < kSignificanceSigmas * data_sigma(k))
     {
       insignificant[k] = 1;
@@ -472,6 +479,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     }
   if (!held_more)
     break;
+  out.T_base_camera = T_init;  // the second pass starts over, from the first's start
+  out.iterations = 0;
   }
 
   // The uncertainty of the result, from the last association, for the whole state (the pose as a small motion
@@ -548,6 +557,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     JointOffsetEstimate e;
     e.joint = joint_names[j];
     e.estimated = observed[kJoint0 + j] != 0;
+    e.observable = data_sigma(kJoint0 + j) * data_sigma(kJoint0 + j) * prior(kJoint0 + j) < kObservedVarianceRatio;
     e.offset_rad = extra(kJoint0 - kExtra + j);
     e.sigma_rad = reported(kJoint0 + j);
     c.joints.push_back(e);

@@ -125,7 +125,7 @@ std::vector<std::string> correctionsText(const ModelCorrections& c)
     if (c.depth_offset_observed)
       std::snprintf(buf, sizeof(buf), "depth offset %.2f +- %.2f mm", c.depth_offset_m * 1e3, c.depth_offset_sigma_m * 1e3);
     else
-      std::snprintf(buf, sizeof(buf), "depth offset held at 0 (the frames would tell it to %.2f mm only)",
+      std::snprintf(buf, sizeof(buf), "depth offset held at 0 (the frames tell it to %.2f mm only, or not apart from 0)",
                     c.depth_offset_sigma_m * 1e3);
     lines.push_back(buf);
   }
@@ -134,7 +134,8 @@ std::vector<std::string> correctionsText(const ModelCorrections& c)
     if (c.depth_scale_observed)
       std::snprintf(buf, sizeof(buf), "depth scale %.5f +- %.5f", c.depth_scale, c.depth_scale_sigma);
     else
-      std::snprintf(buf, sizeof(buf), "depth scale held at 1 (the frames would tell it to %.5f only)", c.depth_scale_sigma);
+      std::snprintf(buf, sizeof(buf), "depth scale held at 1 (the frames tell it to %.5f only, or not apart from 1)",
+                    c.depth_scale_sigma);
     lines.push_back(buf);
   }
   if (c.time_offset_estimated)
@@ -143,7 +144,7 @@ std::vector<std::string> correctionsText(const ModelCorrections& c)
       std::snprintf(buf, sizeof(buf), "time offset %.2f +- %.2f ms (the robot a cloud saw: at its stamp + the offset)",
                     c.time_offset_s * 1e3, c.time_offset_sigma_s * 1e3);
     else if (c.time_offset_sigma_s > 0.0)
-      std::snprintf(buf, sizeof(buf), "time offset held at 0 (the frames' motion would tell it to %.2f ms only)",
+      std::snprintf(buf, sizeof(buf), "time offset held at 0 (the frames' motion tells it to %.2f ms only, or not apart from 0)",
                     c.time_offset_sigma_s * 1e3);
     else
       std::snprintf(buf, sizeof(buf), "time offset held at 0 (the robot was still in every frame)");
@@ -154,6 +155,9 @@ std::vector<std::string> correctionsText(const ModelCorrections& c)
     if (e.estimated)
       std::snprintf(buf, sizeof(buf), "joint %s offset %.4f +- %.4f deg", e.joint.c_str(), e.offset_rad * kRadToDeg,
                     e.sigma_rad * kRadToDeg);
+    else if (e.observable)
+      std::snprintf(buf, sizeof(buf), "joint %s offset held at 0 (not told apart from 0 at its 1-sigma of %.4f deg)",
+                    e.joint.c_str(), e.sigma_rad * kRadToDeg);
     else
       std::snprintf(buf, sizeof(buf), "joint %s offset held at 0 (the frames would tell it to %.4f deg only)",
                     e.joint.c_str(), e.sigma_rad * kRadToDeg);

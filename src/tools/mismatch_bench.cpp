@@ -3,6 +3,7 @@
 #include "bench_common.h"
 
 #include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/result_io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -206,6 +207,8 @@ Json runMismatchBench(std::shared_ptr<const RobotModel> model, const sim::Realis
       for (const auto* r : {&r_off, &r_on, &r_moving, &r_zero_off, &r_zero_on})
         std::fprintf(stderr, "  %s, %d hypotheses, %.0f ms%s%s\n", r->converged ? "converged" : "rejected", r->hypotheses,
                      r->ms.total, r->reason.empty() ? "" : ": ", r->reason.c_str());
+      for (const auto& line : correctionsText(r_zero_on.corrections))
+        std::fprintf(stderr, "  nothing wrong, on: %s\n", line.c_str());
       for (const auto& e : r_on.corrections.joints)
         std::fprintf(stderr, "  %s true %.3f deg, estimated %s %.3f +- %.3f deg\n", e.joint.c_str(),
                      scene.joint_offsets_rad.at(e.joint) * kRadToDeg, e.estimated ? "yes" : "no ",
