@@ -1,9 +1,11 @@
 // Accuracy and speed on randomised simulated trials: the original method's pipeline ("paper") and the
-// package's default, side by side on the same frames and initial guesses. Three suites, and real frames:
+// package's default, side by side on the same frames and initial guesses. The suites, and real frames:
 // - ideal: the package's own Kinect simulator, from the same model and noise model the calibrator assumes;
 // - realistic: a world that differs from the model (sim/realistic_world.h), rendered by a ray caster, with
 //   intrinsics fitted from each cloud as the calibrate tool does;
 // - multi: groups of five frames of one fixed camera in the realistic world, solved jointly and one by one.
+// - mismatch: such groups with the depth offset, depth scale, encoder and time offsets estimated (mismatch_bench.h).
+// - workloads: detailed meshes and cameras of several resolutions (workload_bench.h).
 // - real (--real DIR): recorded frames of a fixed camera, scored without ground truth (real_bench.h).
 #include "bench_common.h"
 #include "real_bench.h"
