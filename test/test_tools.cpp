@@ -1305,6 +1305,37 @@ TEST(Bench, JsonCarriesEveryTrialAndThePlotScriptDrawsIt)
   }
 }
 
+// The mismatch trials give DESIGN.md's `mismatch` object, each estimate scored once per group.
+TEST(Bench, MismatchTrialsGiveTheDesignKeys)
+{
+  const RunResult r = run(kBench, {"--suite", "mismatch", "--groups", "1", "--json"}, 300.0);
+  ASSERT_EQ(r.code, 0) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  const Json* m = j.get("mismatch");
+  ASSERT_NE(m, nullptr) << r.out;
+  EXPECT_EQ(m->get("frames")->number, 5.0);
+  for (const char* level : {"off", "on", "moving"})
+  {
+    ASSERT_TRUE(m->has(level)) << level;
+    EXPECT_EQ(m->get(level)->get("trials")->number, 1.0) << level;
+    EXPECT_TRUE(m->get(level)->get("translation_mm")->has("median")) << level;
+  }
+  for (const char* key : {"depth_offset_error_mm", "depth_scale_error", "joint_offset_error_deg", "time_offset_error_ms"})
+  {
+    ASSERT_TRUE(m->has(key) && m->get(key)->has("median")) << key << "\n" << r.out;
+    EXPECT_GE(m->get(key)->get("median")->number, 0.0) << key;
+  }
+  // One group: the depth offset, the scale and the time offset are scored once each, whether held or estimated.
+  for (const char* key : {"depth_offset_error_mm", "depth_scale_error", "time_offset_error_ms"})
+    EXPECT_EQ(m->get(key)->get("n")->number, 1.0) << key;
+  ASSERT_TRUE(m->has("nothing_wrong"));
+  EXPECT_TRUE(m->get("nothing_wrong")->has("camera_error_on_over_off"));
+  const RunResult bad = run(kBench, {"--suite", "mismatch", "--groups", "0", "--mismatch-estimate", "depth_offset,gain"});
+  EXPECT_EQ(bad.code, 2) << bad;
+  EXPECT_TRUE(contains(bad.err, "'gain'")) << bad;
+}
+
 TEST(Bench, PlotScriptRejectsInputWithoutSuites)
 {
   TempDir dir;
