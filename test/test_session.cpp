@@ -62,13 +62,20 @@ void addPose(vsc::JointStateBuffer& buffer, const vsc::JointPositions& q, double
 }
 }  // namespace
 
+// The joint states of a robot holding multi_0's pose for 2 s, then turning joint_s at 0.3 rad/s for 2 s.
+vsc::JointStateBuffer stillThenTurning(const vsc::JointPositions& joints)
+{
+  vsc::JointStateBuffer buffer(5.0, 0.25);
+  addPose(buffer, joints, 0.0, 2.0);
+  addPose(buffer, joints, 2.02, 4.0, 0.3);
+  return buffer;
+}
+
 TEST(FrameJoints, AStillRobotGivesItsJointsAMovingOneIsRefused)
 {
   const auto model = sia5();
   const vsc::CalibrationFrame f = frame("multi_0");
-  vsc::JointStateBuffer buffer(5.0, 0.25);
-  addPose(buffer, f.joints, 0.0, 2.0);
-  addPose(buffer, f.joints, 2.02, 4.0, 0.3);  // then joint_s turns at 0.3 rad/s
+  const vsc::JointStateBuffer buffer = stillThenTurning(f.joints);
   vsc::SessionOptions o;
   vsc::CalibrationFrame q;
   std::string problem;
@@ -87,9 +94,7 @@ TEST(FrameJoints, WithMovingFramesTheMovingRobotGivesItsJointsAndTheirVelocities
 {
   const auto model = sia5();
   const vsc::CalibrationFrame f = frame("multi_0");
-  vsc::JointStateBuffer buffer(5.0, 0.25);
-  addPose(buffer, f.joints, 0.0, 2.0);
-  addPose(buffer, f.joints, 2.02, 4.0, 0.3);  // then joint_s turns at 0.3 rad/s
+  const vsc::JointStateBuffer buffer = stillThenTurning(f.joints);
   vsc::SessionOptions o;
   o.moving_frames = true;
   vsc::CalibrationFrame q;

@@ -27,6 +27,8 @@ struct CameraIntrinsics
 
   /// The same camera at `fraction` of the resolution (0 < fraction <= 1).
   CameraIntrinsics scaled(double fraction) const;
+  /// The camera of every stride-th pixel in both directions: its pixel (u, v) is this one's (stride u, stride v).
+  CameraIntrinsics strided(int stride) const;
 };
 
 /// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).

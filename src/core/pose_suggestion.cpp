@@ -48,18 +48,6 @@ Unknowns unknownsOf(const RobotModel& model, const RegistrationSettings& s)
   return u;
 }
 
-CameraIntrinsics strided(const CameraIntrinsics& K, int stride)
-{
-  CameraIntrinsics k = K;
-  k.width = (K.width + stride - 1) / stride;
-  k.height = (K.height + stride - 1) / stride;
-  k.fx = K.fx / stride;
-  k.fy = K.fy / stride;
-  k.cx = K.cx / stride;
-  k.cy = K.cy / stride;
-  return k;
-}
-
 /// The information of the views, in all and per link (each model pixel of weight 1).
 struct Information
 {
@@ -182,7 +170,10 @@ VecX dataVariances(const Information& info, double kappa, const Unknowns& u)
 }
 
 // As the refinement gates an unknown: its data-only variance against its prior's.
-bool observable(double data_variance, double prior_weight) { return data_variance * prior_weight < kObservedVarianceRatio; }
+bool observable(double data_variance, double prior_weight)
+{
+  return data_variance * prior_weight < kObservedVarianceRatio;
+}
 
 std::string changeText(const RobotModel& model, const std::string& joint, double delta, std::size_t frame)
 {
@@ -221,13 +212,13 @@ PoseSuggestion suggestNextPose(const RobotModel& model, const std::vector<Calibr
   {
     TriangleScene scene;
     scene.addRobot(model, model.forwardKinematics(poses.front()));
-    renderDepth(scene, strided(K, 4), T, true, coarse);
+    renderDepth(scene, K.strided(4), T, true, coarse);
   }
   int coarse_pixels = 0;
   for (const int tri : coarse.triangle)
     coarse_pixels += tri >= 0 ? 16 : 0;
   const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(coarse_pixels / 2000.0))));
-  const CameraIntrinsics Ks = strided(K, stride);
+  const CameraIntrinsics Ks = K.strided(stride);
 
   Information now(u.n);
   std::vector<int> frame_pixels;
@@ -321,10 +312,11 @@ PoseSuggestion suggestNextPose(const RobotModel& model, const std::vector<Calibr
       std::snprintf(buf, sizeof(buf), "no single move of one joint by %.0f deg tells it apart from the camera's motion",
                     step_rad * kRadToDeg);
     else if (observable(best_joint_var[j], u.prior(u.joint[j])))
-      std::snprintf(buf, sizeof(buf), "a view at %s would make it observable (to %.3f deg)", best_joint_change[j].c_str(),
-                    sigma * kRadToDeg);
+      std::snprintf(buf, sizeof(buf), "a view at %s would make it observable (to %.3f deg)",
+                    best_joint_change[j].c_str(), sigma * kRadToDeg);
     else
-      std::snprintf(buf, sizeof(buf), "no single move of one joint by %.0f deg makes it observable (best: %s, to %.3f deg)",
+      std::snprintf(buf, sizeof(buf),
+                    "no single move of one joint by %.0f deg makes it observable (best: %s, to %.3f deg)",
                     step_rad * kRadToDeg, best_joint_change[j].c_str(), sigma * kRadToDeg);
     e.observability_hint = buf;
   }

@@ -178,26 +178,16 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
   // pixels first, and the stride keeps about projective_max_points per frame.
-  auto strided = [&](int stride) {
-    CameraIntrinsics k = K;
-    k.width = (W + stride - 1) / stride;
-    k.height = (H + stride - 1) / stride;
-    k.fx = K.fx / stride;
-    k.fy = K.fy / stride;
-    k.cx = K.cx / stride;
-    k.cy = K.cy / stride;
-    return k;
-  };
   int model_pixels = 0;
   for (std::size_t f = 0; f < F; ++f)
   {
-    renderDepth(scenes[f], strided(4), T_init, true, render);
+    renderDepth(scenes[f], K.strided(4), T_init, true, render);
     for (const int tri : render.triangle)
       model_pixels += tri >= 0 ? 16 : 0;
   }
   const double per_frame = static_cast<double>(model_pixels) / static_cast<double>(std::max<std::size_t>(1, F));
   const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(per_frame / s.projective_max_points))));
-  const CameraIntrinsics Ks = strided(stride);
+  const CameraIntrinsics Ks = K.strided(stride);
   const int Ws = Ks.width, Hs = Ks.height;
   // The model's silhouette and depth steps, dilated: pairing along the ray is ambiguous there.
   const int border = std::max(1, (pre.edge_radius_px + stride - 1) / stride);
@@ -254,233 +244,237 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<char> insignificant(N, 0);
   for (int pass = 0; pass < kMaxPasses; ++pass)
   {
-  for (int it = 0; it < s.projective_iterations; ++it)
-  {
-    const Eigen::Isometry3d T = out.T_base_camera;
-    const Eigen::Matrix3d R = T.linear();
-    // Re-pose the model with the joint and time offsets found so far.
-    std::vector<std::vector<JointAxis>> axes(F);
-    // (Also when they went back to 0: the scenes still show the last offsets.)
-    const bool offsets_now = extra.tail(N - kTimeOffset).cwiseAbs().maxCoeff() > 0.0;
-    const bool reposed = offsets_now || scenes_offset;
-    scenes_offset = offsets_now;
-    for (std::size_t f = 0; f < F; ++f)
+    for (int it = 0; it < s.projective_iterations; ++it)
     {
-      if (reposed)
+      const Eigen::Isometry3d T = out.T_base_camera;
+      const Eigen::Matrix3d R = T.linear();
+      // Re-pose the model with the joint and time offsets found so far.
+      std::vector<std::vector<JointAxis>> axes(F);
+      // (Also when they went back to 0: the scenes still show the last offsets.)
+      const bool offsets_now = extra.tail(N - kTimeOffset).cwiseAbs().maxCoeff() > 0.0;
+      const bool reposed = offsets_now || scenes_offset;
+      scenes_offset = offsets_now;
+      for (std::size_t f = 0; f < F; ++f)
       {
-        JointPositions q = frames[f].joints;
-        for (std::size_t j = 0; j < joint_names.size(); ++j)
-          q[joint_names[j]] += velocity[f][j] * extra(kTimeOffset - kExtra) +
-                               (static_cast<int>(j) < J ? extra(kJoint0 - kExtra + static_cast<int>(j)) : 0.0);
-        model.forwardKinematics(q, posed[f]);
-        scenes[f].clear();
-        scenes[f].addRobot(model, posed[f]);
-      }
-      if (J > 0 || time_offset)
-        axes[f] = model.jointAxes(posed[f]);
-    }
-    pairs.clear();
-    rows.clear();
-    for (std::size_t f = 0; f < F; ++f)
-    {
-      const auto& cloud = *frames[f].cloud;
-      if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
-        continue;
-      renderDepth(scenes[f], Ks, T, true, render);
-      for (int vs = border; vs < Hs - border; ++vs)
-        for (int us = border; us < Ws - border; ++us)
+        if (reposed)
         {
-          const std::size_t k = static_cast<std::size_t>(vs) * Ws + us;
-          const int tri = render.triangle[k];
-          if (tri < 0)
-            continue;
-          const float zr = render.depth_m[k];
-          bool inside = true;
-          for (int dv = -border; dv <= border && inside; ++dv)
-            for (int du = -border; du <= border && inside; ++du)
-            {
-              const std::size_t n = k + static_cast<std::ptrdiff_t>(dv) * Ws + du;
-              if (render.triangle[n] < 0 || std::abs(render.depth_m[n] - zr) > 0.02f + 0.02f * zr)
-                inside = false;
-            }
-          if (!inside)
-            continue;
-          const int u = us * stride, v = vs * stride;
-          const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
-          if (!std::isfinite(p.z) || !(p.z > 0.0f) ||
-              atDepthEdge(cloud, u, v, pre.edge_radius_px, pre.edge_jump_fraction))
-            continue;
-          // The corrected depth: z' = (1 + s) z + b, along the pixel's ray.
-          const Eigen::Vector3d p_raw = p.getVector3fMap().cast<double>();
-          const double factor = 1.0 + extra(kDepthScale - kExtra) + extra(kDepthOffset - kExtra) / p_raw.z();
-          const Eigen::Vector3d p_cam = factor * p_raw;
-          if (std::abs(p_cam.z() - zr) > s.projective_gate_m)
-            continue;
-          const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
-          const Eigen::Vector3d n = scenes[f].normal[tri].cast<double>();
-          const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
-          const double incidence = std::abs(n.dot(R * ray.normalized()));
-          const int link = scenes[f].tag[tri];
-          pairs.push_back({source, target, n, n.dot(source - target), link, zr,
-                           incidence, 0.0});
-          VecX row = VecX::Zero(N);
-          row.segment<3>(3) = n;  // the pose part is completed about the centre below
-          row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
-          row(kDepthScale) = n.dot(R * p_raw);
-          for (std::size_t j = 0; j < axes[f].size(); ++j)
-          {
-            const JointAxis& a = axes[f][j];
-            if (link < 0 || !a.moves_link[static_cast<std::size_t>(link)])
-              continue;
-            // The model point moves by a x (m - o) per radian (a per metre for a prismatic joint); by that times
-            // the joint's velocity per second of time offset.
-            const Eigen::Vector3d dm = a.revolute ? Eigen::Vector3d(a.axis_base.cross(target - a.origin_base)) : a.axis_base;
-            const double d = -n.dot(dm);
-            if (static_cast<int>(j) < J)
-              row(kJoint0 + static_cast<int>(j)) = d;
-            row(kTimeOffset) += velocity[f][j] * d;
-          }
-          rows.push_back(std::move(row));
+          JointPositions q = frames[f].joints;
+          for (std::size_t j = 0; j < joint_names.size(); ++j)
+            q[joint_names[j]] += velocity[f][j] * extra(kTimeOffset - kExtra) +
+                                 (static_cast<int>(j) < J ? extra(kJoint0 - kExtra + static_cast<int>(j)) : 0.0);
+          model.forwardKinematics(q, posed[f]);
+          scenes[f].clear();
+          scenes[f].addRobot(model, posed[f]);
         }
-    }
-    out.points = static_cast<int>(pairs.size());
-    if (pairs.size() < 50)
-      return out;
-    scale_m = assignScales(pairs, s.robust_scale_floor_m);
-    centre.setZero();
-    for (const auto& q : pairs)
-      centre += q.source;
-    centre /= static_cast<double>(pairs.size());
-    A.setZero();
-    B.setZero();
-    g.setZero();
-    Groups iteration_groups;
-    const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
-    for (std::size_t i = 0; i < pairs.size(); ++i)
-    {
-      const Pair& q = pairs[i];
-      rows[i].head<3>() = (q.source - centre).cross(q.normal);
-      const double w = pairWeight(q);
-      if (!(w > 0.0))
-        continue;
-      A.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
-      g.noalias() += (w * q.residual) * rows[i];
+        if (J > 0 || time_offset)
+          axes[f] = model.jointAxes(posed[f]);
+      }
+      pairs.clear();
+      rows.clear();
+      for (std::size_t f = 0; f < F; ++f)
+      {
+        const auto& cloud = *frames[f].cloud;
+        if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
+          continue;
+        renderDepth(scenes[f], Ks, T, true, render);
+        for (int vs = border; vs < Hs - border; ++vs)
+          for (int us = border; us < Ws - border; ++us)
+          {
+            const std::size_t k = static_cast<std::size_t>(vs) * Ws + us;
+            const int tri = render.triangle[k];
+            if (tri < 0)
+              continue;
+            const float zr = render.depth_m[k];
+            bool inside = true;
+            for (int dv = -border; dv <= border && inside; ++dv)
+              for (int du = -border; du <= border && inside; ++du)
+              {
+                const std::size_t n = k + static_cast<std::ptrdiff_t>(dv) * Ws + du;
+                if (render.triangle[n] < 0 || std::abs(render.depth_m[n] - zr) > 0.02f + 0.02f * zr)
+                  inside = false;
+              }
+            if (!inside)
+              continue;
+            const int u = us * stride, v = vs * stride;
+            const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
+            if (!std::isfinite(p.z) || !(p.z > 0.0f) ||
+                atDepthEdge(cloud, u, v, pre.edge_radius_px, pre.edge_jump_fraction))
+              continue;
+            // The corrected depth: z' = (1 + s) z + b, along the pixel's ray.
+            const Eigen::Vector3d p_raw = p.getVector3fMap().cast<double>();
+            const double factor = 1.0 + extra(kDepthScale - kExtra) + extra(kDepthOffset - kExtra) / p_raw.z();
+            const Eigen::Vector3d p_cam = factor * p_raw;
+            if (std::abs(p_cam.z() - zr) > s.projective_gate_m)
+              continue;
+            const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
+            const Eigen::Vector3d n = scenes[f].normal[tri].cast<double>();
+            const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
+            const double incidence = std::abs(n.dot(R * ray.normalized()));
+            const int link = scenes[f].tag[tri];
+            pairs.push_back({source, target, n, n.dot(source - target), link, zr,
+                             incidence, 0.0});
+            VecX row = VecX::Zero(N);
+            row.segment<3>(3) = n;  // the pose part is completed about the centre below
+            row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
+            row(kDepthScale) = n.dot(R * p_raw);
+            for (std::size_t j = 0; j < axes[f].size(); ++j)
+            {
+              const JointAxis& a = axes[f][j];
+              if (link < 0 || !a.moves_link[static_cast<std::size_t>(link)])
+                continue;
+              // The model point moves by a x (m - o) per radian (a per metre for a prismatic joint); by that times
+              // the joint's velocity per second of time offset.
+              const Eigen::Vector3d dm =
+                  a.revolute ? Eigen::Vector3d(a.axis_base.cross(target - a.origin_base)) : a.axis_base;
+              const double d = -n.dot(dm);
+              if (static_cast<int>(j) < J)
+                row(kJoint0 + static_cast<int>(j)) = d;
+              row(kTimeOffset) += velocity[f][j] * d;
+            }
+            rows.push_back(std::move(row));
+          }
+      }
+      out.points = static_cast<int>(pairs.size());
+      if (pairs.size() < 50)
+        return out;
+      scale_m = assignScales(pairs, s.robust_scale_floor_m);
+      centre.setZero();
+      for (const auto& q : pairs)
+        centre += q.source;
+      centre /= static_cast<double>(pairs.size());
+      A.setZero();
+      B.setZero();
+      g.setZero();
+      Groups iteration_groups;
+      const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
+      for (std::size_t i = 0; i < pairs.size(); ++i)
+      {
+        const Pair& q = pairs[i];
+        rows[i].head<3>() = (q.source - centre).cross(q.normal);
+        const double w = pairWeight(q);
+        if (!(w > 0.0))
+          continue;
+        A.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
+        g.noalias() += (w * q.residual) * rows[i];
+        if (any_gated)
+        {
+          auto& grp = iteration_groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+          grp.first.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
+          grp.second.noalias() += (w * q.residual) * rows[i];
+        }
+      }
+      {
+        const MatX full = A.selfadjointView<Eigen::Lower>();
+        A = full;
+        for (auto& grp : iteration_groups)
+        {
+          const MatX part = grp.second.first.selfadjointView<Eigen::Lower>();
+          grp.second.first = part;
+        }
+      }
+      // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
+      // marginal over everything else, is below half the prior's. The pixels are not independent, and model error
+      // (a link's mesh, its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the
+      // inverse information) widened by the ratio of the camera pose's variance with the links counted (a
+      // delete-one-link jackknife) to its pixels' variance, as if there were only as many independent pixels as
+      // that ratio leaves. A depth offset and scale also get their own such jackknife (below). A joint's would be
+      // no measure: with the one link left out that tells it (the base for the first joint, the flange for the
+      // last), it is not told at all, even where the mesh is right.
+      // In the step, the priors weigh against the data at that sigma: each prior is strengthened by the ratio, which
+      // is the data's information divided by it.
       if (any_gated)
       {
-        auto& grp = iteration_groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-        grp.first.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
-        grp.second.noalias() += (w * q.residual) * rows[i];
-      }
-    }
-    {
-      const MatX full = A.selfadjointView<Eigen::Lower>();
-      A = full;
-      for (auto& grp : iteration_groups)
-      {
-        const MatX part = grp.second.first.selfadjointView<Eigen::Lower>();
-        grp.second.first = part;
-      }
-    }
-    // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
-    // marginal over everything else, is below half the prior's. The pixels are not independent, and model error (a link's mesh,
-    // its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the inverse information)
-    // widened by the ratio of the camera pose's variance with the links counted (a delete-one-link jackknife) to
-    // its pixels' variance, as if there were only as many independent pixels as that ratio leaves. A depth offset
-    // and scale also get their own such jackknife (below). A joint's would be no measure: with the one link left
-    // out that tells it (the base for the first joint, the flange for the last), it is not told at all, even where
-    // the mesh is right.
-    // In the step, the priors weigh against the data at that sigma: each prior is strengthened by the ratio, which
-    // is the data's information divided by it.
-    if (any_gated)
-    {
-      MatX data = A;
-      for (int k = kExtra; k < N; ++k)
-        data(k, k) += gated(k) ? 1e-12 * (1.0 + data(k, k)) : kHeld;
-      const Eigen::LDLT<MatX> ldlt(data);
-      data_cov = ldlt.solve(MatX::Identity(N, N));
-      // The ratio, of the pose alone (the other unknowns held): with one link left out and the joint offsets free,
-      // a joint's offset and the camera's turn about its axis can become one.
-      MatX pose_only = A;
-      for (int k = kExtra; k < N; ++k)
-        pose_only(k, k) += kHeld;
-      const MatX pose_cov = Eigen::LDLT<MatX>(pose_only).solve(MatX::Identity(N, N));
-      const MatX jack = jackknifeCovariance(pose_only, g, VecX::Zero(N), iteration_groups);
-      const double pose_pixels = pose_cov.topLeftCorner<6, 6>().trace(), pose_links = jack.topLeftCorner<6, 6>().trace();
-      const double pose_ratio =
-          pose_pixels > 0.0 && std::isfinite(pose_links) ? std::max(1.0, pose_links / pose_pixels) : 1.0;
-      for (int k = 0; k < N; ++k)
-      {
-        double var = pose_ratio * data_cov(k, k);
-        if (gated(k) && (k == kDepthOffset || k == kDepthScale))
+        MatX data = A;
+        for (int k = kExtra; k < N; ++k)
+          data(k, k) += gated(k) ? 1e-12 * (1.0 + data(k, k)) : kHeld;
+        const Eigen::LDLT<MatX> ldlt(data);
+        data_cov = ldlt.solve(MatX::Identity(N, N));
+        // The ratio, of the pose alone (the other unknowns held): with one link left out and the joint offsets free,
+        // a joint's offset and the camera's turn about its axis can become one.
+        MatX pose_only = A;
+        for (int k = kExtra; k < N; ++k)
+          pose_only(k, k) += kHeld;
+        const MatX pose_cov = Eigen::LDLT<MatX>(pose_only).solve(MatX::Identity(N, N));
+        const MatX jack = jackknifeCovariance(pose_only, g, VecX::Zero(N), iteration_groups);
+        const double pose_pixels = pose_cov.topLeftCorner<6, 6>().trace();
+        const double pose_links = jack.topLeftCorner<6, 6>().trace();
+        const double pose_ratio =
+            pose_pixels > 0.0 && std::isfinite(pose_links) ? std::max(1.0, pose_links / pose_pixels) : 1.0;
+        for (int k = 0; k < N; ++k)
         {
-          // The depth offset's or scale's own jackknife, with the pose beside it (and the other of the pair, the
-          // two being told apart only by the robot's depth range): the links' sizes, which tell them apart from
-          // the camera's motion, carry the links' mesh error, which the pose's spread does not show.
-          std::vector<int> keep{0, 1, 2, 3, 4, 5, k};
-          if ((k == kDepthOffset || k == kDepthScale) && gated(kDepthOffset) && gated(kDepthScale))
-            keep.push_back(k == kDepthOffset ? kDepthScale : kDepthOffset);
-          MatX A_k;
-          VecX g_k;
-          Groups groups_k;
-          restrict(A, g, iteration_groups, keep, A_k, g_k, groups_k);
-          for (int i = 6; i < static_cast<int>(keep.size()); ++i)
-            A_k(i, i) += 1e-12 * (1.0 + A_k(i, i));
-          const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(A_k.rows()), groups_k);
-          var = std::max(var, jack_k(6, 6));
+          double var = pose_ratio * data_cov(k, k);
+          if (gated(k) && (k == kDepthOffset || k == kDepthScale))
+          {
+            // The depth offset's or scale's own jackknife, with the pose beside it (and the other of the pair, the
+            // two being told apart only by the robot's depth range): the links' sizes, which tell them apart from
+            // the camera's motion, carry the links' mesh error, which the pose's spread does not show.
+            std::vector<int> keep{0, 1, 2, 3, 4, 5, k};
+            if (gated(kDepthOffset) && gated(kDepthScale))
+              keep.push_back(k == kDepthOffset ? kDepthScale : kDepthOffset);
+            MatX A_k;
+            VecX g_k;
+            Groups groups_k;
+            restrict(A, g, iteration_groups, keep, A_k, g_k, groups_k);
+            for (int i = 6; i < static_cast<int>(keep.size()); ++i)
+              A_k(i, i) += 1e-12 * (1.0 + A_k(i, i));
+            const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(A_k.rows()), groups_k);
+            var = std::max(var, jack_k(6, 6));
+          }
+          data_sigma(k) = var > 0.0 && std::isfinite(var) ? std::sqrt(var) : 1e9;
+          inflation(k) = k >= kExtra && data_cov(k, k) > 0.0 ? std::max(1.0, var / data_cov(k, k)) : 1.0;
         }
-        data_sigma(k) = var > 0.0 && std::isfinite(var) ? std::sqrt(var) : 1e9;
-        inflation(k) = k >= kExtra && data_cov(k, k) > 0.0 ? std::max(1.0, var / data_cov(k, k)) : 1.0;
+        for (int k = kExtra; k < N; ++k)
+          if (gated(k))
+            observed[k] =
+                !insignificant[k] && data_sigma(k) * data_sigma(k) * prior(k) < kObservedVarianceRatio ? 1 : 0;
       }
+      MatX M = A;
+      VecX rhs = -g;
       for (int k = kExtra; k < N; ++k)
-        if (gated(k))
-          observed[k] = !insignificant[k] && data_sigma(k) * data_sigma(k) * prior(k) < kObservedVarianceRatio ? 1 : 0;
+      {
+        const double lambda = priorWeight(k) * inflation(k);
+        M(k, k) += lambda;
+        rhs(k) -= lambda * extra(k - kExtra);
+      }
+      const Eigen::LDLT<MatX> solver(M);
+      VecX x = solver.solve(rhs);
+      if (solver.info() != Eigen::Success || !x.allFinite())
+        return out;
+      if (any_gated)
+      {
+        const MatX posterior = solver.solve(MatX::Identity(N, N));
+        for (int k = 0; k < N; ++k)
+          posterior_sigma(k) = posterior(k, k) > 0.0 ? std::sqrt(inflation(k) * posterior(k, k)) : 0.0;
+      }
+      Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
+      const Eigen::Vector3d w = x.head<3>();
+      if (w.norm() > 0.0)
+        delta.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+      delta.translation() = centre + x.segment<3>(3) - delta.linear() * centre;
+      out.T_base_camera = delta * T;
+      out.T_base_camera.linear() = Eigen::Quaterniond(out.T_base_camera.linear()).normalized().toRotationMatrix();
+      for (int k = kExtra; k < N; ++k)
+        extra(k - kExtra) = priorWeight(k) >= kHeld ? 0.0 : extra(k - kExtra) + x(k);
+      ++out.iterations;
+      out.ok = true;
+      if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
+          (x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6))
+        break;
     }
-    MatX M = A;
-    VecX rhs = -g;
-    for (int k = kExtra; k < N; ++k)
-    {
-      const double lambda = priorWeight(k) * inflation(k);
-      M(k, k) += lambda;
-      rhs(k) -= lambda * extra(k - kExtra);
-    }
-    const Eigen::LDLT<MatX> solver(M);
-    VecX x = solver.solve(rhs);
-    if (solver.info() != Eigen::Success || !x.allFinite())
-      return out;
-    if (any_gated)
-    {
-      const MatX posterior = solver.solve(MatX::Identity(N, N));
-      for (int k = 0; k < N; ++k)
-        posterior_sigma(k) = posterior(k, k) > 0.0 ? std::sqrt(inflation(k) * posterior(k, k)) : 0.0;
-    }
-    Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
-    const Eigen::Vector3d w = x.head<3>();
-    if (w.norm() > 0.0)
-      delta.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
-    delta.translation() = centre + x.segment<3>(3) - delta.linear() * centre;
-    out.T_base_camera = delta * T;
-    out.T_base_camera.linear() = Eigen::Quaterniond(out.T_base_camera.linear()).normalized().toRotationMatrix();
-    for (int k = kExtra; k < N; ++k)
-      extra(k - kExtra) = priorWeight(k) >= kHeld ? 0.0 : extra(k - kExtra) + x(k);
-    ++out.iterations;
-    out.ok = true;
-    if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
-        (x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6))
+    bool held_more = false;
+    for (int k = kExtra; k < N && pass + 1 < kMaxPasses; ++k)
+      if (priorWeight(k) < kHeld && std::abs(extra(k - kExtra)) < kSignificanceSigmas * data_sigma(k))
+      {
+        insignificant[k] = 1;
+        observed[k] = 0;
+        extra(k - kExtra) = 0.0;
+        held_more = true;
+      }
+    if (!held_more)
       break;
-  }
-  bool held_more = false;
-  for (int k = kExtra; k < N && pass + 1 < kMaxPasses; ++k)
-    if (priorWeight(k) < kHeld && std::abs(extra(k - kExtra)) < kSignificanceSigmas * data_sigma(k))
-    {
-      insignificant[k] = 1;
-      observed[k] = 0;
-      extra(k - kExtra) = 0.0;
-      held_more = true;
-    }
-  if (!held_more)
-    break;
-  out.T_base_camera = T_init;  // the second pass starts over, from the first's start
-  out.iterations = 0;
+    out.T_base_camera = T_init;  // the next pass starts over from the refinement's start
+    out.iterations = 0;
+    out.ok = false;  // until it has refined
   }
 
   // The uncertainty of the result, from the last association, for the whole state (the pose as a small motion

@@ -25,6 +25,19 @@ CameraIntrinsics CameraIntrinsics::scaled(double fraction) const
   return c;
 }
 
+CameraIntrinsics CameraIntrinsics::strided(int stride) const
+{
+  stride = std::max(1, stride);
+  CameraIntrinsics c = *this;
+  c.width = (width + stride - 1) / stride;
+  c.height = (height + stride - 1) / stride;
+  c.fx = fx / stride;
+  c.fy = fy / stride;
+  c.cx = cx / stride;
+  c.cy = cy / stride;
+  return c;
+}
+
 void TriangleScene::clear()
 {
   v0.clear();

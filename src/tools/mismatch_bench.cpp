@@ -84,11 +84,12 @@ struct CorrectionErrors
     j.add("depth_offset_error_mm", depth_offset_mm.json())
         .add("depth_scale_error", depth_scale.json())
         .add("joint_offset_error_deg", joint_offset_deg.json())
-        .add("joints_estimated_rate", joints_total ? static_cast<double>(joints_estimated) / joints_total : 0.0);
+        .add("joints_estimated_rate", estimatedRate());
     if (!time_offset_ms.error.empty())
       j.add("time_offset_error_ms", time_offset_ms.json());
     return j;
   }
+  double estimatedRate() const { return joints_total ? static_cast<double>(joints_estimated) / joints_total : 0.0; }
 };
 
 CalibrationSettings withEstimation(CalibrationSettings s, const std::string& list, bool time_offset)
@@ -130,7 +131,8 @@ void printErrors(std::FILE* text, const char* name, const CorrectionErrors& e)
                p95(e.joint_offset_deg), e.joints_estimated, e.joints_total, 100.0 * e.joint_offset_deg.within(2.0));
   if (!e.time_offset_ms.error.empty())
     std::fprintf(text, ", time offset %.2f ms (p95 %.2f, %d of %zu observed, within 2 sigma %.0f%%)",
-                 median(e.time_offset_ms), p95(e.time_offset_ms), e.time_offset_ms.observed, e.time_offset_ms.error.size(),
+                 median(e.time_offset_ms), p95(e.time_offset_ms), e.time_offset_ms.observed,
+                 e.time_offset_ms.error.size(),
                  100.0 * e.time_offset_ms.within(2.0));
   std::fprintf(text, "\n");
 }
@@ -205,8 +207,8 @@ Json runMismatchBench(std::shared_ptr<const RobotModel> model, const sim::Realis
                    r_moving.corrections.time_offset_sigma_s * 1e3,
                    r_moving.corrections.time_offset_observed ? "" : ", held", e_zero_off.t_mm, e_zero_on.t_mm);
       for (const auto* r : {&r_off, &r_on, &r_moving, &r_zero_off, &r_zero_on})
-        std::fprintf(stderr, "  %s, %d hypotheses, %.0f ms%s%s\n", r->converged ? "converged" : "rejected", r->hypotheses,
-                     r->ms.total, r->reason.empty() ? "" : ": ", r->reason.c_str());
+        std::fprintf(stderr, "  %s, %d hypotheses, %.0f ms%s%s\n", r->converged ? "converged" : "rejected",
+                     r->hypotheses, r->ms.total, r->reason.empty() ? "" : ": ", r->reason.c_str());
       for (const auto& line : correctionsText(r_zero_on.corrections))
         std::fprintf(stderr, "  nothing wrong, on: %s\n", line.c_str());
       for (const auto& e : r_on.corrections.joints)
@@ -237,8 +239,7 @@ Json runMismatchBench(std::shared_ptr<const RobotModel> model, const sim::Realis
       .add("depth_offset_error_mm", still_errors.depth_offset_mm.json())
       .add("depth_scale_error", still_errors.depth_scale.json())
       .add("joint_offset_error_deg", still_errors.joint_offset_deg.json())
-      .add("joints_estimated_rate",
-           still_errors.joints_total ? static_cast<double>(still_errors.joints_estimated) / still_errors.joints_total : 0.0)
+      .add("joints_estimated_rate", still_errors.estimatedRate())
       .add("moving", levelJson(moving))
       .add("moving_estimates", moving_errors.json())
       .add("time_offset_error_ms", moving_errors.time_offset_ms.json())
