@@ -140,7 +140,8 @@ TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
   const std::vector<std::pair<std::string, double>> offsets = {{"joint_u", 0.0042}, {"joint_e", -0.0031}, {"joint_r", 0.0025}};
   for (const auto& o : offsets)
     result.corrections.joints.push_back({o.first, true, true, o.second, 0.0004, ""});
-  result.corrections.joints.push_back({"joint_t", false, false, 0.0, 0.02, ""});  // not observed: held at 0
+  const std::string hint = "a view at joint_r +28.6 deg from the pose of frame 2 would make it observable (to 0.030 deg)";
+  result.corrections.joints.push_back({"joint_t", false, false, 0.0, 0.02, hint});  // not observed: held at 0
   const vsc::ResultRecord record = vsc::makeRecord(result, "base_link", "kinect2_link");
   ASSERT_TRUE(vsc::hasJointOffsets(record));
 
@@ -156,6 +157,9 @@ TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
     EXPECT_TRUE(y["joint_offsets"][o.first]["estimated"].as<bool>()) << o.first;
   }
   EXPECT_FALSE(y["joint_offsets"]["joint_t"]["estimated"].as<bool>());
+  EXPECT_FALSE(y["joint_offsets"]["joint_t"]["observable"].as<bool>());
+  EXPECT_EQ(y["joint_offsets"]["joint_t"]["hint"].as<std::string>(), hint);
+  EXPECT_FALSE(y["joint_offsets"]["joint_u"]["hint"]) << "an estimated joint needs no hint";
 
   // Paste the snippet's origins into the URDF.
   const std::string snippet = slurp(dir + "/cal.joints.urdf");

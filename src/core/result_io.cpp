@@ -245,12 +245,18 @@ std::string jointOffsetsYaml(const ResultRecord& r)
 {
   std::ostringstream out;
   out << "# virtual_sensor_calibration joint offsets of " << r.stamp << " (" << r.frame_count << " frames)\n"
-      << "# true position = reported position + value (rad; m for a prismatic joint); sigma: 1-sigma. A joint the\n"
-      << "# frames did not observe is held at 0 (estimated: false), its sigma what the frames would have told.\n"
+      << "# true position = reported position + value (rad; m for a prismatic joint); sigma: 1-sigma. A joint held\n"
+      << "# at 0 (estimated: false) was not observed (observable: false; its sigma what the frames would have told,\n"
+      << "# its hint the view that would help) or not told apart from 0 (observable: true).\n"
       << "joint_offsets:\n";
   for (const auto& j : r.corrections.joints)
+  {
     out << "  " << j.joint << ": {value: " << num(j.offset_rad) << ", sigma: " << num(j.sigma_rad)
-        << ", estimated: " << (j.estimated ? "true" : "false") << "}\n";
+        << ", estimated: " << (j.estimated ? "true" : "false") << ", observable: " << (j.observable ? "true" : "false");
+    if (!j.observability_hint.empty())
+      out << ", hint: \"" << j.observability_hint << "\"";
+    out << "}\n";
+  }
   return out.str();
 }
 

@@ -222,7 +222,13 @@ vsc::tools::Json resultJson(const vsc::CalibrationResult& r, const vsc::Resolved
     {
       Json joints;
       for (const auto& e : c.joints)
-        joints.add(e.joint, Json().add("value", e.offset_rad).add("sigma", e.sigma_rad).add("estimated", e.estimated));
+      {
+        Json one;
+        one.add("value", e.offset_rad).add("sigma", e.sigma_rad).add("estimated", e.estimated).add("observable", e.observable);
+        if (!e.observability_hint.empty())
+          one.add("hint", e.observability_hint);
+        joints.add(e.joint, one);
+      }
       corr.add("joint_offsets_rad", joints);
     }
     j.add("corrections", corr);
