@@ -240,8 +240,9 @@ PoseSuggestion suggestNextPose(const RobotModel& model, const std::vector<Calibr
       break;
     kappa *= (target / predicted) * (target / predicted);
   }
-  out.camera_sigma_m = cameraSigma(covarianceOf(now.total, kappa, u, false));
-  out.displacement_m = displacementSigma(covarianceOf(now.total, kappa, u, false), now.points, T.translation());
+  const MatX cov_now = covarianceOf(now.total, kappa, u, false);
+  out.camera_sigma_m = cameraSigma(cov_now);
+  out.displacement_m = displacementSigma(cov_now, now.points, T.translation());
   const VecX data_now = dataVariances(now, kappa, u);
 
   double best_score = std::numeric_limits<double>::infinity();
