@@ -34,6 +34,9 @@ struct RobotModelOptions
   /// Meshes (not boxes, cylinders, spheres) are simplified when loaded, to this geometric error (m); 0 keeps
   /// them as they are. See simplifyMesh().
   double mesh_simplification_m = 0.0;
+  /// The low-resolution renders (the start search, the start hypotheses, the depth checks: a pixel of 1 cm or
+  /// more at 1 m) use the meshes simplified further, to this geometric error (m); 0: the same meshes.
+  double coarse_mesh_error_m = 0.003;
 };
 
 /// The geometry of one link (all its visuals, their origins and scales applied), in the link frame.
@@ -42,6 +45,8 @@ struct LinkGeometry
   std::string link;
   int link_index = -1;
   TriangleMesh mesh;
+  /// The same surface within RobotModelOptions::coarse_mesh_error_m; empty when that has no fewer triangles.
+  TriangleMesh coarse_mesh;
 };
 
 /// A posed robot: link transforms and the geometry bounding box, all in the base frame.

@@ -29,6 +29,22 @@ struct CameraIntrinsics
   CameraIntrinsics scaled(double fraction) const;
   /// The camera of every stride-th pixel in both directions: its pixel (u, v) is this one's (stride u, stride v).
   CameraIntrinsics strided(int stride) const;
+  /// The camera of a window of the image: its pixel (u, v) is this one's (u0 + u, v0 + v).
+  CameraIntrinsics window(int u0, int v0, int window_width, int window_height) const;
+  /// The pixel nearest to the projection of a point in the optical frame (rounded half away from zero); false
+  /// for a point not in front of the camera or projecting outside the image.
+  bool pixelOf(double x, double y, double z, int& u, int& v) const
+  {
+    if (!(z > 0.0))
+      return false;
+    const double inv_z = 1.0 / z;
+    const double uf = fx * x * inv_z + cx, vf = fy * y * inv_z + cy;
+    if (!(uf > -0.5 && uf < width - 0.5 && vf > -0.5 && vf < height - 0.5))
+      return false;
+    u = static_cast<int>(uf + 0.5);
+    v = static_cast<int>(vf + 0.5);
+    return true;
+  }
 };
 
 /// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
@@ -40,8 +56,9 @@ struct TriangleScene
 
   void clear();
   void add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int tag);
-  /// The posed robot: every link's geometry, tagged with its link index.
-  void addRobot(const RobotModel& model, const PosedRobot& posed);
+  /// The posed robot: every link's geometry, tagged with its link index. `coarse`: the coarse meshes
+  /// (LinkGeometry::coarse_mesh), for renders of a pixel of a centimetre or more.
+  void addRobot(const RobotModel& model, const PosedRobot& posed, bool coarse = false);
   std::size_t size() const { return tag.size(); }
 };
 
@@ -51,6 +68,7 @@ struct DepthImage
   int width = 0, height = 0;
   std::vector<float> depth_m;
   std::vector<std::int32_t> triangle;  ///< index into the scene, -1 for no hit
+  std::vector<float> inverse_depth;  ///< the z-buffer (1 / depth, 0 for no hit), kept to be reused by the next render
 };
 
 /// Renders `scene` seen from T_base_camera into `out`. Back faces (normal pointing away from the camera)

@@ -153,6 +153,15 @@ bool applyCorrections(const RobotModel& model, const ModelCorrections& c, const 
   return true;
 }
 
+// The last refinement can use every frame: each cloud is an image of the camera.
+bool refinable(const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& K)
+{
+  return std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
+    return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
+           static_cast<int>(f.cloud->height) == K.height;
+  });
+}
+
 std::string fmt(const char* format, double a, double b = 0.0)
 {
   char buf[160];
@@ -200,7 +209,8 @@ namespace
 constexpr double kSameEndM = 0.01;
 constexpr double kSameEndRad = 1.0 * kDegToRad;
 
-// One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving.
+// One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving. An empty
+// `first_schedule` runs no ICP: the last refinement alone moves the pose.
 Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
                    const std::vector<CalibrationFrame>& frames, const CalibrationSettings& s,
                    const CameraIntrinsics& K, const Eigen::Isometry3d& T_start, double first_margin_m,
@@ -262,6 +272,11 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
     tree = makeLabelledTree(sol.target, r.search_epsilon, r.grid_search);
     if (pass == 0 && evaluate_start)
       sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
+    if (first_schedule.empty())
+    {
+      ms.registration += msSince(t0);
+      break;
+    }
     const std::vector<double> fine{r.correspondence_schedule_m.back()};
     const AlignOutcome out = alignIcp(sol.source, sol.target, tree, sol.T, r, pass == 0 ? first_schedule : fine);
     ms.registration += msSince(t0);
@@ -284,10 +299,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   if (r.projective_refinement)
   {
     // On clouds it can use, a refinement that does not refine means the pose is off (cleared below when it does).
-    sol.refinement_failed = std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
-      return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
-             static_cast<int>(f.cloud->height) == K.height;
-    });
+    sol.refinement_failed = refinable(frames, K);
     const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
     // Trusted only as a refinement: a step that moves the robot's points by more than the refinement's own gate
     // (the median point) is not one.
@@ -551,10 +563,15 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   impl_->posed.resize(1);
   model_->forwardKinematics(frame.joints, impl_->posed[0]);
   result.ms.forward_kinematics = msSince(t0);
-  const auto& sched = settings_.registration.correspondence_schedule_m;
+  // From the last pose the last refinement alone follows a small motion of the camera; ICP runs only where the
+  // refinement cannot (a cloud that is not an image of the camera).
+  const auto& r = settings_.registration;
+  std::vector<double> schedule{r.correspondence_schedule_m.back()};
+  if (r.projective_refinement && refinable(frames, impl_->intrinsics))
+    schedule.clear();
   const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics,
-                                 T_base_camera_last, settings_.preprocess.crop_margin_m, {sched.back()}, 0, true,
-                                 result.ms, debug);
+                                 T_base_camera_last, settings_.preprocess.crop_margin_m, schedule, 0, true, result.ms,
+                                 debug);
   fillResult(sol, settings_, 1, result);
   result.initial_rmse_m = sol.initial_fit.rmse_m;
   result.initial_inlier_ratio =
@@ -577,11 +594,8 @@ std::vector<int> robotPointIndices(const RobotModel& model, const JointPositions
   for (std::size_t i = 0; i < cloud_camera.size(); ++i)
   {
     const auto& p = cloud_camera[i];
-    if (!(p.z > 0.0f) || !usablePoint(p))
-      continue;
-    const int u = static_cast<int>(std::lround(intrinsics.fx * p.x / p.z + intrinsics.cx));
-    const int v = static_cast<int>(std::lround(intrinsics.fy * p.y / p.z + intrinsics.cy));
-    if (u < 0 || v < 0 || u >= intrinsics.width || v >= intrinsics.height)
+    int u, v;
+    if (!usablePoint(p) || !intrinsics.pixelOf(p.x, p.y, p.z, u, v))
       continue;
     const float zv = depth.depth_m[static_cast<std::size_t>(v) * intrinsics.width + u];
     if (std::isfinite(zv) && std::abs(zv - p.z) < distance_m)

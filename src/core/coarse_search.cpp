@@ -23,11 +23,8 @@ std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, c
   std::vector<float> depth(static_cast<std::size_t>(K.width) * K.height, std::numeric_limits<float>::infinity());
   for (const auto& p : cloud)
   {
-    if (!(p.z > 0.0f) || !std::isfinite(p.x) || !std::isfinite(p.y))
-      continue;
-    const int u = static_cast<int>(std::lround(K.fx * p.x / p.z + K.cx));
-    const int v = static_cast<int>(std::lround(K.fy * p.y / p.z + K.cy));
-    if (u < 0 || v < 0 || u >= K.width || v >= K.height)
+    int u, v;
+    if (!K.pixelOf(p.x, p.y, p.z, u, v))
       continue;
     float& d = depth[static_cast<std::size_t>(v) * K.width + u];
     d = std::min(d, p.z);
@@ -89,7 +86,7 @@ public:
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
       real_[f] = realDepthImage(*frames[f].cloud, K_);
-      scenes_[f].addRobot(model, posed[f]);
+      scenes_[f].addRobot(model, posed[f], true);
     }
   }
   Agreement agreement(const Eigen::Isometry3d& T)
@@ -465,7 +462,7 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
   for (std::size_t f = 0; f < F; ++f)
   {
     real[f] = depthRange(realDepthImage(*frames[f].cloud, K), W, H);
-    scenes[f].addRobot(model, posed[f]);
+    scenes[f].addRobot(model, posed[f], true);
     centre += T_guess.inverse() * posed[f].bounds_base.center();
   }
   centre /= static_cast<double>(F);

@@ -122,10 +122,9 @@ void imageNormals(const pcl::PointCloud<pcl::PointXYZ>& organized, const CameraI
     pcl::Normal& n = normals[i];
     n.normal_x = n.normal_y = n.normal_z = n.curvature = nan;
     const auto& p = points[i];
-    if (!(p.z > 0.0f))
+    int u, v;
+    if (!K.pixelOf(p.x, p.y, p.z, u, v))
       continue;
-    const int u = static_cast<int>(std::lround(K.fx * p.x / p.z + K.cx));
-    const int v = static_cast<int>(std::lround(K.fy * p.y / p.z + K.cy));
     // A step that spans about 1.5 cm on the surface, at least 2 pixels.
     const int step = std::max(2, static_cast<int>(std::lround(0.0075 * K.fx / p.z)));
     const pcl::PointXYZ *l = at(u - step, v), *r = at(u + step, v), *t = at(u, v - step), *b = at(u, v + step);

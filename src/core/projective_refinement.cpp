@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 
 namespace virtual_sensor_calibration
@@ -41,10 +42,16 @@ double assignScales(std::vector<Pair>& pairs, double floor_m)
   for (std::size_t i = 0; i < pairs.size(); ++i)
     all[i] = pairs[i].residual, depths[i] = pairs[i].depth_m;
   const double overall = robustScale(all, floor_m);
-  std::sort(depths.begin(), depths.end());
+  // The quintiles: each split the element that a sort would put there (the ones before it are partitioned off).
   std::array<double, kDepthBins - 1> z_split;
+  auto from = depths.begin();
   for (int b = 1; b < kDepthBins; ++b)
-    z_split[b - 1] = depths[depths.size() * b / kDepthBins];
+  {
+    const auto at = depths.begin() + static_cast<std::ptrdiff_t>(depths.size() * b / kDepthBins);
+    std::nth_element(from, at, depths.end());
+    z_split[b - 1] = *at;
+    from = at;
+  }
   auto bin = [&](const Pair& q) {
     const int b_inc = std::min(kIncidenceBins - 1, static_cast<int>((1.0 - q.incidence) * kIncidenceBins));
     int b_z = 0;
@@ -73,6 +80,37 @@ using MatX = Eigen::MatrixXd;
 using VecX = Eigen::VectorXd;
 /// Per group (a link over all frames): its share of the normal equations, sum w J J^T and sum w r J.
 using Groups = std::map<long, std::pair<MatX, VecX>>;
+
+/// Pixels from (u0, v0) to (u1, v1), inclusive; empty until a pixel is added.
+struct PixelBox
+{
+  int u0 = std::numeric_limits<int>::max(), v0 = std::numeric_limits<int>::max(), u1 = -1, v1 = -1;
+  bool empty() const { return u1 < u0; }
+};
+
+/// The box of the pixels where a render hit the model.
+PixelBox modelBox(const DepthImage& render)
+{
+  PixelBox b;
+  for (int v = 0; v < render.height; ++v)
+    for (int u = 0; u < render.width; ++u)
+      if (render.triangle[static_cast<std::size_t>(v) * render.width + u] >= 0)
+      {
+        b.u0 = std::min(b.u0, u);
+        b.v0 = std::min(b.v0, v);
+        b.u1 = std::max(b.u1, u);
+        b.v1 = std::max(b.v1, v);
+      }
+  return b;
+}
+
+/// A symmetric matrix whose lower triangle was accumulated (rank updates): its upper triangle made to match.
+void fillUpper(MatX& M)
+{
+  for (Eigen::Index j = 1; j < M.cols(); ++j)
+    for (Eigen::Index i = 0; i < j; ++i)
+      M(i, j) = M(j, i);
+}
 
 // The delete-one-group jackknife covariance of the solution of M x = -g - pull: the spread of the solutions with
 // each group left out. Zero when fewer than three of them solve.
@@ -179,18 +217,49 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
   // pixels first, and the stride keeps about projective_max_points per frame.
   int model_pixels = 0;
+  std::vector<PixelBox> boxes(F);  // each frame's model, in the sensor's pixels
   for (std::size_t f = 0; f < F; ++f)
   {
     renderDepth(scenes[f], K.strided(4), T_init, true, render);
+    const PixelBox b = modelBox(render);
+    if (!b.empty())
+      boxes[f] = {4 * b.u0, 4 * b.v0, 4 * b.u1 + 3, 4 * b.v1 + 3};
     for (const int tri : render.triangle)
       model_pixels += tri >= 0 ? 16 : 0;
   }
   const double per_frame = static_cast<double>(model_pixels) / static_cast<double>(std::max<std::size_t>(1, F));
   const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(per_frame / s.projective_max_points))));
   const CameraIntrinsics Ks = K.strided(stride);
-  const int Ws = Ks.width, Hs = Ks.height;
   // The model's silhouette and depth steps, dilated: pairing along the ray is ambiguous there.
   const int border = std::max(1, (pre.edge_radius_px + stride - 1) / stride);
+  // Only a window of the strided camera around where the model was last seen is rendered, wide enough for the
+  // pose's step. A model that reaches the window's edge is rendered again in the whole image. Returns the window's
+  // first pixel, in the strided camera's pixels.
+  auto renderModel = [&](std::size_t f, const Eigen::Isometry3d& T) {
+    PixelBox w{0, 0, Ks.width - 1, Ks.height - 1};
+    const PixelBox& b = boxes[f];
+    if (!b.empty())
+    {
+      const int margin = border + std::max(8, (b.u1 - b.u0 + b.v1 - b.v0) / (8 * stride));
+      w = {std::max(0, b.u0 / stride - margin), std::max(0, b.v0 / stride - margin),
+           std::min(Ks.width - 1, b.u1 / stride + margin), std::min(Ks.height - 1, b.v1 / stride + margin)};
+    }
+    renderDepth(scenes[f], Ks.window(w.u0, w.v0, w.u1 - w.u0 + 1, w.v1 - w.v0 + 1), T, true, render);
+    PixelBox seen = modelBox(render);
+    const bool clipped = !seen.empty() && ((seen.u0 == 0 && w.u0 > 0) || (seen.v0 == 0 && w.v0 > 0) ||
+                                           (seen.u1 == render.width - 1 && w.u1 < Ks.width - 1) ||
+                                           (seen.v1 == render.height - 1 && w.v1 < Ks.height - 1));
+    if (clipped)
+    {
+      w = {0, 0, Ks.width - 1, Ks.height - 1};
+      renderDepth(scenes[f], Ks, T, true, render);
+      seen = modelBox(render);
+    }
+    if (!seen.empty())
+      boxes[f] = {(seen.u0 + w.u0) * stride, (seen.v0 + w.v0) * stride, (seen.u1 + w.u0) * stride,
+                  (seen.v1 + w.v0) * stride};
+    return std::make_pair(w.u0, w.v0);
+  };
 
   // The state beyond the pose: [depth offset, depth scale - 1, time offset, one offset per active joint]. Indices
   // 0..5 of the linear system are the pose (rotation vector about the pairs' centre, translation), the rest
@@ -228,7 +297,9 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   auto priorWeight = [&](int k) { return prior(k) >= kHeld || !observed[k] ? kHeld : prior(k); };
 
   std::vector<Pair> pairs;
-  std::vector<VecX> rows;
+  // Each pair's row of the linear system, N values a pair, one after the other (no allocation per pair).
+  std::vector<double> rows;
+  auto rowOf = [&](std::size_t i) { return Eigen::Map<VecX>(&rows[i * static_cast<std::size_t>(N)], N); };
   double scale_m = 0.0;
   MatX A(N, N), B(N, N);
   VecX g(N);
@@ -276,7 +347,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         const auto& cloud = *frames[f].cloud;
         if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
           continue;
-        renderDepth(scenes[f], Ks, T, true, render);
+        const auto origin = renderModel(f, T);
+        const int Ws = render.width, Hs = render.height;
         for (int vs = border; vs < Hs - border; ++vs)
           for (int us = border; us < Ws - border; ++us)
           {
@@ -295,7 +367,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
               }
             if (!inside)
               continue;
-            const int u = us * stride, v = vs * stride;
+            const int u = (us + origin.first) * stride, v = (vs + origin.second) * stride;
             const auto& p = cloud[static_cast<std::size_t>(v) * W + u];
             if (!std::isfinite(p.z) || !(p.z > 0.0f) ||
                 atDepthEdge(cloud, u, v, pre.edge_radius_px, pre.edge_jump_fraction))
@@ -313,7 +385,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const int link = scenes[f].tag[tri];
             pairs.push_back({source, target, n, n.dot(source - target), link, zr,
                              incidence, 0.0});
-            VecX row = VecX::Zero(N);
+            rows.resize(rows.size() + static_cast<std::size_t>(N), 0.0);
+            auto row = rowOf(pairs.size() - 1);
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
             row(kDepthScale) = n.dot(R * p_raw);
@@ -331,7 +404,6 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
                 row(kJoint0 + static_cast<int>(j)) = d;
               row(kTimeOffset) += velocity[f][j] * d;
             }
-            rows.push_back(std::move(row));
           }
       }
       out.points = static_cast<int>(pairs.size());
@@ -350,28 +422,23 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       for (std::size_t i = 0; i < pairs.size(); ++i)
       {
         const Pair& q = pairs[i];
-        rows[i].head<3>() = (q.source - centre).cross(q.normal);
+        auto row = rowOf(i);
+        row.head<3>() = (q.source - centre).cross(q.normal);
         const double w = pairWeight(q);
         if (!(w > 0.0))
           continue;
-        A.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
-        g.noalias() += (w * q.residual) * rows[i];
+        A.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
+        g.noalias() += (w * q.residual) * row;
         if (any_gated)
         {
           auto& grp = iteration_groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-          grp.first.selfadjointView<Eigen::Lower>().rankUpdate(rows[i], w);
-          grp.second.noalias() += (w * q.residual) * rows[i];
+          grp.first.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
+          grp.second.noalias() += (w * q.residual) * row;
         }
       }
-      {
-        const MatX full = A.selfadjointView<Eigen::Lower>();
-        A = full;
-        for (auto& grp : iteration_groups)
-        {
-          const MatX part = grp.second.first.selfadjointView<Eigen::Lower>();
-          grp.second.first = part;
-        }
-      }
+      fillUpper(A);
+      for (auto& grp : iteration_groups)
+        fillUpper(grp.second.first);
       // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
       // marginal over everything else, is below half the prior's. The pixels are not independent, and model error
       // (a link's mesh, its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the
@@ -498,17 +565,20 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     const double w = pairWeight(q);
     if (!(w > 0.0))
       continue;
-    VecX row = rows[i];
+    auto row = rowOf(i);  // the last use of the rows: the pose part is made about the robot's centre in place
     row.head<3>() = (q.target - out.centre_base).cross(q.normal);
-    const MatX JJ = row * row.transpose();
-    A.noalias() += w * JJ;
-    B.noalias() += (w * w * q.residual * q.residual) * JJ;
+    A.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
+    B.selfadjointView<Eigen::Lower>().rankUpdate(row, w * w * q.residual * q.residual);
     g.noalias() += (w * q.residual) * row;
     auto& grp = groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-    grp.first.noalias() += w * JJ;
+    grp.first.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
     grp.second.noalias() += (w * q.residual) * row;
     out.robot_points_base.push_back(q.target);
   }
+  fillUpper(A);
+  fillUpper(B);
+  for (auto& grp : groups)
+    fillUpper(grp.second.first);
   VecX lambda = VecX::Zero(N);
   for (int k = kExtra; k < N; ++k)
     lambda(k) = priorWeight(k) * inflation(k);

@@ -306,9 +306,10 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
       if (items.empty() && link->visual && link->visual->geometry)
         items.push_back({link->visual->geometry, link->visual->origin});
     }
+    TriangleMesh coarse;
     for (const auto& item : items)
     {
-      TriangleMesh part;
+      TriangleMesh part, coarse_part;
       const urdf::Geometry& g = *item.geometry;
       switch (g.type)
       {
@@ -347,6 +348,7 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           }
           part.scale(Eigen::Vector3f(static_cast<float>(m.scale.x), static_cast<float>(m.scale.y),
                                      static_cast<float>(m.scale.z)));
+          coarse_part = simplifyMesh(part, std::max(options.coarse_mesh_error_m, options.mesh_simplification_m));
           part = simplifyMesh(part, options.mesh_simplification_m);
           break;
         }
@@ -354,7 +356,10 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           continue;
       }
       lg.mesh.append(part, toIsometry(item.origin).cast<float>());
+      coarse.append(coarse_part.triangles.empty() ? part : coarse_part, toIsometry(item.origin).cast<float>());
     }
+    if (coarse.triangles.size() < lg.mesh.triangles.size())
+      lg.coarse_mesh = std::move(coarse);
     if (!lg.mesh.empty())
       model->geometry_.push_back(std::move(lg));
   }

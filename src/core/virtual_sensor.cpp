@@ -38,6 +38,16 @@ CameraIntrinsics CameraIntrinsics::strided(int stride) const
   return c;
 }
 
+CameraIntrinsics CameraIntrinsics::window(int u0, int v0, int window_width, int window_height) const
+{
+  CameraIntrinsics c = *this;
+  c.width = std::max(1, window_width);
+  c.height = std::max(1, window_height);
+  c.cx = cx - u0;
+  c.cy = cy - v0;
+  return c;
+}
+
 void TriangleScene::clear()
 {
   v0.clear();
@@ -72,31 +82,44 @@ void TriangleScene::add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_bas
   }
 }
 
-void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed)
+void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed, bool coarse)
 {
   const auto& geometry = model.geometry();
   for (std::size_t g = 0; g < geometry.size(); ++g)
-    add(geometry[g].mesh, posed.T_base_geometry[g], geometry[g].link_index);
+    add(coarse && !geometry[g].coarse_mesh.empty() ? geometry[g].coarse_mesh : geometry[g].mesh,
+        posed.T_base_geometry[g], geometry[g].link_index);
 }
 
 void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Eigen::Isometry3d& T_base_camera,
                  bool cull_back_faces, DepthImage& out)
 {
   const int W = K.width, H = K.height;
+  const std::size_t pixels = static_cast<std::size_t>(W) * H;
   out.width = W;
   out.height = H;
-  out.depth_m.assign(static_cast<std::size_t>(W) * H, std::numeric_limits<float>::quiet_NaN());
-  out.triangle.assign(static_cast<std::size_t>(W) * H, -1);
-  std::vector<float> inv_depth(static_cast<std::size_t>(W) * H, 0.0f);
+  out.depth_m.assign(pixels, std::numeric_limits<float>::quiet_NaN());
+  out.triangle.assign(pixels, -1);
+  out.inverse_depth.assign(pixels, 0.0f);
+  std::vector<float>& inv_depth = out.inverse_depth;
 
   const Eigen::Isometry3f T_camera_base = T_base_camera.inverse().cast<float>();
   const Eigen::Matrix3f R = T_camera_base.linear();
   const Eigen::Vector3f t = T_camera_base.translation();
   const float fx = static_cast<float>(K.fx), fy = static_cast<float>(K.fy);
   const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
+  // Each column's and row's ray coordinate, x = (u - cx) / fx, computed once.
+  std::vector<float> ray_x(static_cast<std::size_t>(W)), ray_y(static_cast<std::size_t>(H));
+  for (int u = 0; u < W; ++u)
+    ray_x[static_cast<std::size_t>(u)] = (static_cast<float>(u) - cx) / fx;
+  for (int v = 0; v < H; ++v)
+    ray_y[static_cast<std::size_t>(v)] = (static_cast<float>(v) - cy) / fy;
 
+  // Back faces are told in the base frame, before any corner is transformed: about half the triangles.
+  const Eigen::Vector3f camera_base = T_base_camera.translation().cast<float>();
   for (std::size_t i = 0; i < scene.size(); ++i)
   {
+    if (cull_back_faces && scene.normal[i].dot(scene.v0[i] - camera_base) > 1e-5f)
+      continue;
     const Eigen::Vector3f p[3] = {R * scene.v0[i] + t, R * scene.v1[i] + t, R * scene.v2[i] + t};
     const Eigen::Vector3f n = R * scene.normal[i];
     const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
@@ -137,33 +160,34 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
       continue;
 
     // Edge functions e_k(d) = d . (p_k x p_k+1) for the pixel ray d = (x, y, 1): linear in x and y.
-    Eigen::Vector3f e[3];
-    for (int k = 0; k < 3; ++k)
-      e[k] = p[k].cross(p[(k + 1) % 3]);
     // Inside when all three share the sign of det(p0, p1, p2) = n . p0, the triangle's orientation seen from the origin.
     const float orient = plane_c < 0.0f ? -1.0f : 1.0f;
+    Eigen::Vector3f e[3];
+    for (int k = 0; k < 3; ++k)
+      e[k] = orient * p[k].cross(p[(k + 1) % 3]);
     const float inv_c = 1.0f / plane_c;
     for (int v = w0; v <= w1; ++v)
     {
-      const float y = (static_cast<float>(v) - cy) / fy;
-      float* row_inv = &inv_depth[static_cast<std::size_t>(v) * W];
+      const float y = ray_y[static_cast<std::size_t>(v)];
+      const std::size_t row = static_cast<std::size_t>(v) * W;
+      float* row_inv = &inv_depth[row];
       for (int u = u0; u <= u1; ++u)
       {
-        const float x = (static_cast<float>(u) - cx) / fx;
-        const float s0 = orient * (e[0].x() * x + e[0].y() * y + e[0].z());
-        const float s1 = orient * (e[1].x() * x + e[1].y() * y + e[1].z());
-        const float s2 = orient * (e[2].x() * x + e[2].y() * y + e[2].z());
+        const float x = ray_x[static_cast<std::size_t>(u)];
+        const float s0 = e[0].x() * x + e[0].y() * y + e[0].z();
+        const float s1 = e[1].x() * x + e[1].y() * y + e[1].z();
+        const float s2 = e[2].x() * x + e[2].y() * y + e[2].z();
         if (s0 < 0.0f || s1 < 0.0f || s2 < 0.0f)
           continue;
         const float iz = (n.x() * x + n.y() * y + n.z()) * inv_c;  // 1 / depth
         if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
           continue;
         row_inv[u] = iz;
-        out.triangle[static_cast<std::size_t>(v) * W + u] = static_cast<std::int32_t>(i);
+        out.triangle[row + static_cast<std::size_t>(u)] = static_cast<std::int32_t>(i);
       }
     }
   }
-  for (std::size_t k = 0; k < inv_depth.size(); ++k)
+  for (std::size_t k = 0; k < pixels; ++k)
     if (out.triangle[k] >= 0)
       out.depth_m[k] = 1.0f / inv_depth[k];
 }
