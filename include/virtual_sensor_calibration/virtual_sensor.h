@@ -33,16 +33,20 @@ struct CameraIntrinsics
   CameraIntrinsics window(int u0, int v0, int window_width, int window_height) const;
   /// The pixel nearest to the projection of a point in the optical frame (rounded half away from zero); false
   /// for a point not in front of the camera or projecting outside the image.
-  bool pixelOf(double x, double y, double z, int& u, int& v) const
+  /// Computed in the point's own precision (float: about twice as fast, for a low-resolution image).
+  template <typename Scalar>
+  bool pixelOf(Scalar x, Scalar y, Scalar z, int& u, int& v) const
   {
-    if (!(z > 0.0))
+    if (!(z > Scalar(0)))
       return false;
-    const double inv_z = 1.0 / z;
-    const double uf = fx * x * inv_z + cx, vf = fy * y * inv_z + cy;
-    if (!(uf > -0.5 && uf < width - 0.5 && vf > -0.5 && vf < height - 0.5))
+    const Scalar inv_z = Scalar(1) / z;
+    const Scalar uf = static_cast<Scalar>(fx) * x * inv_z + static_cast<Scalar>(cx);
+    const Scalar vf = static_cast<Scalar>(fy) * y * inv_z + static_cast<Scalar>(cy);
+    const Scalar half(0.5);
+    if (!(uf > -half && uf < static_cast<Scalar>(width) - half && vf > -half && vf < static_cast<Scalar>(height) - half))
       return false;
-    u = static_cast<int>(uf + 0.5);
-    v = static_cast<int>(vf + 0.5);
+    u = static_cast<int>(uf + half);
+    v = static_cast<int>(vf + half);
     return true;
   }
 };

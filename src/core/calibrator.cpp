@@ -595,7 +595,7 @@ std::vector<int> robotPointIndices(const RobotModel& model, const JointPositions
   {
     const auto& p = cloud_camera[i];
     int u, v;
-    if (!usablePoint(p) || !intrinsics.pixelOf(p.x, p.y, p.z, u, v))
+    if (!usablePoint(p) || !intrinsics.pixelOf<double>(p.x, p.y, p.z, u, v))
       continue;
     const float zv = depth.depth_m[static_cast<std::size_t>(v) * intrinsics.width + u];
     if (std::isfinite(zv) && std::abs(zv - p.z) < distance_m)

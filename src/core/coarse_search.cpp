@@ -32,6 +32,64 @@ std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, c
   return depth;
 }
 
+// The real cloud as a low-resolution depth image (K_low, a scaled() camera of K), the nearest return per pixel. A
+// cloud that is an image of K is read only where asked: a low pixel is the minimum over the block of the cloud's
+// pixels that it covers (the pixel a point of an image lies on is the one it projects to). Any other cloud is
+// projected whole at once.
+class RealDepth
+{
+public:
+  RealDepth(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, const CameraIntrinsics& K_low)
+    : cloud_(cloud), width_(K_low.width)
+  {
+    const bool image = cloud.isOrganized() && static_cast<int>(cloud.width) == K.width &&
+                       static_cast<int>(cloud.height) == K.height;
+    if (!image)
+    {
+      depth_ = realDepthImage(cloud, K_low);
+      return;
+    }
+    depth_.assign(static_cast<std::size_t>(K_low.width) * K_low.height, kNotRead);
+    // The cloud's columns and rows that fall on each low one (by the rounding of pixelOf).
+    auto blocks = [](int low, int full, double scale, double c_low, double c_full, std::vector<int>& first) {
+      first.assign(static_cast<std::size_t>(low) + 1, full);
+      for (int i = low - 1; i >= 0; --i)
+      {
+        // Full pixel x lands on low pixel round((x - c_full) * scale + c_low); the first with that >= i.
+        const double x = (i - 0.5 - c_low) / scale + c_full;
+        first[static_cast<std::size_t>(i)] =
+            std::min(first[static_cast<std::size_t>(i) + 1], std::max(0, static_cast<int>(std::ceil(x))));
+      }
+      first[0] = 0;
+    };
+    blocks(K_low.width, K.width, K_low.fx / K.fx, K_low.cx, K.cx, first_u_);
+    blocks(K_low.height, K.height, K_low.fy / K.fy, K_low.cy, K.cy, first_v_);
+  }
+  float at(std::size_t k)
+  {
+    float& d = depth_[k];
+    if (d != kNotRead)
+      return d;
+    const std::size_t u = k % width_, v = k / width_;
+    d = std::numeric_limits<float>::infinity();
+    for (int y = first_v_[v]; y < first_v_[v + 1]; ++y)
+      for (int x = first_u_[u]; x < first_u_[u + 1]; ++x)
+      {
+        const float z = cloud_[static_cast<std::size_t>(y) * cloud_.width + x].z;
+        if (z > 0.0f && z < d)
+          d = z;
+      }
+    return d;
+  }
+
+private:
+  static constexpr float kNotRead = -1.0f;
+  const pcl::PointCloud<pcl::PointXYZ>& cloud_;
+  std::size_t width_;
+  std::vector<float> depth_;
+  std::vector<int> first_u_, first_v_;  ///< per low column / row: its first full one; one more entry, the end
+};
+
 struct Agreement
 {
   double match = 0.0, see_through = 0.0, no_return = 0.0, robot_pixels = 0.0;
@@ -41,7 +99,7 @@ struct Agreement
 // camera sees through the virtual robot (real farther), and where there is no return at all.
 // `interior_only`: the model's silhouette pixels do not count, where a sub-pixel offset, a mesh slightly larger than
 // the robot, or a sensor's smeared edge decides between robot and background.
-void addAgreement(const TriangleScene& scene, const std::vector<float>& real, const CameraIntrinsics& K,
+void addAgreement(const TriangleScene& scene, RealDepth& real, const CameraIntrinsics& K,
                   const Eigen::Isometry3d& T, float tolerance_m, bool interior_only, DepthImage& render, Agreement& a)
 {
   renderDepth(scene, K, T, true, render);
@@ -60,7 +118,7 @@ void addAgreement(const TriangleScene& scene, const std::vector<float>& real, co
         continue;
     }
     a.robot_pixels += 1.0;
-    const float zr = real[k];
+    const float zr = real.at(k);
     if (!std::isfinite(zr))
       a.no_return += 1.0;
     else if (std::abs(zr - zv) < tolerance_m)
@@ -80,12 +138,12 @@ public:
     : K_(intrinsics.scaled(resolution_fraction))
     , tolerance_m_(static_cast<float>(tolerance_m))
     , interior_only_(interior_only)
-    , real_(frames.size())
     , scenes_(frames.size())
   {
+    real_.reserve(frames.size());
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
-      real_[f] = realDepthImage(*frames[f].cloud, K_);
+      real_.emplace_back(*frames[f].cloud, intrinsics, K_);
       scenes_[f].addRobot(model, posed[f], true);
     }
   }
@@ -106,7 +164,7 @@ private:
   CameraIntrinsics K_;
   float tolerance_m_;
   bool interior_only_;
-  std::vector<std::vector<float>> real_;
+  std::vector<RealDepth> real_;
   std::vector<TriangleScene> scenes_;
   DepthImage render_;
 };

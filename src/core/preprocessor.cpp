@@ -123,7 +123,7 @@ void imageNormals(const pcl::PointCloud<pcl::PointXYZ>& organized, const CameraI
     n.normal_x = n.normal_y = n.normal_z = n.curvature = nan;
     const auto& p = points[i];
     int u, v;
-    if (!K.pixelOf(p.x, p.y, p.z, u, v))
+    if (!K.pixelOf<double>(p.x, p.y, p.z, u, v))
       continue;
     // A step that spans about 1.5 cm on the surface, at least 2 pixels.
     const int step = std::max(2, static_cast<int>(std::lround(0.0075 * K.fx / p.z)));
