@@ -524,8 +524,18 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         extra(k - kExtra) = priorWeight(k) >= kHeld ? 0.0 : extra(k - kExtra) + x(k);
       ++out.iterations;
       out.ok = true;
-      if (delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5 &&
-          (x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6))
+      // Converged: the other unknowns have settled, and the step is below the tolerances, or it moves the robot's
+      // pixels (RMS) by less than half the precision that they give (their robust scale over the square root of
+      // their count, as if independent): further steps then only follow which pixels a re-render pairs.
+      double moved_sq = 0.0;
+      for (const auto& q : pairs)
+        moved_sq += (delta * q.source - q.source).squaredNorm();
+      const double moved_rms = std::sqrt(moved_sq / static_cast<double>(pairs.size()));
+      const bool within_tolerances =
+          delta.translation().norm() < 2e-5 && Eigen::AngleAxisd(delta.linear()).angle() < 2e-5;
+      const bool small_step =
+          within_tolerances || moved_rms < 0.5 * scale_m / std::sqrt(static_cast<double>(pairs.size()));
+      if (small_step && x.tail(N - kExtra).cwiseAbs().maxCoeff() < 1e-6)
         break;
     }
     bool held_more = false;
