@@ -262,7 +262,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
     const Eigen::Isometry3d moved = T_cropped.inverse() * sol.T;
     const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
                         Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
-    prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m);
+    prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m)
     auto t0 = Clock::now();
     if (sol.target->size() < 10 || sol.source->size() < 10)
     {

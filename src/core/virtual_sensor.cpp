@@ -9,7 +9,27 @@ namespace virtual_sensor_calibration
 namespace
 {
 constexpr float kNearPlaneM = 0.05f;
+
+// The first and the last of n pixels whose centre is at or after `lo`, at or before `hi`: ceil(lo) clamped to
+// [0, n], floor(hi) clamped to [-1, n - 1] (an empty range when the box misses the image).
+int firstPixel(float lo, int n)
+{
+  if (!(lo > 0.0f))
+    return 0;
+  if (!(lo < static_cast<float>(n)))
+    return n;
+  const int i = static_cast<int>(lo);
+  return static_cast<float>(i) < lo ? i + 1 : i;
 }
+int lastPixel(float hi, int n)
+{
+  if (!(hi < static_cast<float>(n - 1)))
+    return n - 1;
+  if (hi < 0.0f)
+    return -1;
+  return static_cast<int>(hi);
+}
+}  // namespace
 
 CameraIntrinsics CameraIntrinsics::scaled(double fraction) const
 {
@@ -131,7 +151,8 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     float umin = std::numeric_limits<float>::max(), umax = -umin, vmin = umin, vmax = -umin;
     int in_front = 0;
     auto extend = [&](const Eigen::Vector3f& q) {
-      const float u = fx * q.x() / q.z() + cx, v = fy * q.y() / q.z() + cy;
+      const float inv_z = 1.0f / q.z();
+      const float u = fx * q.x() * inv_z + cx, v = fy * q.y() * inv_z + cy;
       umin = std::min(umin, u);
       umax = std::max(umax, u);
       vmin = std::min(vmin, v);
@@ -154,8 +175,8 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     }
     if (in_front == 0 && umin > umax)
       continue;
-    const int u0 = std::max(0, static_cast<int>(std::ceil(umin))), u1 = std::min(W - 1, static_cast<int>(std::floor(umax)));
-    const int w0 = std::max(0, static_cast<int>(std::ceil(vmin))), w1 = std::min(H - 1, static_cast<int>(std::floor(vmax)));
+    const int u0 = firstPixel(umin, W), u1 = lastPixel(umax, W);
+    const int w0 = firstPixel(vmin, H), w1 = lastPixel(vmax, H);
     if (u0 > u1 || w0 > w1)
       continue;
 
