@@ -31,6 +31,7 @@ find_package(urdfdom REQUIRED)
 find_package(urdfdom_headers REQUIRED)
 find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(Threads REQUIRED)
 # Mesh simplification when a model is loaded (RobotModelOptions::mesh_simplification_m). Debian 12 has it;
 # without it (Ubuntu 20.04), meshes are used as loaded.
 find_package(meshoptimizer QUIET)
@@ -117,7 +118,7 @@ target_link_libraries(${PROJECT_NAME}_core
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES} ${PCL_FILTERS_LIBRARIES} ${PCL_KDTREE_LIBRARIES}
   ${PCL_SEARCH_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
   ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
-  ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES})
+  ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES} Threads::Threads)
 
 # ---- Simulator: the simulated Kinect V2 and the realistic world (a cell that differs from the model) -------
 # Not part of the core: the calibration and its nodelet never link it; simulate, bench, the sim nodelets and

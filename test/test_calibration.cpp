@@ -270,3 +270,61 @@ TEST(Calibration, AJointOffsetHeldAtZeroSaysWhatViewWouldTellIt)
       EXPECT_TRUE(e.observability_hint.empty()) << e.joint << ": " << e.observability_hint;
   EXPECT_GT(held, 0) << "one frame cannot tell every joint's offset";
 }
+
+TEST(Calibration, ATrackingUpdateFollowsASmallMotionByTheLastRefinementAlone)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const vsc::CalibrationFrame f = frame("multi_1");
+  // The camera knocked by 8 mm and 0.4 deg since the last estimate: one update brings it back.
+  const Eigen::Isometry3d last = offset(T_true, {0.3, -1, 0.6}, 0.008, {1, 0.2, -0.5}, 0.4 * vsc::kDegToRad);
+  const vsc::CalibrationResult r = calibrator.track(f, last);
+  EXPECT_TRUE(r.converged) << r.reason;
+  EXPECT_LT(errorMm(r.T_base_camera, T_true), 2.0);
+  EXPECT_LT(errorDeg(r.T_base_camera, T_true), 0.1);
+  EXPECT_LT(r.rmse_m, r.initial_rmse_m);
+}
+
+TEST(Calibration, ThreadsChangeNothingButTheTime)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  const Eigen::Isometry3d guess = offset(T_true, {1, 0.5, -0.5}, 0.04, {0.3, -1, 0.2}, 4.0 * vsc::kDegToRad);
+  const std::vector<vsc::CalibrationFrame> frames{frame("multi_0"), frame("multi_1"), frame("multi_2")};
+  std::vector<vsc::CalibrationResult> multi, tracked;
+  for (int threads : {1, 2})
+  {
+    vsc::CalibrationSettings settings;
+    settings.registration.threads = threads;
+    vsc::Calibrator calibrator(sia5(), settings);
+    multi.push_back(calibrator.calibrate(frames, guess));
+    tracked.push_back(calibrator.track(frames[1], offset(T_true, {0, 1, 0}, 0.005, {1, 0, 0}, 0.2 * vsc::kDegToRad)));
+  }
+  for (const auto* pair : {&multi, &tracked})
+  {
+    const auto& one = (*pair)[0];
+    const auto& two = (*pair)[1];
+    ASSERT_TRUE(one.converged) << one.reason;
+    EXPECT_EQ(one.converged, two.converged);
+    EXPECT_EQ(one.iterations, two.iterations);
+    EXPECT_EQ(one.source_points, two.source_points);
+    EXPECT_LT((one.T_base_camera.matrix() - two.T_base_camera.matrix()).cwiseAbs().maxCoeff(), 1e-12);
+  }
+}
+
+TEST(ParallelFor, RunsEveryIndexOnceOnEveryThreadCountAndRethrows)
+{
+  for (int threads : {1, 2, 5})
+  {
+    std::vector<int> runs(37, 0);
+    vsc::parallelFor(runs.size(), threads, [&](std::size_t i) { ++runs[i]; });
+    EXPECT_EQ(std::count(runs.begin(), runs.end(), 1), 37) << threads << " threads";
+    EXPECT_THROW(vsc::parallelFor(10, threads,
+                                  [](std::size_t i) {
+                                    if (i == 7)
+                                      throw vsc::InputError("index 7");
+                                  }),
+                 vsc::InputError);
+  }
+  EXPECT_GE(vsc::threadCount(0), 1);
+  EXPECT_EQ(vsc::threadCount(3), 3);
+}

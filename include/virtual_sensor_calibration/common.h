@@ -38,6 +38,13 @@ using LogSink = std::function<void(LogLevel, const std::string&)>;
 void setLogSink(LogSink sink);
 void logMessage(LogLevel level, const std::string& message);
 
+/// The threads that `threads` (RegistrationSettings::threads) asks for: 0 is one per core, or OMP_NUM_THREADS when
+/// that is set to a positive number.
+int threadCount(int threads);
+/// Runs body(i) for every i in [0, n), on up to `threads` threads (the caller's included), each index once; with 1
+/// thread, in order on the caller. The first exception a body throws is rethrown once all have ended.
+void parallelFor(std::size_t n, int threads, const std::function<void(std::size_t)>& body);
+
 Eigen::Isometry3d poseFromXyzRpy(const Eigen::Vector3d& xyz_m, const Eigen::Vector3d& rpy_rad);
 Eigen::Isometry3d poseFromXyzQuat(const Eigen::Vector3d& xyz_m, const Eigen::Quaterniond& q);
 /// URDF roll-pitch-yaw of a rotation; pitch in [-pi/2, pi/2].

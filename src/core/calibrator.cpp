@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cmath>
+#include <future>
 #include <sstream>
 
 namespace virtual_sensor_calibration
@@ -220,6 +221,14 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   Solution sol;
   sol.T = T_start;
   const auto& r = s.registration;
+  const int threads = threadCount(r.threads);
+  // A solve without ICP (a tracking update) refines from its start at once, on another thread, beside the crop
+  // and the fit at the start.
+  std::future<ProjectiveOutcome> early_refinement;
+  if (first_schedule.empty() && r.projective_refinement && threads > 1 && refinable(frames, K))
+    early_refinement = std::async(std::launch::async, [&] {
+      return refineProjective(model, posed, frames, K, T_start, r, s.preprocess);
+    });
   const double gate_m = std::max(s.quality.inlier_distance_m, 2.0 * s.preprocess.voxel_leaf_m);
   RegTree::Ptr tree;
   Eigen::Isometry3d T_cropped = T_start;
@@ -233,12 +242,17 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       sol.source->clear();
       sol.cropped_points = 0;
       T_cropped = sol.T;
+      // The frames' crops on the threads asked for, put together in the frames' order.
+      std::vector<RegCloud> parts(fs.size());
+      std::vector<int> counts(fs.size(), 0);
+      parallelFor(fs.size(), threads, [&](std::size_t f) {
+        counts[f] = preprocessReal(fs[f].cloud, s.preprocess, K, ps[f].bounds_base, margin, sol.T, static_cast<float>(f),
+                                   parts[f], debug && f == 0 ? &debug->cropped_camera : nullptr);
+      });
       for (std::size_t f = 0; f < fs.size(); ++f)
       {
-        sol.cropped_points += preprocessReal(fs[f].cloud, s.preprocess, K, ps[f].bounds_base, margin, sol.T,
-                                             static_cast<float>(f), part,
-                                             debug && f == 0 ? &debug->cropped_camera : nullptr);
-        *sol.source += part;
+        sol.cropped_points += counts[f];
+        *sol.source += parts[f];
       }
       ms.preprocess += msSince(t0);
     }
@@ -262,7 +276,7 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
     const Eigen::Isometry3d moved = T_cropped.inverse() * sol.T;
     const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
                         Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
-    prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m)
+    prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m);
     auto t0 = Clock::now();
     if (sol.target->size() < 10 || sol.source->size() < 10)
     {
@@ -300,7 +314,9 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   {
     // On clouds it can use, a refinement that does not refine means the pose is off (cleared below when it does).
     sol.refinement_failed = refinable(frames, K);
-    const ProjectiveOutcome refined = refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
+    const ProjectiveOutcome refined = early_refinement.valid()
+                                          ? early_refinement.get()
+                                          : refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
     // Trusted only as a refinement: a step that moves the robot's points by more than the refinement's own gate
     // (the median point) is not one.
     const Eigen::Isometry3d step = refined.T_base_camera * sol.T.inverse();  // base frame motion

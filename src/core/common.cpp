@@ -1,10 +1,16 @@
 #include "virtual_sensor_calibration/common.h"
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <exception>
 #include <iostream>
 #include <mutex>
 #include <sstream>
+#include <thread>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
@@ -26,6 +32,56 @@ LogSink& sinkRef()
   return sink;
 }
 }  // namespace
+
+int threadCount(int threads)
+{
+  if (threads > 0)
+    return threads;
+  if (const char* env = std::getenv("OMP_NUM_THREADS"))
+  {
+    const int n = std::atoi(env);
+    if (n > 0)
+      return n;
+  }
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+void parallelFor(std::size_t n, int threads, const std::function<void(std::size_t)>& body)
+{
+  const std::size_t workers = std::min(n, static_cast<std::size_t>(std::max(1, threads)));
+  if (workers <= 1)
+  {
+    for (std::size_t i = 0; i < n; ++i)
+      body(i);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  auto work = [&] {
+    for (std::size_t i = next++; i < n; i = next++)
+    {
+      try
+      {
+        body(i);
+      }
+      catch (...)
+      {
+        const std::lock_guard<std::mutex> lock(failure_mutex);
+        if (!failure)
+          failure = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (std::size_t t = 1; t < workers; ++t)
+    pool.emplace_back(work);
+  work();
+  for (auto& t : pool)
+    t.join();
+  if (failure)
+    std::rethrow_exception(failure);
+}
 
 void setLogSink(LogSink sink)
 {

@@ -7,7 +7,6 @@
 
 #include <pcl/search/kdtree.h>
 
-#include <functional>
 #include <vector>
 
 namespace virtual_sensor_calibration

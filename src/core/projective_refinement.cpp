@@ -212,6 +212,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   for (std::size_t f = 0; f < F; ++f)
     scenes[f].addRobot(model, posed[f]);
   DepthImage render;
+  std::vector<DepthImage> renders(F);  // one a frame, for the frames rendered on several threads
+  const int threads = threadCount(s.threads);
   const int W = K.width, H = K.height;
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
@@ -235,7 +237,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   // Only a window of the strided camera around where the model was last seen is rendered, wide enough for the
   // pose's step. A model that reaches the window's edge is rendered again in the whole image. Returns the window's
   // first pixel, in the strided camera's pixels.
-  auto renderModel = [&](std::size_t f, const Eigen::Isometry3d& T) {
+  auto renderModel = [&](std::size_t f, const Eigen::Isometry3d& T, DepthImage& image) {
     PixelBox w{0, 0, Ks.width - 1, Ks.height - 1};
     const PixelBox& b = boxes[f];
     if (!b.empty())
@@ -244,16 +246,16 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       w = {std::max(0, b.u0 / stride - margin), std::max(0, b.v0 / stride - margin),
            std::min(Ks.width - 1, b.u1 / stride + margin), std::min(Ks.height - 1, b.v1 / stride + margin)};
     }
-    renderDepth(scenes[f], Ks.window(w.u0, w.v0, w.u1 - w.u0 + 1, w.v1 - w.v0 + 1), T, true, render);
-    PixelBox seen = modelBox(render);
+    renderDepth(scenes[f], Ks.window(w.u0, w.v0, w.u1 - w.u0 + 1, w.v1 - w.v0 + 1), T, true, image);
+    PixelBox seen = modelBox(image);
     const bool clipped = !seen.empty() && ((seen.u0 == 0 && w.u0 > 0) || (seen.v0 == 0 && w.v0 > 0) ||
-                                           (seen.u1 == render.width - 1 && w.u1 < Ks.width - 1) ||
-                                           (seen.v1 == render.height - 1 && w.v1 < Ks.height - 1));
+                                           (seen.u1 == image.width - 1 && w.u1 < Ks.width - 1) ||
+                                           (seen.v1 == image.height - 1 && w.v1 < Ks.height - 1));
     if (clipped)
     {
       w = {0, 0, Ks.width - 1, Ks.height - 1};
-      renderDepth(scenes[f], Ks, T, true, render);
-      seen = modelBox(render);
+      renderDepth(scenes[f], Ks, T, true, image);
+      seen = modelBox(image);
     }
     if (!seen.empty())
       boxes[f] = {(seen.u0 + w.u0) * stride, (seen.v0 + w.v0) * stride, (seen.u1 + w.u0) * stride,
@@ -340,29 +342,32 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         if (J > 0 || time_offset)
           axes[f] = model.jointAxes(posed[f]);
       }
-      pairs.clear();
-      rows.clear();
-      for (std::size_t f = 0; f < F; ++f)
-      {
+      // Each frame's pairs and rows on the threads asked for, then put together in the frames' order.
+      std::vector<std::vector<Pair>> frame_pairs(F);
+      std::vector<std::vector<double>> frame_rows(F);
+      parallelFor(F, threads, [&](std::size_t f) {
         const auto& cloud = *frames[f].cloud;
         if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
-          continue;
-        const auto origin = renderModel(f, T);
-        const int Ws = render.width, Hs = render.height;
+          return;
+        DepthImage& image = renders[f];
+        std::vector<Pair>& pairs_f = frame_pairs[f];
+        std::vector<double>& rows_f = frame_rows[f];
+        const auto origin = renderModel(f, T, image);
+        const int Ws = image.width, Hs = image.height;
         for (int vs = border; vs < Hs - border; ++vs)
           for (int us = border; us < Ws - border; ++us)
           {
             const std::size_t k = static_cast<std::size_t>(vs) * Ws + us;
-            const int tri = render.triangle[k];
+            const int tri = image.triangle[k];
             if (tri < 0)
               continue;
-            const float zr = render.depth_m[k];
+            const float zr = image.depth_m[k];
             bool inside = true;
             for (int dv = -border; dv <= border && inside; ++dv)
               for (int du = -border; du <= border && inside; ++du)
               {
                 const std::size_t n = k + static_cast<std::ptrdiff_t>(dv) * Ws + du;
-                if (render.triangle[n] < 0 || std::abs(render.depth_m[n] - zr) > 0.02f + 0.02f * zr)
+                if (image.triangle[n] < 0 || std::abs(image.depth_m[n] - zr) > 0.02f + 0.02f * zr)
                   inside = false;
               }
             if (!inside)
@@ -383,10 +388,9 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
             const double incidence = std::abs(n.dot(R * ray.normalized()));
             const int link = scenes[f].tag[tri];
-            pairs.push_back({source, target, n, n.dot(source - target), link, zr,
-                             incidence, 0.0});
-            rows.resize(rows.size() + static_cast<std::size_t>(N), 0.0);
-            auto row = rowOf(pairs.size() - 1);
+            pairs_f.push_back({source, target, n, n.dot(source - target), link, zr, incidence, 0.0});
+            rows_f.resize(rows_f.size() + static_cast<std::size_t>(N), 0.0);
+            Eigen::Map<VecX> row(&rows_f[rows_f.size() - static_cast<std::size_t>(N)], N);
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
             row(kDepthScale) = n.dot(R * p_raw);
@@ -405,6 +409,13 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
               row(kTimeOffset) += velocity[f][j] * d;
             }
           }
+      });
+      pairs.clear();
+      rows.clear();
+      for (std::size_t f = 0; f < F; ++f)
+      {
+        pairs.insert(pairs.end(), frame_pairs[f].begin(), frame_pairs[f].end());
+        rows.insert(rows.end(), frame_rows[f].begin(), frame_rows[f].end());
       }
       out.points = static_cast<int>(pairs.size());
       if (pairs.size() < 50)
