@@ -73,12 +73,16 @@ struct DepthImage
   std::vector<float> depth_m;
   std::vector<std::int32_t> triangle;  ///< index into the scene, -1 for no hit
   std::vector<float> inverse_depth;  ///< the z-buffer (1 / depth, 0 for no hit), kept to be reused by the next render
+  /// The second thread's z-buffer and triangles (see renderDepth), kept to be reused.
+  std::vector<float> inverse_depth_second;
+  std::vector<std::int32_t> triangle_second;
 };
 
 /// Renders `scene` seen from T_base_camera into `out`. Back faces (normal pointing away from the camera)
-/// are skipped when `cull_back_faces` is true. Depth is exact per pixel (ray-plane intersection).
+/// are skipped when `cull_back_faces` is true. Depth is exact per pixel (ray-plane intersection). `threads` 2 or
+/// more: a scene of many triangles (16k or more) is rasterized in two halves on two threads, to the same image.
 void renderDepth(const TriangleScene& scene, const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_base_camera,
-                 bool cull_back_faces, DepthImage& out);
+                 bool cull_back_faces, DepthImage& out, int threads = 1);
 
 /// Virtual measurement: points with their triangle normals and link indices, all in the base frame.
 struct VirtualScan
@@ -111,7 +115,9 @@ struct VirtualSensorSettings
 class VirtualSensor
 {
 public:
-  VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics, const VirtualSensorSettings& settings);
+  /// `threads`: for each render (see renderDepth).
+  VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics, const VirtualSensorSettings& settings,
+                int threads = 1);
 
   /// Scans the posed robot from T_base_camera (the camera's optical frame in the base frame).
   void scan(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out);
@@ -127,6 +133,7 @@ private:
   CameraIntrinsics intrinsics_;
   CameraIntrinsics render_intrinsics_;
   VirtualSensorSettings settings_;
+  int threads_;
   TriangleScene scene_;
   DepthImage depth_;
   // Surface sampling: cumulative triangle areas over all geometry, and each triangle's geometry index.

@@ -173,8 +173,8 @@ std::string fmt(const char* format, double a, double b = 0.0)
 
 struct Calibrator::Impl
 {
-  Impl(const RobotModel& model, const CameraIntrinsics& intrinsics, const VirtualSensorSettings& vs)
-    : sensor(model, intrinsics, vs), intrinsics(intrinsics)
+  Impl(const RobotModel& model, const CameraIntrinsics& intrinsics, const CalibrationSettings& s)
+    : sensor(model, intrinsics, s.virtual_sensor, threadCount(s.registration.threads)), intrinsics(intrinsics)
   {
   }
   VirtualSensor sensor;
@@ -191,7 +191,7 @@ Calibrator::Calibrator(std::shared_ptr<const RobotModel> model, const Calibratio
     throw std::invalid_argument("Calibrator: no robot model");
   if (model_->geometry().empty())
     throw InputError("robot model '" + model_->name() + "' has no geometry to register against");
-  impl_.reset(new Impl(*model_, intrinsics, settings.virtual_sensor));
+  impl_.reset(new Impl(*model_, intrinsics, settings));
 }
 
 Calibrator::~Calibrator() = default;
@@ -199,7 +199,7 @@ Calibrator::~Calibrator() = default;
 void Calibrator::setIntrinsics(const CameraIntrinsics& intrinsics)
 {
   checkIntrinsics(intrinsics, "Calibrator::setIntrinsics");
-  impl_.reset(new Impl(*model_, intrinsics, settings_.virtual_sensor));
+  impl_.reset(new Impl(*model_, intrinsics, settings_));
 }
 
 const CameraIntrinsics& Calibrator::intrinsics() const { return impl_->intrinsics; }
@@ -440,7 +440,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   if (r.start_search)
   {
     t0 = Clock::now();
-    T_start = refineStartPose(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess);
+    T_start = refineStartPose(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess,
+                              threadCount(r.threads));
     result.ms.registration += msSince(t0);
   }
   Solution best = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_start,

@@ -65,6 +65,12 @@ public:
     blocks(K_low.width, K.width, K_low.fx / K.fx, K_low.cx, K.cx, first_u_);
     blocks(K_low.height, K.height, K_low.fy / K.fy, K_low.cy, K.cy, first_v_);
   }
+  /// Every pixel read now: at() then only reads, and may be called from several threads.
+  void readAll()
+  {
+    for (std::size_t k = 0; k < depth_.size(); ++k)
+      at(k);
+  }
   float at(std::size_t k)
   {
     float& d = depth_[k];
@@ -147,20 +153,30 @@ public:
       scenes_[f].addRobot(model, posed[f], true);
     }
   }
-  Agreement agreement(const Eigen::Isometry3d& T)
+  Agreement agreement(const Eigen::Isometry3d& T) { return agreement(T, render_); }
+  double score(const Eigen::Isometry3d& T) { return score(T, render_); }
+  /// The same into a render buffer of the caller's: with ready() first, from several threads at once.
+  double score(const Eigen::Isometry3d& T, DepthImage& render)
   {
-    Agreement a;
-    for (std::size_t f = 0; f < scenes_.size(); ++f)
-      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, interior_only_, render_, a);
-    return a;
-  }
-  double score(const Eigen::Isometry3d& T)
-  {
-    const Agreement a = agreement(T);
+    const Agreement a = agreement(T, render);
     return a.match - a.see_through - 0.25 * a.no_return;
+  }
+  /// Every real depth read now, for score() from several threads.
+  void ready()
+  {
+    for (auto& r : real_)
+      r.readAll();
   }
 
 private:
+  Agreement agreement(const Eigen::Isometry3d& T, DepthImage& render)
+  {
+    Agreement a;
+    for (std::size_t f = 0; f < scenes_.size(); ++f)
+      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, interior_only_, render, a);
+    return a;
+  }
+
   CameraIntrinsics K_;
   float tolerance_m_;
   bool interior_only_;
@@ -180,13 +196,17 @@ Eigen::Isometry3d offsetPose(const Eigen::Isometry3d& T, double pan, double tilt
 }
 
 // Pattern search: from T, try the neighbours at each step (rotations about the camera centre, a shift along its
-// axis) and move to the best, step after step.
+// axis) and move to the best, step after step. The neighbours of a step are scored on `threads` threads; the best
+// is the first of the highest score, as in order.
 Eigen::Isometry3d refine(DepthScorer& scorer, Eigen::Isometry3d T, double& best_score, const std::vector<double>& steps_rad,
-                         double shift_m)
+                         double shift_m, int threads = 1)
 {
+  if (threads > 1)
+    scorer.ready();
+  std::vector<DepthImage> renders(static_cast<std::size_t>(std::max(1, threads)));
   for (double step : steps_rad)
   {
-    Eigen::Isometry3d best_T = T;
+    std::vector<Eigen::Isometry3d> candidates;
     for (int roll = -1; roll <= 1; ++roll)
       for (int tilt = -1; tilt <= 1; ++tilt)
         for (int pan = -1; pan <= 1; ++pan)
@@ -196,14 +216,27 @@ Eigen::Isometry3d refine(DepthScorer& scorer, Eigen::Isometry3d T, double& best_
               continue;
             if (shift && (roll || tilt || pan))
               continue;  // shifts alone: the depth is nearly independent of small turns
-            const Eigen::Isometry3d candidate = offsetPose(T, pan * step, tilt * step, roll * step, shift * shift_m);
-            const double score = scorer.score(candidate);
-            if (score > best_score)
-            {
-              best_score = score;
-              best_T = candidate;
-            }
+            candidates.push_back(offsetPose(T, pan * step, tilt * step, roll * step, shift * shift_m));
           }
+    std::vector<double> scores(candidates.size());
+    if (threads > 1)
+    {
+      // Each thread scores every threads-th candidate into a render of its own.
+      parallelFor(renders.size(), threads, [&](std::size_t t) {
+        for (std::size_t c = t; c < candidates.size(); c += renders.size())
+          scores[c] = scorer.score(candidates[c], renders[t]);
+      });
+    }
+    else
+      for (std::size_t c = 0; c < candidates.size(); ++c)
+        scores[c] = scorer.score(candidates[c]);
+    Eigen::Isometry3d best_T = T;
+    for (std::size_t c = 0; c < candidates.size(); ++c)
+      if (scores[c] > best_score)
+      {
+        best_score = scores[c];
+        best_T = candidates[c];
+      }
     T = best_T;
     shift_m *= 0.5;
   }
@@ -234,12 +267,12 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
 
 Eigen::Isometry3d refineStartPose(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                   const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
-                                  const Eigen::Isometry3d& T_guess)
+                                  const Eigen::Isometry3d& T_guess, int threads)
 {
   DepthScorer scorer(model, posed, frames, intrinsics);
   double score = scorer.score(T_guess);
   const double deg = M_PI / 180.0;
-  return refine(scorer, T_guess, score, {6.0 * deg, 3.0 * deg, 1.5 * deg}, 0.06);
+  return refine(scorer, T_guess, score, {6.0 * deg, 3.0 * deg, 1.5 * deg}, 0.06, threads);
 }
 
 std::vector<Eigen::Isometry3d> coarseHypotheses(const RobotModel& model, const std::vector<PosedRobot>& posed,

@@ -86,10 +86,11 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
                               const Eigen::Isometry3d& T_base_camera, double tolerance_m);
 
 /// A better start pose near the guess: a pattern search over small turns about the camera centre and shifts
-/// along its axis, scored by depth agreement at low resolution.
+/// along its axis, scored by depth agreement at low resolution; each step's neighbours on `threads` threads (the
+/// same result on any number).
 Eigen::Isometry3d refineStartPose(const RobotModel& model, const std::vector<PosedRobot>& posed,
                                   const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
-                                  const Eigen::Isometry3d& T_guess);
+                                  const Eigen::Isometry3d& T_guess, int threads = 1);
 
 /// Start hypotheses for a large error from the real cloud itself: big planes removed, the remaining clusters of
 /// about the robot's size taken as where the robot may be; the camera is turned and moved so the model lands

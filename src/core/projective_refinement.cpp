@@ -214,6 +214,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   DepthImage render;
   std::vector<DepthImage> renders(F);  // one a frame, for the frames rendered on several threads
   const int threads = threadCount(s.threads);
+  const int render_threads = F == 1 ? threads : 1;  // several frames: one thread each
   const int W = K.width, H = K.height;
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
@@ -246,7 +247,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       w = {std::max(0, b.u0 / stride - margin), std::max(0, b.v0 / stride - margin),
            std::min(Ks.width - 1, b.u1 / stride + margin), std::min(Ks.height - 1, b.v1 / stride + margin)};
     }
-    renderDepth(scenes[f], Ks.window(w.u0, w.v0, w.u1 - w.u0 + 1, w.v1 - w.v0 + 1), T, true, image);
+    renderDepth(scenes[f], Ks.window(w.u0, w.v0, w.u1 - w.u0 + 1, w.v1 - w.v0 + 1), T, true, image, render_threads);
     PixelBox seen = modelBox(image);
     const bool clipped = !seen.empty() && ((seen.u0 == 0 && w.u0 > 0) || (seen.v0 == 0 && w.v0 > 0) ||
                                            (seen.u1 == image.width - 1 && w.u1 < Ks.width - 1) ||
@@ -254,7 +255,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     if (clipped)
     {
       w = {0, 0, Ks.width - 1, Ks.height - 1};
-      renderDepth(scenes[f], Ks, T, true, image);
+      renderDepth(scenes[f], Ks, T, true, image, render_threads);
       seen = modelBox(image);
     }
     if (!seen.empty())

@@ -3,12 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <thread>
 
 namespace virtual_sensor_calibration
 {
 namespace
 {
 constexpr float kNearPlaneM = 0.05f;
+// A render takes a second thread only with at least this many triangles for each.
+constexpr std::size_t kTrianglesPerThread = 8192;
 
 // The first and the last of n pixels whose centre is at or after `lo`, at or before `hi`: ceil(lo) clamped to
 // [0, n], floor(hi) clamped to [-1, n - 1] (an empty range when the box misses the image).
@@ -110,33 +113,31 @@ void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed, b
         posed.T_base_geometry[g], geometry[g].link_index);
 }
 
-void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Eigen::Isometry3d& T_base_camera,
-                 bool cull_back_faces, DepthImage& out)
+namespace
 {
-  const int W = K.width, H = K.height;
-  const std::size_t pixels = static_cast<std::size_t>(W) * H;
-  out.width = W;
-  out.height = H;
-  out.depth_m.assign(pixels, std::numeric_limits<float>::quiet_NaN());
-  out.triangle.assign(pixels, -1);
-  out.inverse_depth.assign(pixels, 0.0f);
-  std::vector<float>& inv_depth = out.inverse_depth;
+// The triangles [begin, end) of a scene rasterized into a z-buffer of inverse depths (0: no hit) and the triangle
+// hit per pixel: the nearest wins, the earlier one of equal depth.
+struct RasterSetup
+{
+  int W, H;
+  Eigen::Matrix3f R;
+  Eigen::Vector3f t, camera_base;
+  float fx, fy, cx, cy;
+  std::vector<float> ray_x, ray_y;  ///< each column's and row's ray coordinate, x = (u - cx) / fx
+};
 
-  const Eigen::Isometry3f T_camera_base = T_base_camera.inverse().cast<float>();
-  const Eigen::Matrix3f R = T_camera_base.linear();
-  const Eigen::Vector3f t = T_camera_base.translation();
-  const float fx = static_cast<float>(K.fx), fy = static_cast<float>(K.fy);
-  const float cx = static_cast<float>(K.cx), cy = static_cast<float>(K.cy);
-  // Each column's and row's ray coordinate, x = (u - cx) / fx, computed once.
-  std::vector<float> ray_x(static_cast<std::size_t>(W)), ray_y(static_cast<std::size_t>(H));
-  for (int u = 0; u < W; ++u)
-    ray_x[static_cast<std::size_t>(u)] = (static_cast<float>(u) - cx) / fx;
-  for (int v = 0; v < H; ++v)
-    ray_y[static_cast<std::size_t>(v)] = (static_cast<float>(v) - cy) / fy;
-
+void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, const RasterSetup& rs,
+               bool cull_back_faces, float* inv_depth, std::int32_t* triangle)
+{
+  const int W = rs.W, H = rs.H;
+  const Eigen::Matrix3f& R = rs.R;
+  const Eigen::Vector3f& t = rs.t;
+  const float fx = rs.fx, fy = rs.fy, cx = rs.cx, cy = rs.cy;
+  const std::vector<float>& ray_x = rs.ray_x;
+  const std::vector<float>& ray_y = rs.ray_y;
+  const Eigen::Vector3f& camera_base = rs.camera_base;
   // Back faces are told in the base frame, before any corner is transformed: about half the triangles.
-  const Eigen::Vector3f camera_base = T_base_camera.translation().cast<float>();
-  for (std::size_t i = 0; i < scene.size(); ++i)
+  for (std::size_t i = begin; i < end; ++i)
   {
     if (cull_back_faces && scene.normal[i].dot(scene.v0[i] - camera_base) > 1e-5f)
       continue;
@@ -204,21 +205,75 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
         if (iz <= row_inv[u] || iz > 1.0f / kNearPlaneM)
           continue;
         row_inv[u] = iz;
-        out.triangle[row + static_cast<std::size_t>(u)] = static_cast<std::int32_t>(i);
+        triangle[row + static_cast<std::size_t>(u)] = static_cast<std::int32_t>(i);
       }
     }
   }
+}
+}  // namespace
+
+void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Eigen::Isometry3d& T_base_camera,
+                 bool cull_back_faces, DepthImage& out, int threads)
+{
+  const int W = K.width, H = K.height;
+  const std::size_t pixels = static_cast<std::size_t>(W) * H;
+  out.width = W;
+  out.height = H;
+  out.depth_m.assign(pixels, std::numeric_limits<float>::quiet_NaN());
+  out.triangle.assign(pixels, -1);
+  out.inverse_depth.assign(pixels, 0.0f);
+
+  RasterSetup rs;
+  rs.W = W;
+  rs.H = H;
+  const Eigen::Isometry3f T_camera_base = T_base_camera.inverse().cast<float>();
+  rs.R = T_camera_base.linear();
+  rs.t = T_camera_base.translation();
+  rs.camera_base = T_base_camera.translation().cast<float>();
+  rs.fx = static_cast<float>(K.fx);
+  rs.fy = static_cast<float>(K.fy);
+  rs.cx = static_cast<float>(K.cx);
+  rs.cy = static_cast<float>(K.cy);
+  rs.ray_x.resize(static_cast<std::size_t>(W));
+  rs.ray_y.resize(static_cast<std::size_t>(H));
+  for (int u = 0; u < W; ++u)
+    rs.ray_x[static_cast<std::size_t>(u)] = (static_cast<float>(u) - rs.cx) / rs.fx;
+  for (int v = 0; v < H; ++v)
+    rs.ray_y[static_cast<std::size_t>(v)] = (static_cast<float>(v) - rs.cy) / rs.fy;
+
+  const std::size_t n = scene.size();
+  if (threads < 2 || n < 2 * kTrianglesPerThread)
+    rasterize(scene, 0, n, rs, cull_back_faces, out.inverse_depth.data(), out.triangle.data());
+  else
+  {
+    // The second half of the triangles into a z-buffer of its own on another thread, then merged: its pixel wins
+    // only where strictly nearer, so the image is the serial one to the bit.
+    out.inverse_depth_second.assign(pixels, 0.0f);
+    out.triangle_second.assign(pixels, -1);
+    std::thread second([&] {
+      rasterize(scene, n / 2, n, rs, cull_back_faces, out.inverse_depth_second.data(), out.triangle_second.data());
+    });
+    rasterize(scene, 0, n / 2, rs, cull_back_faces, out.inverse_depth.data(), out.triangle.data());
+    second.join();
+    for (std::size_t k = 0; k < pixels; ++k)
+      if (out.triangle_second[k] >= 0 && out.inverse_depth_second[k] > out.inverse_depth[k])
+      {
+        out.inverse_depth[k] = out.inverse_depth_second[k];
+        out.triangle[k] = out.triangle_second[k];
+      }
+  }
   for (std::size_t k = 0; k < pixels; ++k)
     if (out.triangle[k] >= 0)
-      out.depth_m[k] = 1.0f / inv_depth[k];
+      out.depth_m[k] = 1.0f / out.inverse_depth[k];
 }
 
 VirtualSensor::VirtualSensor(const RobotModel& model, const CameraIntrinsics& intrinsics,
-                             const VirtualSensorSettings& settings)
+                             const VirtualSensorSettings& settings, int threads)
   : model_(model)
   , intrinsics_(intrinsics)
   , render_intrinsics_(intrinsics.scaled(settings.resolution_fraction))
   , settings_(settings)
+  , threads_(threads)
 {
   const auto& geometry = model.geometry();
   double total = 0.0;
@@ -255,7 +310,7 @@ void VirtualSensor::scanVisible(const PosedRobot& posed, const Eigen::Isometry3d
 {
   scene_.clear();
   scene_.addRobot(model_, posed);
-  renderDepth(scene_, render_intrinsics_, T_base_camera, true, depth_);
+  renderDepth(scene_, render_intrinsics_, T_base_camera, true, depth_, threads_);
   out.points.clear();
   out.link_index.clear();
   const Eigen::Isometry3f T = T_base_camera.cast<float>();
