@@ -75,9 +75,9 @@ struct RegistrationSettings
   bool grid_search = true;  ///< nearest neighbours from nanoflann KD-trees (exact within each stage's distance); false: PCL's kd-tree
   double search_epsilon = 0.0;  ///< kd-tree only: approximate neighbours within (1 + this) of the nearest
   bool start_search = true;  ///< refine the guess by a depth-image search before ICP
-  /// Threads for the frames of a solve (their crops, the last refinement's renders) and for a tracking update (its
-  /// refinement beside its checks): 0 one per core (or OMP_NUM_THREADS when that is set), 1 only the calling thread.
-  /// The results do not depend on it.
+  /// Threads for the frames of a solve (their crops, the last refinement's renders), a tracking update (its
+  /// refinement beside its checks), the start search's candidates and a render of many triangles: 0 one per core
+  /// (or OMP_NUM_THREADS when that is set), 1 only the calling thread. The results do not depend on it.
   int threads = 0;
   bool coarse_init = true;  ///< try start hypotheses when the first solution fails the quality gate
   double coarse_rotation_step_rad = 0.25;
