@@ -123,7 +123,8 @@ struct CalibrationResult
   double initial_rmse_m = 0.0;  ///< of the inliers, at the initial guess
   double inlier_ratio = 0.0;  ///< inliers / cropped real points, at the result
   double initial_inlier_ratio = 0.0;
-  double fitness = 0.0;  ///< ICP fitness score of the last stage, m^2
+  /// ICP fitness score of the last stage, m^2 (0 where no ICP ran: a tracking update of an image).
+  double fitness = 0.0;
   /// Independent check in the depth image: of the pixels where the robot should be seen from the result, the
   /// fraction whose real depth agrees, and the fraction where the camera sees through the virtual robot.
   double depth_match_ratio = 0.0;

@@ -43,7 +43,8 @@ struct CameraIntrinsics
     const Scalar uf = static_cast<Scalar>(fx) * x * inv_z + static_cast<Scalar>(cx);
     const Scalar vf = static_cast<Scalar>(fy) * y * inv_z + static_cast<Scalar>(cy);
     const Scalar half(0.5);
-    if (!(uf > -half && uf < static_cast<Scalar>(width) - half && vf > -half && vf < static_cast<Scalar>(height) - half))
+    const Scalar u_end = static_cast<Scalar>(width) - half, v_end = static_cast<Scalar>(height) - half;
+    if (!(uf > -half && uf < u_end && vf > -half && vf < v_end))
       return false;
     u = static_cast<int>(uf + half);
     v = static_cast<int>(vf + half);

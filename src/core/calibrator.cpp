@@ -246,8 +246,8 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       std::vector<RegCloud> parts(fs.size());
       std::vector<int> counts(fs.size(), 0);
       parallelFor(fs.size(), threads, [&](std::size_t f) {
-        counts[f] = preprocessReal(fs[f].cloud, s.preprocess, K, ps[f].bounds_base, margin, sol.T, static_cast<float>(f),
-                                   parts[f], debug && f == 0 ? &debug->cropped_camera : nullptr);
+        counts[f] = preprocessReal(fs[f].cloud, s.preprocess, K, ps[f].bounds_base, margin, sol.T,
+                                   static_cast<float>(f), parts[f], debug && f == 0 ? &debug->cropped_camera : nullptr);
       });
       for (std::size_t f = 0; f < fs.size(); ++f)
       {
