@@ -411,9 +411,15 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             }
           }
       });
+      // The first frame's are taken over, not copied (all there is of a single frame).
       pairs.clear();
       rows.clear();
-      for (std::size_t f = 0; f < F; ++f)
+      if (F > 0)
+      {
+        pairs.swap(frame_pairs[0]);
+        rows.swap(frame_rows[0]);
+      }
+      for (std::size_t f = 1; f < F; ++f)
       {
         pairs.insert(pairs.end(), frame_pairs[f].begin(), frame_pairs[f].end());
         rows.insert(rows.end(), frame_rows[f].begin(), frame_rows[f].end());
