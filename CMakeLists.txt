@@ -85,6 +85,7 @@ add_library(${PROJECT_NAME}_core
   src/core/virtual_sensor.cpp
   src/core/settings.cpp
   src/core/preprocessor.cpp
+  src/core/plane_model.cpp
   src/core/registration.cpp
   src/core/projective_refinement.cpp
   src/core/coarse_search.cpp

@@ -1,6 +1,7 @@
 // The last refinement on its own: the robust loss and the depth-edge test, and the projective refinement on the
 // stored fixtures (test/data) against their ground truth.
 #include "../src/core/pipeline.h"
+#include "../src/core/plane_model.h"
 
 #include "fixtures.h"
 
@@ -93,6 +94,78 @@ TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
   EXPECT_LT(static_cast<double>(out.size()), 1.2 * leaves);
   for (const auto& p : out)
     ASSERT_NEAR(p.z, 1.0f, 1e-4f);
+}
+
+TEST(Preprocess, TheTablePlaneModelCountsAsPclDoes)
+{
+  // The stored frame's points, and planes through three of them (many points lie near such a plane, some within
+  // rounding of the threshold), some of them too steep for the axis.
+  const auto cloud = frame("multi_0").cloud;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr points(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const auto& p : *cloud)
+    if (std::isfinite(p.z))
+      points->push_back(p);
+  points->resize(points->size() / 4 * 4 - 1);  // a remainder after the blocks of four
+  vsc::TablePlaneModel fast(points);
+  pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ> pcl_model(points);
+  const Eigen::Vector3f axis = Eigen::Vector3f(0.1f, -0.9f, -0.4f).normalized();
+  for (auto* m : {static_cast<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>*>(&fast), &pcl_model})
+  {
+    m->setAxis(axis);
+    m->setEpsAngle(0.5);
+  }
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<std::size_t> pick(0, points->size() - 1);
+  int valid = 0;
+  for (int trial = 0; trial < 300; ++trial)
+  {
+    auto any = [&] {
+      const auto& p = (*points)[pick(rng)];
+      return Eigen::Vector3f(p.x, p.y, p.z);
+    };
+    const Eigen::Vector3f a = any(), b = any(), c = any();
+    Eigen::Vector3f n = (b - a).cross(c - a);
+    if (!(n.norm() > 1e-9f))
+      continue;
+    n.normalize();
+    Eigen::VectorXf plane(4);
+    plane << n.x(), n.y(), n.z(), -n.dot(a);
+    for (const double threshold : {0.012, 0.03, 0.005})
+    {
+      const auto expected = pcl_model.countWithinDistance(plane, threshold);
+      ASSERT_EQ(fast.countWithinDistance(plane, threshold), expected) << "trial " << trial << " threshold " << threshold;
+      valid += expected > 0;
+    }
+  }
+  EXPECT_GT(valid, 30) << "too few planes within the axis' angle to compare";
+
+  // Points within rounding of the threshold, where the order of the sum decides.
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  for (int trial = 0; trial < 20; ++trial)
+  {
+    const Eigen::Vector3f n = (axis + 0.3f * Eigen::Vector3f(unit(rng), unit(rng), unit(rng))).normalized();
+    const float d = -1.2f + 0.5f * unit(rng);
+    const Eigen::Vector3f u = n.unitOrthogonal(), v = n.cross(u);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr edge(new pcl::PointCloud<pcl::PointXYZ>);
+    for (int i = 0; i < 4003; ++i)
+    {
+      const float offset = 0.012f * (1.0f + 4e-7f * unit(rng)) * (i % 2 ? 1.0f : -1.0f);
+      const Eigen::Vector3f q = -d * n + unit(rng) * u + unit(rng) * v + offset * n;
+      edge->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+    }
+    vsc::TablePlaneModel fast_edge(edge);
+    pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ> pcl_edge(edge);
+    fast_edge.setAxis(axis);
+    pcl_edge.setAxis(axis);
+    fast_edge.setEpsAngle(0.5);
+    pcl_edge.setEpsAngle(0.5);
+    Eigen::VectorXf plane(4);
+    plane << n.x(), n.y(), n.z(), d;
+    const auto expected = pcl_edge.countWithinDistance(plane, 0.012);
+    ASSERT_GT(expected, 0u);
+    ASSERT_LT(expected, edge->size()) << "no point outside: not at the threshold";
+    ASSERT_EQ(fast_edge.countWithinDistance(plane, 0.012), expected) << "plane " << trial;
+  }
 }
 
 TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)

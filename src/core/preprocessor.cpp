@@ -1,4 +1,5 @@
 #include "pipeline.h"
+#include "plane_model.h"
 
 #include <pcl/features/normal_3d.h>
 #include <pcl/filters/crop_box.h>
@@ -6,10 +7,8 @@
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/uniform_sampling.h>
 #include <pcl/filters/voxel_grid.h>
-#include <pcl/sample_consensus/method_types.h>
-#include <pcl/sample_consensus/model_types.h>
+#include <pcl/sample_consensus/ransac.h>
 #include <pcl/search/kdtree.h>
-#include <pcl/segmentation/sac_segmentation.h>
 
 #include <chrono>
 #include <cmath>
@@ -62,23 +61,26 @@ void removeTablePlane(pcl::PointCloud<pcl::PointXYZ>& cloud, const PreprocessSet
   if (cloud.size() < 50)
     return;
   const Eigen::Vector3f up_camera = (T_base_camera.linear().transpose() * Eigen::Vector3d::UnitZ()).cast<float>();
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setOptimizeCoefficients(true);
-  seg.setModelType(pcl::SACMODEL_PERPENDICULAR_PLANE);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setAxis(up_camera);
-  seg.setEpsAngle(0.5);  // the estimate may be off by up to about 25 degrees
-  seg.setDistanceThreshold(s.plane_distance_m);
-  seg.setMaxIterations(100);
   const pcl::PointCloud<pcl::PointXYZ>::ConstPtr input(&cloud, [](const pcl::PointCloud<pcl::PointXYZ>*) {});
-  seg.setInputCloud(input);
-  pcl::PointIndices inliers;
-  pcl::ModelCoefficients coefficients;
-  seg.segment(inliers, coefficients);
-  if (inliers.indices.size() < std::max<std::size_t>(30, cloud.size() / 10) || coefficients.values.size() != 4)
+  // What pcl::SACSegmentation does for SACMODEL_PERPENDICULAR_PLANE and SAC_RANSAC with optimized coefficients,
+  // on the faster model of the same counts.
+  const auto model = std::make_shared<TablePlaneModel>(input);
+  model->setAxis(up_camera);
+  model->setEpsAngle(0.5);  // the estimate may be off by up to about 25 degrees
+  pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(model, s.plane_distance_m);
+  ransac.setMaxIterations(100);
+  if (!ransac.computeModel())
     return;
-  Eigen::Vector3f n(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
-  float d = coefficients.values[3];
+  pcl::Indices inliers;
+  ransac.getInliers(inliers);
+  Eigen::VectorXf found, coefficients;
+  ransac.getModelCoefficients(found);
+  model->optimizeModelCoefficients(inliers, found, coefficients);
+  model->selectWithinDistance(coefficients, s.plane_distance_m, inliers);
+  if (inliers.size() < std::max<std::size_t>(30, cloud.size() / 10) || coefficients.size() != 4)
+    return;
+  Eigen::Vector3f n = coefficients.head<3>();
+  float d = coefficients[3];
   const float len = n.norm();
   if (!(len > 1e-6f))
     return;
