@@ -96,7 +96,7 @@ TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
     ASSERT_NEAR(p.z, 1.0f, 1e-4f);
 }
 
-TEST(Preprocess, TheTablePlaneModelCountsAsPclDoes)
+TEST(Preprocess, TheTablePlaneModelCountsAndSelectsAsPclDoes)
 {
   // The stored frame's points, and planes through three of them (many points lie near such a plane, some within
   // rounding of the threshold), some of them too steep for the axis.
@@ -134,6 +134,10 @@ TEST(Preprocess, TheTablePlaneModelCountsAsPclDoes)
     {
       const auto expected = pcl_model.countWithinDistance(plane, threshold);
       ASSERT_EQ(fast.countWithinDistance(plane, threshold), expected) << "trial " << trial << " threshold " << threshold;
+      pcl::Indices got, want;
+      fast.selectWithinDistance(plane, threshold, got);
+      pcl_model.selectWithinDistance(plane, threshold, want);
+      ASSERT_EQ(got, want) << "trial " << trial << " threshold " << threshold;
       valid += expected > 0;
     }
   }
@@ -165,6 +169,10 @@ TEST(Preprocess, TheTablePlaneModelCountsAsPclDoes)
     ASSERT_GT(expected, 0u);
     ASSERT_LT(expected, edge->size()) << "no point outside: not at the threshold";
     ASSERT_EQ(fast_edge.countWithinDistance(plane, 0.012), expected) << "plane " << trial;
+    pcl::Indices got, want;
+    fast_edge.selectWithinDistance(plane, 0.012, got);
+    pcl_edge.selectWithinDistance(plane, 0.012, want);
+    ASSERT_EQ(got, want) << "plane " << trial;
   }
 }
 

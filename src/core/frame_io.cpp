@@ -31,16 +31,16 @@ ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
   out.cloud = cloud;
   if (!cloud)
     return out;
+  // Without branches: a cloud is often half NaN, in no order a branch could predict.
   std::size_t nan = 0;
   for (const auto& p : *cloud)
   {
-    if (usablePoint(p))
-      ++out.usable;
-    else if (std::isnan(p.x) || std::isnan(p.y) || std::isnan(p.z))
-      ++nan;
-    else
-      ++out.replaced;
+    const bool usable = (std::abs(p.x) < kMaxCoordinateM) & (std::abs(p.y) < kMaxCoordinateM) &
+                        (std::abs(p.z) < kMaxCoordinateM);
+    out.usable += usable;
+    nan += (!usable) & (std::isnan(p.x) | std::isnan(p.y) | std::isnan(p.z));
   }
+  out.replaced = cloud->size() - out.usable - nan;
   const bool dense = out.usable == cloud->size();
   if (out.replaced == 0 && cloud->is_dense == dense)
     return out;

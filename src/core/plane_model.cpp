@@ -23,37 +23,70 @@ TablePlaneModel::TablePlaneModel(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr&
   }
 }
 
+namespace
+{
+// PCL compares a float distance with the double threshold: the same as with the smallest float not below it.
+float floatLimit(double threshold)
+{
+  float limit = static_cast<float>(threshold);
+  if (static_cast<double>(limit) < threshold)
+    limit = std::nextafter(limit, std::numeric_limits<float>::infinity());
+  return limit;
+}
+}  // namespace
+
+// PCL's distance is Eigen's dot product of (a, b, c, d) with (x, y, z, 1), the products summed as
+// (a x + c z) + (b y + d).
+float TablePlaneModel::distance(const Eigen::VectorXf& c, std::size_t i) const
+{
+  return std::abs((c[0] * x_[i] + c[2] * z_[i]) + (c[1] * y_[i] + c[3]));
+}
+
+template <typename Inside>
+void TablePlaneModel::forEachBlock(const Eigen::VectorXf& c, float limit, Inside&& inside) const
+{
+  const std::size_t n = x_.size();
+  std::size_t i = 0;
+#if defined(__SSE2__)
+  const __m128 a = _mm_set1_ps(c[0]), b = _mm_set1_ps(c[1]), cz = _mm_set1_ps(c[2]), d = _mm_set1_ps(c[3]);
+  const __m128 below = _mm_set1_ps(limit), sign = _mm_set1_ps(-0.0f);
+  for (; i + 4 <= n; i += 4)
+  {
+    const __m128 x = _mm_loadu_ps(&x_[i]), y = _mm_loadu_ps(&y_[i]), z = _mm_loadu_ps(&z_[i]);
+    const __m128 dist = _mm_add_ps(_mm_add_ps(_mm_mul_ps(a, x), _mm_mul_ps(cz, z)), _mm_add_ps(_mm_mul_ps(b, y), d));
+    inside(i, static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(_mm_andnot_ps(sign, dist), below))));
+  }
+#endif
+  for (; i < n; ++i)
+    inside(i, distance(c, i) < limit ? 1u : 0u);
+}
+
 auto TablePlaneModel::countWithinDistance(const Eigen::VectorXf& c, double threshold) const
     -> decltype(std::declval<const Base&>().countWithinDistance(c, threshold))
 {
   using Count = decltype(std::declval<const Base&>().countWithinDistance(c, threshold));
   if (c.size() != 4 || !isModelValid(c))
     return 0;
-  // PCL compares a float distance with the double threshold: the same as with the smallest float not below it.
-  float limit = static_cast<float>(threshold);
-  if (static_cast<double>(limit) < threshold)
-    limit = std::nextafter(limit, std::numeric_limits<float>::infinity());
-  const float a = c[0], b = c[1], cz = c[2], d = c[3];
-  const std::size_t n = x_.size();
-  std::size_t i = 0, count = 0;
-  // PCL's distance is Eigen's dot product of (a, b, c, d) with (x, y, z, 1): the products summed as
-  // (a x + c z) + (b y + d).
-#if defined(__SSE2__)
-  const __m128 va = _mm_set1_ps(a), vb = _mm_set1_ps(b), vc = _mm_set1_ps(cz), vd = _mm_set1_ps(d);
-  const __m128 vlimit = _mm_set1_ps(limit), sign = _mm_set1_ps(-0.0f);
-  __m128i counts = _mm_setzero_si128();  // minus the inliers of each lane
-  for (; i + 4 <= n; i += 4)
-  {
-    const __m128 x = _mm_loadu_ps(&x_[i]), y = _mm_loadu_ps(&y_[i]), z = _mm_loadu_ps(&z_[i]);
-    const __m128 dist = _mm_add_ps(_mm_add_ps(_mm_mul_ps(va, x), _mm_mul_ps(vc, z)), _mm_add_ps(_mm_mul_ps(vb, y), vd));
-    counts = _mm_add_epi32(counts, _mm_castps_si128(_mm_cmplt_ps(_mm_andnot_ps(sign, dist), vlimit)));
-  }
-  alignas(16) std::int32_t lanes[4];
-  _mm_store_si128(reinterpret_cast<__m128i*>(lanes), counts);
-  count = static_cast<std::size_t>(-(static_cast<std::int64_t>(lanes[0]) + lanes[1] + lanes[2] + lanes[3]));
-#endif
-  for (; i < n; ++i)
-    count += std::abs((a * x_[i] + cz * z_[i]) + (b * y_[i] + d)) < limit;
+  std::size_t count = 0;
+  forEachBlock(c, floatLimit(threshold), [&](std::size_t, unsigned mask) {
+    count += static_cast<std::size_t>(__builtin_popcount(mask));
+  });
   return static_cast<Count>(count);
+}
+
+void TablePlaneModel::selectWithinDistance(const Eigen::VectorXf& c, double threshold, std::vector<int>& inliers)
+{
+  inliers.clear();
+  error_sqr_dists_.clear();
+  if (c.size() != 4 || !isModelValid(c))
+    return;
+  forEachBlock(c, floatLimit(threshold), [&](std::size_t first, unsigned mask) {
+    for (; mask; mask &= mask - 1)
+    {
+      const std::size_t i = first + static_cast<std::size_t>(__builtin_ctz(mask));
+      inliers.push_back((*indices_)[i]);
+      error_sqr_dists_.push_back(static_cast<double>(distance(c, i)));  // what PCL's plane model keeps there
+    }
+  });
 }
 }  // namespace virtual_sensor_calibration

@@ -8,9 +8,10 @@
 
 namespace virtual_sensor_calibration
 {
-/// PCL's model of a plane perpendicular to an axis, whose inlier count (most of a RANSAC trial's time) runs over
-/// the coordinates stored apart, four points at a time. Each point's distance is PCL's own sum in PCL's order, so
-/// the counts, and with them the trials RANSAC keeps, are those of pcl::SampleConsensusModelPerpendicularPlane.
+/// PCL's model of a plane perpendicular to an axis, whose inlier count (most of a RANSAC trial's time) and inlier
+/// selection run over the coordinates stored apart, four points at a time. Each point's distance is PCL's own sum
+/// in the order of Eigen's SSE dot product, so the counts and inliers, and with them the trials RANSAC keeps, are
+/// those of pcl::SampleConsensusModelPerpendicularPlane (test_refinement checks it at the threshold).
 class TablePlaneModel : public pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>
 {
 public:
@@ -21,8 +22,15 @@ public:
   // The return type is PCL's, which changed from int (1.10) to std::size_t (1.11).
   auto countWithinDistance(const Eigen::VectorXf& model_coefficients, double threshold) const
       -> decltype(std::declval<const Base&>().countWithinDistance(model_coefficients, threshold)) override;
+  void selectWithinDistance(const Eigen::VectorXf& model_coefficients, double threshold,
+                            std::vector<int>& inliers) override;
 
 private:
+  float distance(const Eigen::VectorXf& model_coefficients, std::size_t i) const;
+  /// inside(first, mask) for each block of points from `first`; bit k of mask: point first + k is nearer than limit.
+  template <typename Inside>
+  void forEachBlock(const Eigen::VectorXf& model_coefficients, float limit, Inside&& inside) const;
+
   std::vector<float> x_, y_, z_;
 };
 }  // namespace virtual_sensor_calibration
