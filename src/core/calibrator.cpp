@@ -233,12 +233,36 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   RegTree::Ptr tree;
   Eigen::Isometry3d T_cropped = T_start;
   RegCloud part;
-  // The cropped real points and the virtual scan at sol.T, of the given frames and poses of the robot.
+  // The cropped real points, the virtual scan at sol.T and the search over it, of the given frames and poses of
+  // the robot. One frame's virtual side runs beside its crop when there are two threads (several frames: their
+  // crops take the threads).
   auto prepare = [&](const std::vector<CalibrationFrame>& fs, const std::vector<PosedRobot>& ps, bool recrop,
                      double margin) {
-    auto t0 = Clock::now();
+    StageTimings side;  // the virtual side's
+    auto virtualSide = [&] {
+      sol.target->clear();
+      for (std::size_t f = 0; f < fs.size(); ++f)
+      {
+        auto t0 = Clock::now();
+        sensor.scan(ps[f], sol.T, scan);
+        side.virtual_scan += msSince(t0);
+        t0 = Clock::now();
+        preprocessVirtual(scan, s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), part);
+        *sol.target += part;
+        if (debug && f == 0)
+          debug->virtual_cloud_base = scan.points;
+        side.preprocess += msSince(t0);
+      }
+      const auto t0 = Clock::now();
+      tree = sol.target->size() >= 10 ? makeLabelledTree(sol.target, r.search_epsilon, r.grid_search) : nullptr;
+      side.registration += msSince(t0);
+    };
+    std::future<void> beside;
+    if (recrop && threads > 1 && fs.size() == 1 && !early_refinement.valid())
+      beside = std::async(std::launch::async, virtualSide);
     if (recrop)
     {
+      const auto t0 = Clock::now();
       sol.source->clear();
       sol.cropped_points = 0;
       T_cropped = sol.T;
@@ -256,19 +280,13 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       }
       ms.preprocess += msSince(t0);
     }
-    sol.target->clear();
-    for (std::size_t f = 0; f < fs.size(); ++f)
-    {
-      t0 = Clock::now();
-      sensor.scan(ps[f], sol.T, scan);
-      ms.virtual_scan += msSince(t0);
-      t0 = Clock::now();
-      preprocessVirtual(scan, s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), part);
-      *sol.target += part;
-      if (debug && f == 0)
-        debug->virtual_cloud_base = scan.points;
-      ms.preprocess += msSince(t0);
-    }
+    if (beside.valid())
+      beside.get();
+    else
+      virtualSide();
+    ms.virtual_scan += side.virtual_scan;
+    ms.preprocess += side.preprocess;
+    ms.registration += side.registration;
   };
   for (int pass = 0; pass <= max_rescans; ++pass)
   {
@@ -283,7 +301,6 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
       ms.registration += msSince(t0);
       return sol;
     }
-    tree = makeLabelledTree(sol.target, r.search_epsilon, r.grid_search);
     if (pass == 0 && evaluate_start)
       sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
     if (first_schedule.empty())
@@ -340,15 +357,21 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
         t0 = Clock::now();
         if (sol.target->size() < 10 || sol.source->size() < 10)
           return sol;
-        tree = makeLabelledTree(sol.target, r.search_epsilon, r.grid_search);
         checked_frames = &corrected_frames;
         checked_posed = &corrected_posed;
       }
     }
   }
+  // The depth agreement beside the fit, when there are two threads.
+  auto agreement = [&] {
+    return depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m);
+  };
+  std::future<DepthAgreement> agreement_beside;
+  if (threads > 1)
+    agreement_beside = std::async(std::launch::async, agreement);
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
   sol.tree = tree;
-  sol.agreement = depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m);
+  sol.agreement = agreement_beside.valid() ? agreement_beside.get() : agreement();
   ms.registration += msSince(t0);
   sol.ok = true;
   return sol;
