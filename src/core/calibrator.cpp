@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cmath>
 #include <future>
+#include <numeric>
 #include <sstream>
 
 namespace virtual_sensor_calibration
@@ -174,13 +175,20 @@ std::string fmt(const char* format, double a, double b = 0.0)
 struct Calibrator::Impl
 {
   Impl(const RobotModel& model, const CameraIntrinsics& intrinsics, const CalibrationSettings& s)
-    : sensor(model, intrinsics, s.virtual_sensor, threadCount(s.registration.threads)), intrinsics(intrinsics)
+    : intrinsics(intrinsics)
   {
+    // One sensor a thread, for the frames of a solve; the first renders on all the threads when it is alone. A
+    // sensor takes its memory at its first scan.
+    const int threads = threadCount(s.registration.threads);
+    sensors.reserve(static_cast<std::size_t>(threads));
+    for (int t = 0; t < threads; ++t)
+      sensors.emplace_back(model, intrinsics, s.virtual_sensor, t == 0 ? threads : 1);
+    scans.resize(sensors.size());
   }
-  VirtualSensor sensor;
+  std::vector<VirtualSensor> sensors;
+  std::vector<VirtualScan> scans;
   CameraIntrinsics intrinsics;
   std::vector<PosedRobot> posed;
-  VirtualScan scan;
 };
 
 Calibrator::Calibrator(std::shared_ptr<const RobotModel> model, const CalibrationSettings& settings,
@@ -212,7 +220,8 @@ constexpr double kSameEndRad = 1.0 * kDegToRad;
 
 // One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving. An empty
 // `first_schedule` runs no ICP: the last refinement alone moves the pose.
-Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& scan, const std::vector<PosedRobot>& posed,
+Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors, std::vector<VirtualScan>& scans,
+                   const std::vector<PosedRobot>& posed,
                    const std::vector<CalibrationFrame>& frames, const CalibrationSettings& s,
                    const CameraIntrinsics& K, const Eigen::Isometry3d& T_start, double first_margin_m,
                    const std::vector<double>& first_schedule, int max_rescans, bool evaluate_start,
@@ -232,7 +241,6 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
   const double gate_m = std::max(s.quality.inlier_distance_m, 2.0 * s.preprocess.voxel_leaf_m);
   RegTree::Ptr tree;
   Eigen::Isometry3d T_cropped = T_start;
-  RegCloud part;
   // The cropped real points, the virtual scan at sol.T and the search over it, of the given frames and poses of
   // the robot. One frame's virtual side runs beside its crop when there are two threads (several frames: their
   // crops take the threads).
@@ -241,18 +249,33 @@ Solution solveFrom(const RobotModel& model, VirtualSensor& sensor, VirtualScan& 
     StageTimings side;  // the virtual side's
     auto virtualSide = [&] {
       sol.target->clear();
-      for (std::size_t f = 0; f < fs.size(); ++f)
-      {
-        auto t0 = Clock::now();
-        sensor.scan(ps[f], sol.T, scan);
-        side.virtual_scan += msSince(t0);
-        t0 = Clock::now();
-        preprocessVirtual(scan, s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), part);
-        *sol.target += part;
-        if (debug && f == 0)
-          debug->virtual_cloud_base = scan.points;
-        side.preprocess += msSince(t0);
-      }
+      // Each frame scanned and preprocessed by a sensor of its thread, put together in the frames' order.
+      const std::size_t lanes = std::min(sensors.size(), fs.size());
+      std::vector<RegCloud> parts(fs.size());
+      std::vector<double> scan_ms(fs.size(), 0.0), preprocess_ms(fs.size(), 0.0);
+      const auto t_side = Clock::now();
+      parallelFor(lanes, static_cast<int>(lanes), [&](std::size_t lane) {
+        for (std::size_t f = lane; f < fs.size(); f += lanes)
+        {
+          auto t0 = Clock::now();
+          sensors[lane].scan(ps[f], sol.T, scans[lane]);
+          scan_ms[f] = msSince(t0);
+          t0 = Clock::now();
+          preprocessVirtual(scans[lane], s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), parts[f]);
+          if (debug && f == 0)
+            debug->virtual_cloud_base = scans[lane].points;
+          preprocess_ms[f] = msSince(t0);
+        }
+      });
+      for (const auto& p : parts)
+        *sol.target += p;
+      // On several threads the stages share the time the side took as they shared the work.
+      const double scanning = std::accumulate(scan_ms.begin(), scan_ms.end(), 0.0);
+      const double busy = scanning + std::accumulate(preprocess_ms.begin(), preprocess_ms.end(), 0.0);
+      const double wall = msSince(t_side);
+      const double scan_share = busy > 0.0 ? scanning / busy : 0.0;
+      side.virtual_scan += (lanes > 1 ? wall : busy) * scan_share;
+      side.preprocess += (lanes > 1 ? wall : busy) * (1.0 - scan_share);
       const auto t0 = Clock::now();
       tree = sol.target->size() >= 10 ? makeLabelledTree(sol.target, r.search_epsilon, r.grid_search) : nullptr;
       side.registration += msSince(t0);
@@ -467,7 +490,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
                               threadCount(r.threads));
     result.ms.registration += msSince(t0);
   }
-  Solution best = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, T_start,
+  Solution best = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_, impl_->intrinsics, T_start,
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
@@ -494,7 +517,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
         if (done)
           return;
         ++result.hypotheses;
-        Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+        Solution candidate = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_,
                                        impl_->intrinsics, T_h, r.coarse_crop_margin_m, wide, r.max_rescans, false,
                                        result.ms, debug);
         const bool candidate_good = candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty();
@@ -543,7 +566,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
       for (const auto& start : starts)
       {
         ++result.hypotheses;
-        Solution candidate = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_,
+        Solution candidate = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_,
                                        impl_->intrinsics, start.T, settings_.preprocess.crop_margin_m,
                                        {r.correspondence_schedule_m.back()}, r.max_rescans, false, result.ms, debug);
         if (candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty())
@@ -555,7 +578,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
       }
     }
     if (debug)  // the debug clouds belong to the last solve; make them the chosen one's
-      solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics, best.T,
+      solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_, impl_->intrinsics, best.T,
                 settings_.preprocess.crop_margin_m, {r.correspondence_schedule_m.back()}, 0, false, result.ms, debug);
   }
 
@@ -609,7 +632,7 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   std::vector<double> schedule{r.correspondence_schedule_m.back()};
   if (r.projective_refinement && refinable(frames, impl_->intrinsics))
     schedule.clear();
-  const Solution sol = solveFrom(*model_, impl_->sensor, impl_->scan, impl_->posed, frames, settings_, impl_->intrinsics,
+  const Solution sol = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_, impl_->intrinsics,
                                  T_base_camera_last, settings_.preprocess.crop_margin_m, schedule, 0, true, result.ms,
                                  debug);
   fillResult(sol, settings_, 1, result);
