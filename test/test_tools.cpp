@@ -8,6 +8,7 @@
 #include "virtual_sensor_calibration/common.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 #include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/robot_model.h"
 
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>
@@ -1346,6 +1347,34 @@ TEST(Bench, PlotScriptRejectsInputWithoutSuites)
   writeFile(dir.file("broken.json"), "{\"machine\": ");
   const RunResult b = run("/usr/bin/python3", {kSource + "/scripts/plot_bench.py", dir.file("broken.json")});
   EXPECT_EQ(b.code, 2) << b;
+}
+
+TEST(Scripts, ReplicateVisualsMultipliesTheTrianglesOfMeshVisualsOnly)
+{
+  TempDir src, out;
+  writeFile(src.file("tet.stl"), vsc_test::binaryStl(vsc_test::tetrahedron(0.1f)));
+  writeFile(src.file("robot.urdf"), R"(<robot name="r">
+  <link name="base"><visual><geometry><mesh filename="tet.stl"/></geometry></visual>
+    <visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>
+  <link name="arm"><visual><origin xyz="0 0 0.2"/><geometry><mesh filename="tet.stl"/></geometry></visual></link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>)");
+  const std::string script = kSource + "/scripts/replicate_visuals.py";
+  const RunResult r = run("/usr/bin/python3", {script, src.file("robot.urdf"), "3", out.file("robot_x3.urdf")});
+  ASSERT_EQ(r.code, 0) << r;
+  auto triangles = [](const std::string& urdf) {
+    std::size_t n = 0;
+    for (const auto& g : vsc::RobotModel::fromUrdfFile(urdf)->geometry())
+      n += g.mesh.triangles.size();
+    return n;
+  };
+  const std::size_t box = 12, tet = 4;
+  ASSERT_EQ(triangles(src.file("robot.urdf")), 2 * tet + box);
+  EXPECT_EQ(triangles(out.file("robot_x3.urdf")), 3 * 2 * tet + box) << "the mesh visuals three times, the box once";
+  const RunResult bad = run("/usr/bin/python3", {script, src.file("robot.urdf"), "none", out.file("bad.urdf")});
+  EXPECT_EQ(bad.code, 2) << bad;
+  EXPECT_TRUE(contains(bad.err, "'none'")) << bad;
 }
 
 TEST(Bench, PlotOptionIsGone)

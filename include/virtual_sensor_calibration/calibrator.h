@@ -30,7 +30,9 @@ struct CalibrationFrame
   JointPositions joint_velocities = {};
 };
 
-/// Milliseconds spent per stage (sums over frames, rescans and hypotheses).
+/// Milliseconds spent per stage (sums over frames, rescans and hypotheses). Stages that run beside each other on
+/// threads (one frame's virtual scan beside its crop) each count their own time, so the stages may add up to more
+/// than `total`.
 struct StageTimings
 {
   double forward_kinematics = 0.0;
