@@ -242,8 +242,8 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   RegTree::Ptr tree;
   Eigen::Isometry3d T_cropped = T_start;
   // The cropped real points, the virtual scan at sol.T and the search over it, of the given frames and poses of
-  // the robot. One frame's virtual side runs beside its crop when there are two threads (several frames: their
-  // crops take the threads).
+  // the robot. One frame's virtual side runs beside its crop when a thread is free (several frames: their crops
+  // take the threads, and then their virtual sides; a tracking update: its early refinement takes one).
   auto prepare = [&](const std::vector<CalibrationFrame>& fs, const std::vector<PosedRobot>& ps, bool recrop,
                      double margin) {
     StageTimings side;  // the virtual side's

@@ -4,6 +4,7 @@
 #include <pcl/point_types.h>
 #include <pcl/sample_consensus/sac_model_perpendicular_plane.h>
 
+#include <utility>
 #include <vector>
 
 namespace virtual_sensor_calibration
