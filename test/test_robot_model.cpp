@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <limits>
 #include <set>
+#include <tuple>
 
 using namespace virtual_sensor_calibration;
 using vsc_test::TempDir;
@@ -597,6 +598,43 @@ TEST(LinkGeometry, PrimitiveSizesAndOutwardNormals)
   expectBox(ball->mesh.bounds(), {-0.125, -0.125, -0.125}, {0.125, 0.125, 0.125}, 1e-6);
   EXPECT_NEAR(ball->mesh.surfaceArea(), 4 * M_PI * 0.125 * 0.125, 0.03 * 4 * M_PI * 0.125 * 0.125);
   EXPECT_TRUE(vsc_test::normalsPointOutwards(ball->mesh));
+}
+
+TEST(LinkGeometry, CoarseCylindersHaveFewerSidesWithinTheCoarseError)
+{
+  const std::string urdf = robot(
+      urdfLink("base") + urdfLink("wide", R"(<visual><geometry><cylinder radius="0.06" length="0.2"/></geometry></visual>)") +
+      urdfLink("thin", R"(<visual><geometry><cylinder radius="0.01" length="0.1"/></geometry></visual>)") +
+      urdfJoint("jw", "fixed", "base", "wide") + urdfJoint("jt", "fixed", "base", "thin"));
+  RobotModelOptions options;  // 32 sides, a coarse error of 3 mm
+  const auto model = RobotModel::fromUrdfString(urdf, options);
+  for (const auto& [name, radius, length] : {std::make_tuple("wide", 0.06, 0.2), std::make_tuple("thin", 0.01, 0.1)})
+  {
+    const LinkGeometry* g = geometryOf(*model, name);
+    ASSERT_NE(g, nullptr) << name;
+    ASSERT_FALSE(g->coarse_mesh.empty()) << name;
+    EXPECT_LT(g->coarse_mesh.triangles.size(), g->mesh.triangles.size()) << name;
+    EXPECT_TRUE(vsc_test::normalsPointOutwards(g->coarse_mesh)) << name;
+    expectBox(g->coarse_mesh.bounds(), {-radius, -radius, -length / 2}, {radius, radius, length / 2},
+              options.coarse_mesh_error_m + 1e-6);
+    // Every edge of the side lies between the surface and the coarse error inside it.
+    for (const auto& t : g->coarse_mesh.triangles)
+      for (int k = 0; k < 3; ++k)
+      {
+        const Eigen::Vector3f a = g->coarse_mesh.vertices[t[k]], b = g->coarse_mesh.vertices[t[(k + 1) % 3]];
+        if (std::abs(a.z() - b.z()) > 1e-6f)
+          continue;  // along the axis, or a cap's spoke
+        const Eigen::Vector3f m = 0.5f * (a + b);
+        const double r = std::hypot(m.x(), m.y());
+        if (r < 0.75 * radius)
+          continue;  // a spoke of a cap fan
+        EXPECT_LE(r, radius + 1e-6) << name;
+        EXPECT_GE(r, radius - options.coarse_mesh_error_m - 1e-6) << name;
+      }
+  }
+  options.coarse_mesh_error_m = 0.0;
+  EXPECT_TRUE(geometryOf(*RobotModel::fromUrdfString(urdf, options), "wide")->coarse_mesh.empty())
+      << "no coarse error, no coarse mesh";
 }
 
 TEST(LinkGeometry, CollisionGeometryOption)

@@ -323,6 +323,14 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
         {
           const auto& c = static_cast<const urdf::Cylinder&>(g);
           part = makeCylinder(c.radius, c.length, options.cylinder_segments);
+          // The coarse cylinder: as few sides as keep each chord within the coarse error of the surface.
+          const double coarse_error_m = std::max(options.coarse_mesh_error_m, options.mesh_simplification_m);
+          if (coarse_error_m > 0.0 && coarse_error_m < c.radius)
+          {
+            const int sides = static_cast<int>(std::ceil(M_PI / std::acos(1.0 - coarse_error_m / c.radius)));
+            if (sides < options.cylinder_segments)
+              coarse_part = makeCylinder(c.radius, c.length, std::max(sides, 6));
+          }
           break;
         }
         case urdf::Geometry::SPHERE:
