@@ -35,7 +35,8 @@ struct RobotModelOptions
   /// them as they are. See simplifyMesh().
   double mesh_simplification_m = 0.0;
   /// The low-resolution renders (the start search, the start hypotheses, the depth checks: a pixel of 1 cm or
-  /// more at 1 m) use the meshes simplified further, to this geometric error (m); 0: the same meshes.
+  /// more at 1 m) use the meshes simplified further, and cylinders of fewer sides, to this geometric error (m); 0:
+  /// the same geometry.
   double coarse_mesh_error_m = 0.003;
 };
 
