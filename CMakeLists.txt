@@ -105,6 +105,10 @@ if(VSC_HAVE_NANOFLANN)
 endif()
 # GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.
 set_source_files_properties(src/core/registration.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
+# The table plane's inlier test sums as PCL's model does (plane_model.h): no fused multiply-adds there.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(src/core/plane_model.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+endif()
 target_include_directories(${PROJECT_NAME}_core PUBLIC include)
 target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
   ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})

@@ -11,8 +11,9 @@ namespace virtual_sensor_calibration
 {
 /// PCL's model of a plane perpendicular to an axis, whose inlier count (most of a RANSAC trial's time) and inlier
 /// selection run over the coordinates stored apart, four points at a time. Each point's distance is PCL's own sum
-/// in the order of Eigen's SSE dot product, so the counts and inliers, and with them the trials RANSAC keeps, are
-/// those of pcl::SampleConsensusModelPerpendicularPlane (test_refinement checks it at the threshold).
+/// in the order of Eigen's dot product of four floats (SSE and NEON both add the products as (p0 + p2) + (p1 + p3)),
+/// without fused multiply-adds, so the counts and inliers, and with them the trials RANSAC keeps, are those of
+/// pcl::SampleConsensusModelPerpendicularPlane (test_refinement checks it at the threshold).
 class TablePlaneModel : public pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>
 {
 public:
