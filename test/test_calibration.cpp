@@ -290,16 +290,19 @@ TEST(Calibration, ThreadsChangeNothingButTheTime)
   const Eigen::Isometry3d T_true = truth("multi");
   const Eigen::Isometry3d guess = offset(T_true, {1, 0.5, -0.5}, 0.04, {0.3, -1, 0.2}, 4.0 * vsc::kDegToRad);
   const std::vector<vsc::CalibrationFrame> frames{frame("multi_0"), frame("multi_1"), frame("multi_2")};
-  std::vector<vsc::CalibrationResult> multi, tracked;
+  // Several frames (their crops, scans and renders on threads), one frame (its scan beside its crop, its depth
+  // check beside its fit) and a tracking update (its refinement beside its checks).
+  std::vector<vsc::CalibrationResult> multi, single, tracked;
   for (int threads : {1, 2})
   {
     vsc::CalibrationSettings settings;
     settings.registration.threads = threads;
     vsc::Calibrator calibrator(sia5(), settings);
     multi.push_back(calibrator.calibrate(frames, guess));
+    single.push_back(calibrator.calibrate({frames[0]}, guess));
     tracked.push_back(calibrator.track(frames[1], offset(T_true, {0, 1, 0}, 0.005, {1, 0, 0}, 0.2 * vsc::kDegToRad)));
   }
-  for (const auto* pair : {&multi, &tracked})
+  for (const auto* pair : {&multi, &single, &tracked})
   {
     const auto& one = (*pair)[0];
     const auto& two = (*pair)[1];
@@ -307,6 +310,9 @@ TEST(Calibration, ThreadsChangeNothingButTheTime)
     EXPECT_EQ(one.converged, two.converged);
     EXPECT_EQ(one.iterations, two.iterations);
     EXPECT_EQ(one.source_points, two.source_points);
+    EXPECT_EQ(one.target_points, two.target_points);
+    EXPECT_EQ(one.rmse_m, two.rmse_m);
+    EXPECT_EQ(one.depth_match_ratio, two.depth_match_ratio);
     EXPECT_LT((one.T_base_camera.matrix() - two.T_base_camera.matrix()).cwiseAbs().maxCoeff(), 1e-12);
   }
 }
