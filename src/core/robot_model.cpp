@@ -307,6 +307,8 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
         items.push_back({link->visual->geometry, link->visual->origin});
     }
     TriangleMesh coarse;
+    // The low-resolution renders' geometry is never finer than the calibration's.
+    const double coarse_error_m = std::max(options.coarse_mesh_error_m, options.mesh_simplification_m);
     for (const auto& item : items)
     {
       TriangleMesh part, coarse_part;
@@ -324,7 +326,6 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           const auto& c = static_cast<const urdf::Cylinder&>(g);
           part = makeCylinder(c.radius, c.length, options.cylinder_segments);
           // The coarse cylinder: as few sides as keep each chord within the coarse error of the surface.
-          const double coarse_error_m = std::max(options.coarse_mesh_error_m, options.mesh_simplification_m);
           if (coarse_error_m > 0.0 && coarse_error_m < c.radius)
           {
             const int sides = static_cast<int>(std::ceil(M_PI / std::acos(1.0 - coarse_error_m / c.radius)));
@@ -356,7 +357,7 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           }
           part.scale(Eigen::Vector3f(static_cast<float>(m.scale.x), static_cast<float>(m.scale.y),
                                      static_cast<float>(m.scale.z)));
-          coarse_part = simplifyMesh(part, std::max(options.coarse_mesh_error_m, options.mesh_simplification_m));
+          coarse_part = simplifyMesh(part, coarse_error_m);
           part = simplifyMesh(part, options.mesh_simplification_m);
           break;
         }
