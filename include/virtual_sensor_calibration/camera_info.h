@@ -59,6 +59,9 @@ struct IntrinsicsFit
 /// too few valid pixels, or a residual above `max_rms_px` (a cloud that does not follow a pinhole camera).
 IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, double max_rms_px = 1.0);
 
+/// Whether the cloud is an image of the camera: organized, of the intrinsics' width and height (a point per pixel).
+bool isImageOf(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& intrinsics);
+
 /// Throws InputError printing both sizes when an organized cloud's size differs from the intrinsics'.
 /// Unorganized clouds always pass. `what` names the inputs, e.g. "camera_info 'c.yaml' and cloud 'a.pcd'".
 void checkIntrinsicsMatchCloud(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud,

@@ -158,10 +158,7 @@ bool applyCorrections(const RobotModel& model, const ModelCorrections& c, const 
 // The last refinement can use every frame: each cloud is an image of the camera.
 bool refinable(const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& K)
 {
-  return std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) {
-    return f.cloud->isOrganized() && static_cast<int>(f.cloud->width) == K.width &&
-           static_cast<int>(f.cloud->height) == K.height;
-  });
+  return std::all_of(frames.begin(), frames.end(), [&](const CalibrationFrame& f) { return isImageOf(*f.cloud, K); });
 }
 
 std::string fmt(const char* format, double a, double b = 0.0)

@@ -321,6 +321,11 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
   return fit;
 }
 
+bool isImageOf(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K)
+{
+  return cloud.isOrganized() && static_cast<int>(cloud.width) == K.width && static_cast<int>(cloud.height) == K.height;
+}
+
 void checkIntrinsicsMatchCloud(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                const std::string& what)
 {

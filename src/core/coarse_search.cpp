@@ -1,4 +1,5 @@
 #include "pipeline.h"
+#include "virtual_sensor_calibration/camera_info.h"
 
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/sample_consensus/method_types.h>
@@ -42,9 +43,7 @@ public:
   RealDepth(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, const CameraIntrinsics& K_low)
     : cloud_(cloud), width_(K_low.width)
   {
-    const bool image = cloud.isOrganized() && static_cast<int>(cloud.width) == K.width &&
-                       static_cast<int>(cloud.height) == K.height;
-    if (!image)
+    if (!isImageOf(cloud, K))
     {
       depth_ = realDepthImage(cloud, K_low);
       return;

@@ -1,4 +1,5 @@
 #include "pipeline.h"
+#include "virtual_sensor_calibration/camera_info.h"
 #include "plane_model.h"
 
 #include <pcl/features/normal_3d.h>
@@ -163,8 +164,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
                                 robot_box_base.max() + Eigen::Vector3d::Constant(margin_m));
   // An organized cloud of the camera's size is an image: only the pixels inside the projection of the crop
   // box need a look, and neighbouring pixels give each point's normal.
-  const bool image = cloud->isOrganized() && static_cast<int>(cloud->width) == K.width &&
-                     static_cast<int>(cloud->height) == K.height;
+  const bool image = isImageOf(*cloud, K);
   int u0 = 0, v0 = 0, u1 = static_cast<int>(cloud->width) - 1, v1 = static_cast<int>(cloud->height) - 1;
   int stride = 1;  // pixels between the ones looked at, in both directions
   if (image)

@@ -6,6 +6,7 @@
 // mixed pixels count for little or nothing, whatever the sensor. Real pixels at depth discontinuities and the
 // model's own silhouette and depth steps are left out.
 #include "pipeline.h"
+#include "virtual_sensor_calibration/camera_info.h"
 
 #include <Eigen/Cholesky>
 
@@ -215,7 +216,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<DepthImage> renders(F);  // one a frame, for the frames rendered on several threads
   const int threads = threadCount(s.threads);
   const int render_threads = F == 1 ? threads : 1;  // several frames: one thread each
-  const int W = K.width, H = K.height;
+  const int W = K.width;
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
   // pixels first, and the stride keeps about projective_max_points per frame.
@@ -348,7 +349,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       std::vector<std::vector<double>> frame_rows(F);
       parallelFor(F, threads, [&](std::size_t f) {
         const auto& cloud = *frames[f].cloud;
-        if (!cloud.isOrganized() || static_cast<int>(cloud.width) != W || static_cast<int>(cloud.height) != H)
+        if (!isImageOf(cloud, K))
           return;
         DepthImage& image = renders[f];
         std::vector<Pair>& pairs_f = frame_pairs[f];
