@@ -469,6 +469,34 @@ TEST(Simplification, FewerTrianglesWithinTheErrorBound)
   EXPECT_EQ(simplifyMesh(box, 0.001).triangles.size(), box.triangles.size());
 }
 
+// A mesh as an STL file gives it, every triangle with corners of its own, simplifies as far as the same mesh welded:
+// without the welding the simplifier keeps every seam, and nearly every triangle.
+TEST(Simplification, SplitVerticesAreWeldedFirst)
+{
+  if (!meshSimplificationAvailable())
+    GTEST_SKIP() << "built without meshoptimizer";
+  const TriangleMesh dense = makeSphere(0.1, 60, 120);
+  TriangleMesh split;
+  for (const auto& t : dense.triangles)
+  {
+    const std::uint32_t first = static_cast<std::uint32_t>(split.vertices.size());
+    for (int k = 0; k < 3; ++k)
+      split.vertices.push_back(dense.vertices[t[static_cast<std::size_t>(k)]]);
+    split.triangles.push_back({first, first + 1, first + 2});
+  }
+  const TriangleMesh welded = weldVertices(split);
+  EXPECT_EQ(welded.vertices.size(), weldVertices(dense).vertices.size());
+  EXPECT_LT(welded.vertices.size(), split.vertices.size() / 4);
+  EXPECT_EQ(welded.triangles.size(), weldVertices(dense).triangles.size());
+  EXPECT_NEAR(welded.surfaceArea(), dense.surfaceArea(), 1e-6 * dense.surfaceArea());
+
+  const std::size_t from_split = simplifyMesh(split, 0.001).triangles.size();
+  const std::size_t from_welded = simplifyMesh(dense, 0.001).triangles.size();
+  EXPECT_LT(from_split, dense.triangles.size() / 10) << from_split << " of " << dense.triangles.size();
+  EXPECT_LT(from_split, 2 * from_welded) << from_split << " against " << from_welded;
+  EXPECT_NEAR(simplifyMesh(split, 0.001).surfaceArea(), dense.surfaceArea(), 0.02 * dense.surfaceArea());
+}
+
 int main(int argc, char** argv)
 {
   ::testing::InitGoogleTest(&argc, argv);

@@ -34,8 +34,13 @@ TriangleMesh makeSphere(double radius_m, int rings = 12, int segments = 24);
 double pointTriangleDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                              const Eigen::Vector3d& c);
 
+/// The mesh with each position one vertex: vertices at the same position (an STL file's, or a COLLADA file's split
+/// at its normals) become one, and triangles that then have a repeated corner are left out.
+TriangleMesh weldVertices(const TriangleMesh& mesh);
+
 /// The mesh with fewer triangles, within `max_error_m` of the original surface (meshoptimizer's simplifier,
-/// its error bound converted from the mesh's extent to metres); the mesh as it is when max_error_m <= 0 or
+/// its error bound converted from the mesh's extent to metres), its vertices welded first (weldVertices: the
+/// simplifier does not join surfaces across a seam of split vertices); the mesh as it is when max_error_m <= 0 or
 /// the package was built without meshoptimizer (meshSimplificationAvailable()).
 TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m);
 bool meshSimplificationAvailable();

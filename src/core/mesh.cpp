@@ -1,7 +1,9 @@
 #include "virtual_sensor_calibration/mesh.h"
 
+#include <array>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <vector>
 
 #ifdef VSC_HAVE_MESHOPTIMIZER
@@ -156,16 +158,46 @@ bool meshSimplificationAvailable()
 #endif
 }
 
-TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m)
+TriangleMesh weldVertices(const TriangleMesh& mesh)
+{
+  TriangleMesh out;
+  std::map<std::array<float, 3>, std::uint32_t> index;
+  std::vector<std::uint32_t> remap(mesh.vertices.size());
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i)
+  {
+    const Eigen::Vector3f& v = mesh.vertices[i];
+    const std::array<float, 3> key{v.x(), v.y(), v.z()};
+    const auto it = index.find(key);
+    if (it != index.end())
+      remap[i] = it->second;
+    else
+    {
+      remap[i] = static_cast<std::uint32_t>(out.vertices.size());
+      index.emplace(key, remap[i]);
+      out.vertices.push_back(v);
+    }
+  }
+  for (const auto& t : mesh.triangles)
+  {
+    const std::array<std::uint32_t, 3> r{remap[t[0]], remap[t[1]], remap[t[2]]};
+    if (r[0] != r[1] && r[1] != r[2] && r[0] != r[2])
+      out.triangles.push_back(r);
+  }
+  return out;
+}
+
+
+TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
 {
 #ifdef VSC_HAVE_MESHOPTIMIZER
-  if (!(max_error_m > 0.0) || mesh.triangles.size() < 64)
-    return mesh;
+  if (!(max_error_m > 0.0) || input.triangles.size() < 64)
+    return input;
+  const TriangleMesh mesh = weldVertices(input);
   const float* positions = mesh.vertices.front().data();
   const std::size_t stride = sizeof(Eigen::Vector3f);
   const float scale = meshopt_simplifyScale(positions, mesh.vertices.size(), stride);
   if (!(scale > 0.0f))
-    return mesh;
+    return input;
   std::vector<unsigned int> indices(mesh.triangles.size() * 3);
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
     for (int k = 0; k < 3; ++k)
@@ -176,7 +208,7 @@ TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m)
       meshopt_simplify(kept.data(), indices.data(), indices.size(), positions, mesh.vertices.size(), stride, 0,
                        static_cast<float>(max_error_m) / scale, 0, nullptr);
   if (count == 0 || count >= indices.size())
-    return mesh;
+    return input;
   // Only the vertices still used.
   TriangleMesh out;
   std::vector<std::uint32_t> remap(mesh.vertices.size(), UINT32_MAX);
@@ -194,7 +226,7 @@ TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m)
   return out;
 #else
   (void)max_error_m;
-  return mesh;
+  return input;
 #endif
 }
 

@@ -91,35 +91,6 @@ struct SurfaceField
   }
 };
 
-// Positions shared by several vertices (an unwelded mesh, as STL files are) become one vertex.
-TriangleMesh weld(const TriangleMesh& mesh)
-{
-  TriangleMesh out;
-  std::map<std::array<float, 3>, std::uint32_t> index;
-  std::vector<std::uint32_t> remap(mesh.vertices.size());
-  for (std::size_t i = 0; i < mesh.vertices.size(); ++i)
-  {
-    const Eigen::Vector3f& v = mesh.vertices[i];
-    const std::array<float, 3> key{v.x(), v.y(), v.z()};
-    const auto it = index.find(key);
-    if (it != index.end())
-      remap[i] = it->second;
-    else
-    {
-      remap[i] = static_cast<std::uint32_t>(out.vertices.size());
-      index.emplace(key, remap[i]);
-      out.vertices.push_back(v);
-    }
-  }
-  for (const auto& t : mesh.triangles)
-  {
-    const std::array<std::uint32_t, 3> r{remap[t[0]], remap[t[1]], remap[t[2]]};
-    if (r[0] != r[1] && r[1] != r[2] && r[0] != r[2])
-      out.triangles.push_back(r);
-  }
-  return out;
-}
-
 // Splits every edge longer than `max_edge_m` at its midpoint, in passes, until none is: a triangle with one,
 // two or three long edges becomes two, three or four. Midpoints are shared, so the mesh stays conforming.
 TriangleMesh splitLongEdges(const TriangleMesh& mesh, double max_edge_m)
@@ -363,7 +334,7 @@ RealisticWorld::RealisticWorld(std::shared_ptr<const RobotModel> model, const Re
   {
     const TriangleMesh& mesh = geometry[g].mesh;
     LinkGeometry world = geometry[g];
-    world.mesh = weld(mesh);
+    world.mesh = weldVertices(mesh);
     if (settings_.min_robot_triangles > 0)
       world.mesh = splitLongEdges(world.mesh, max_edge_m);
     const double share = total_area > 0.0 ? mesh.surfaceArea() / total_area : 1.0 / geometry.size();

@@ -99,6 +99,14 @@ bool switchOff(const std::string& list, vsc::sim::RealisticWorldSettings& w)
       s.axial_sigma_base_m = s.axial_sigma_quadratic_m = s.fixed_pattern_sigma_m = s.lateral_sigma_px = 0.0;
       s.depth_quantum_m = 0.0;
     }
+    else if (name == "axial_noise")
+      s.axial_sigma_base_m = s.axial_sigma_quadratic_m = 0.0;
+    else if (name == "depth_steps")
+      s.depth_quantum_m = 0.0;
+    else if (name == "fixed_pattern")
+      s.fixed_pattern_sigma_m = 0.0;
+    else if (name == "lateral_jitter")
+      s.lateral_sigma_px = 0.0;
     else if (name == "dropouts")
     {
       s.random_dropout = 0.0;
@@ -341,7 +349,8 @@ void usage()
                "             ../shared/data/real, skipped when absent)\n"
                "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
                "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
-               "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor]\n"
+               "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor; noise is\n"
+               "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
                "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
                "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
                "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
