@@ -3,6 +3,7 @@
 #include "test_util.h"
 
 #include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/virtual_sensor.h"
 
 #include <gtest/gtest.h>
 
@@ -635,6 +636,58 @@ TEST(LinkGeometry, CoarseCylindersHaveFewerSidesWithinTheCoarseError)
   options.coarse_mesh_error_m = 0.0;
   EXPECT_TRUE(geometryOf(*RobotModel::fromUrdfString(urdf, options), "wide")->coarse_mesh.empty())
       << "no coarse error, no coarse mesh";
+}
+
+// A mesh visual gets a copy for the virtual scans, simplified to scan_mesh_error_m: between the calibration's mesh
+// and the coarse one, on the same surface. Boxes, cylinders and spheres are scanned as they are.
+TEST(LinkGeometry, MeshesGetAScanCopyWithinTheScanError)
+{
+  if (!meshSimplificationAvailable())
+    GTEST_SKIP() << "built without meshoptimizer";
+  const double radius = 0.1;
+  const TriangleMesh sphere = makeSphere(radius, 80, 160);
+  std::vector<vsc_test::Tri> tris;  // as an STL file holds it: every triangle with corners of its own
+  for (const auto& t : sphere.triangles)
+    tris.push_back({sphere.vertices[t[0]], sphere.vertices[t[1]], sphere.vertices[t[2]]});
+  TempDir dir;
+  writeFile(dir.file("ball.stl"), vsc_test::binaryStl(tris));
+  const std::string urdf = robot(urdfLink("base") + urdfLink("ball", meshVisual("file://" + dir.file("ball.stl"))) +
+                                 urdfLink("cyl", R"(<visual><geometry><cylinder radius="0.06" length="0.2"/></geometry></visual>)") +
+                                 urdfJoint("jb", "fixed", "base", "ball") + urdfJoint("jc", "fixed", "base", "cyl"));
+  RobotModelOptions options;
+  options.mesh_simplification_m = 0.0002;
+  const auto model = RobotModel::fromUrdfString(urdf, options);
+  const LinkGeometry* ball = geometryOf(*model, "ball");
+  ASSERT_NE(ball, nullptr);
+  ASSERT_FALSE(ball->scan_mesh.empty());
+  ASSERT_FALSE(ball->coarse_mesh.empty());
+  EXPECT_LT(ball->scan_mesh.triangles.size(), ball->mesh.triangles.size() / 2);
+  EXPECT_GT(ball->scan_mesh.triangles.size(), ball->coarse_mesh.triangles.size());
+  double worst = 0.0;
+  for (const auto& v : ball->scan_mesh.vertices)
+    worst = std::max(worst, std::abs(v.norm() - radius));
+  EXPECT_LT(worst, 2.0 * options.scan_mesh_error_m);  // meshoptimizer's metric, with a factor for the curvature
+  EXPECT_NEAR(ball->scan_mesh.surfaceArea(), ball->mesh.surfaceArea(), 0.02 * ball->mesh.surfaceArea());
+  EXPECT_TRUE(geometryOf(*model, "cyl")->scan_mesh.empty()) << "a cylinder is scanned as it is";
+
+  // A scan renders the scan copy, a refinement the calibration's mesh.
+  const PosedRobot posed = model->forwardKinematics(JointPositions{});
+  TriangleScene scan, full;
+  scan.addRobot(*model, posed, MeshDetail::Scan);
+  full.addRobot(*model, posed);
+  auto sceneOf = [&](const TriangleMesh& ball_mesh) {  // the scene's count leaves out degenerate triangles
+    TriangleScene s;
+    s.add(ball_mesh, Eigen::Isometry3f::Identity(), 0);
+    s.add(geometryOf(*model, "cyl")->mesh, Eigen::Isometry3f::Identity(), 0);
+    return s.size();
+  };
+  EXPECT_EQ(scan.size(), sceneOf(ball->scan_mesh));
+  EXPECT_EQ(full.size(), sceneOf(ball->mesh));
+  EXPECT_LT(scan.size(), full.size() / 2);
+
+  options.scan_mesh_error_m = 0.0;
+  EXPECT_TRUE(geometryOf(*RobotModel::fromUrdfString(urdf, options), "ball")->scan_mesh.empty())
+      << "no scan error, no scan copy";
 }
 
 TEST(LinkGeometry, CollisionGeometryOption)

@@ -38,6 +38,10 @@ struct RobotModelOptions
   /// more at 1 m) use the meshes simplified further, and cylinders of fewer sides, to this geometric error (m); 0:
   /// the same geometry.
   double coarse_mesh_error_m = 0.003;
+  /// The virtual scans of the ICP stage (a pixel of 5 mm or more at 1 m, downsampled to 1 cm) use the meshes
+  /// simplified to this geometric error (m); the last refinement, which makes the result, renders them as
+  /// mesh_simplification_m leaves them. 0: the same meshes. Boxes, cylinders and spheres are scanned as they are.
+  double scan_mesh_error_m = 0.001;
 };
 
 /// The geometry of one link (all its visuals, their origins and scales applied), in the link frame.
@@ -48,6 +52,9 @@ struct LinkGeometry
   TriangleMesh mesh;
   /// The same surface within RobotModelOptions::coarse_mesh_error_m; empty when that has no fewer triangles.
   TriangleMesh coarse_mesh;
+  /// The same surface within RobotModelOptions::scan_mesh_error_m, for the virtual scans; empty when that has no
+  /// fewer triangles.
+  TriangleMesh scan_mesh;
 };
 
 /// A posed robot: link transforms and the geometry bounding box, all in the base frame.

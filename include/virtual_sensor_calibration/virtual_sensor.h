@@ -53,6 +53,14 @@ struct CameraIntrinsics
 };
 
 /// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
+/// Which of a link's meshes a render takes (see LinkGeometry).
+enum class MeshDetail
+{
+  Full,    ///< LinkGeometry::mesh: the last refinement, the depth images that score a result
+  Scan,    ///< LinkGeometry::scan_mesh where there is one: the virtual scans of the ICP stage
+  Coarse,  ///< LinkGeometry::coarse_mesh where there is one: renders of a pixel of a centimetre or more
+};
+
 struct TriangleScene
 {
   std::vector<Eigen::Vector3f> v0, v1, v2;  ///< triangle corners, base frame
@@ -61,9 +69,8 @@ struct TriangleScene
 
   void clear();
   void add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int tag);
-  /// The posed robot: every link's geometry, tagged with its link index. `coarse`: the coarse meshes
-  /// (LinkGeometry::coarse_mesh), for renders of a pixel of a centimetre or more.
-  void addRobot(const RobotModel& model, const PosedRobot& posed, bool coarse = false);
+  /// The posed robot: every link's geometry, tagged with its link index, in the detail given.
+  void addRobot(const RobotModel& model, const PosedRobot& posed, MeshDetail detail = MeshDetail::Full);
   std::size_t size() const { return tag.size(); }
 };
 

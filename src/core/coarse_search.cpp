@@ -149,7 +149,7 @@ public:
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
       real_.emplace_back(*frames[f].cloud, intrinsics, K_);
-      scenes_[f].addRobot(model, posed[f], true);
+      scenes_[f].addRobot(model, posed[f], MeshDetail::Coarse);
     }
   }
   Agreement agreement(const Eigen::Isometry3d& T) { return agreement(T, render_); }
@@ -552,7 +552,7 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
   for (std::size_t f = 0; f < F; ++f)
   {
     real[f] = depthRange(realDepthImage(*frames[f].cloud, K), W, H);
-    scenes[f].addRobot(model, posed[f], true);
+    scenes[f].addRobot(model, posed[f], MeshDetail::Coarse);
     centre += T_guess.inverse() * posed[f].bounds_base.center();
   }
   centre /= static_cast<double>(F);

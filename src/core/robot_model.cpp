@@ -306,12 +306,13 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
       if (items.empty() && link->visual && link->visual->geometry)
         items.push_back({link->visual->geometry, link->visual->origin});
     }
-    TriangleMesh coarse;
-    // The low-resolution renders' geometry is never finer than the calibration's.
+    TriangleMesh coarse, scan;
+    // The low-resolution renders' geometry and the scans' are never finer than the calibration's.
     const double coarse_error_m = std::max(options.coarse_mesh_error_m, options.mesh_simplification_m);
+    const double scan_error_m = std::max(options.scan_mesh_error_m, options.mesh_simplification_m);
     for (const auto& item : items)
     {
-      TriangleMesh part, coarse_part;
+      TriangleMesh part, coarse_part, scan_part;
       const urdf::Geometry& g = *item.geometry;
       switch (g.type)
       {
@@ -358,6 +359,7 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           part.scale(Eigen::Vector3f(static_cast<float>(m.scale.x), static_cast<float>(m.scale.y),
                                      static_cast<float>(m.scale.z)));
           coarse_part = simplifyMesh(part, coarse_error_m);
+          scan_part = simplifyMesh(part, scan_error_m);
           part = simplifyMesh(part, options.mesh_simplification_m);
           break;
         }
@@ -366,9 +368,12 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
       }
       lg.mesh.append(part, toIsometry(item.origin).cast<float>());
       coarse.append(coarse_part.triangles.empty() ? part : coarse_part, toIsometry(item.origin).cast<float>());
+      scan.append(scan_part.triangles.empty() ? part : scan_part, toIsometry(item.origin).cast<float>());
     }
     if (coarse.triangles.size() < lg.mesh.triangles.size())
       lg.coarse_mesh = std::move(coarse);
+    if (scan.triangles.size() < lg.mesh.triangles.size())
+      lg.scan_mesh = std::move(scan);
     if (!lg.mesh.empty())
       model->geometry_.push_back(std::move(lg));
   }

@@ -105,12 +105,19 @@ void TriangleScene::add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_bas
   }
 }
 
-void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed, bool coarse)
+void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed, MeshDetail detail)
 {
   const auto& geometry = model.geometry();
   for (std::size_t g = 0; g < geometry.size(); ++g)
-    add(coarse && !geometry[g].coarse_mesh.empty() ? geometry[g].coarse_mesh : geometry[g].mesh,
-        posed.T_base_geometry[g], geometry[g].link_index);
+  {
+    const LinkGeometry& lg = geometry[g];
+    const TriangleMesh* mesh = &lg.mesh;
+    if (detail == MeshDetail::Coarse && !lg.coarse_mesh.empty())
+      mesh = &lg.coarse_mesh;
+    else if (detail == MeshDetail::Scan && !lg.scan_mesh.empty())
+      mesh = &lg.scan_mesh;
+    add(*mesh, posed.T_base_geometry[g], lg.link_index);
+  }
 }
 
 namespace
@@ -309,7 +316,7 @@ void VirtualSensor::scan(const PosedRobot& posed, const Eigen::Isometry3d& T_bas
 void VirtualSensor::scanVisible(const PosedRobot& posed, const Eigen::Isometry3d& T_base_camera, VirtualScan& out)
 {
   scene_.clear();
-  scene_.addRobot(model_, posed);
+  scene_.addRobot(model_, posed, MeshDetail::Scan);
   renderDepth(scene_, render_intrinsics_, T_base_camera, true, depth_, threads_);
   out.points.clear();
   out.link_index.clear();

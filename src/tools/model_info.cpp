@@ -38,17 +38,21 @@ int main(int argc, char** argv)
   }
   std::cout << "robot '" << model->name() << "', base frame '" << model->baseFrame() << "', " << model->linkNames().size()
             << " links, " << model->activeJointNames().size() << " active joints\n";
-  std::size_t vertices = 0, coarse = 0;
+  std::size_t vertices = 0, coarse = 0, scan = 0;
   for (const auto& g : model->geometry())
   {
     vertices += g.mesh.vertices.size();
     const std::size_t n_coarse = g.coarse_mesh.empty() ? g.mesh.triangles.size() : g.coarse_mesh.triangles.size();
+    const std::size_t n_scan = g.scan_mesh.empty() ? g.mesh.triangles.size() : g.scan_mesh.triangles.size();
     coarse += n_coarse;
-    std::printf("  mesh %-12s %6zu triangles %6zu vertices  area %.4f m^2  (coarse: %zu triangles)\n", g.link.c_str(),
-                g.mesh.triangles.size(), g.mesh.vertices.size(), g.mesh.surfaceArea(), n_coarse);
+    scan += n_scan;
+    std::printf("  mesh %-12s %6zu triangles %6zu vertices  area %.4f m^2  (scans: %zu, coarse: %zu triangles)\n",
+                g.link.c_str(), g.mesh.triangles.size(), g.mesh.vertices.size(), g.mesh.surfaceArea(), n_scan, n_coarse);
   }
-  std::printf("  total %zu triangles, %zu vertices; the low-resolution renders use %zu (coarse_mesh_error_m %.3f m)\n",
-              model->triangleCount(), vertices, coarse, vsc::RobotModelOptions().coarse_mesh_error_m);
+  const vsc::RobotModelOptions defaults;
+  std::printf("  total %zu triangles, %zu vertices; the virtual scans use %zu (scan_mesh_error_m %.3f m), the "
+              "low-resolution renders %zu (coarse_mesh_error_m %.3f m)\n",
+              model->triangleCount(), vertices, scan, defaults.scan_mesh_error_m, coarse, defaults.coarse_mesh_error_m);
 
   const std::vector<std::pair<std::string, std::vector<double>>> configs = {
       {"zero", {0, 0, 0, 0, 0, 0, 0}},
