@@ -218,13 +218,16 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   const int render_threads = F == 1 ? threads : 1;  // several frames: one thread each
   const int W = K.width;
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
-  // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render counts the model's
-  // pixels first, and the stride keeps about projective_max_points per frame.
+  // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render of the coarse meshes
+  // counts the model's pixels first, and the stride keeps about projective_max_points per frame.
   int model_pixels = 0;
   std::vector<PixelBox> boxes(F);  // each frame's model, in the sensor's pixels
+  TriangleScene coarse;
   for (std::size_t f = 0; f < F; ++f)
   {
-    renderDepth(scenes[f], K.strided(4), T_init, true, render);
+    coarse.clear();
+    coarse.addRobot(model, posed[f], MeshDetail::Coarse);
+    renderDepth(coarse, K.strided(4), T_init, true, render);
     const PixelBox b = modelBox(render);
     if (!b.empty())
       boxes[f] = {4 * b.u0, 4 * b.v0, 4 * b.u1 + 3, 4 * b.v1 + 3};
