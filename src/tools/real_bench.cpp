@@ -335,6 +335,11 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
       const auto t0 = std::chrono::steady_clock::now();
       joint = calibrator.calibrate(all, perturb(T_centre, level.distance_m, level.angle_rad, rng));
       joint_ms = msSince(t0);
+      if (options.verbose)
+        std::fprintf(stderr, "real %s all %zu frames: %s, %.0f ms, %d hypotheses, %.2f mm from %s%s%s\n", level.name,
+                     all.size(), joint.converged ? "accepted" : "rejected", joint_ms, joint.hypotheses,
+                     displacementMm(frames, joint.T_base_camera, T_centre), centre_name.c_str(),
+                     joint.converged ? "" : ": ", joint.reason.c_str());
     }
     const double joint_residual = residualMm(frames, joint.T_base_camera);
     Json from_reference;
