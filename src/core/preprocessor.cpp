@@ -20,6 +20,8 @@ namespace virtual_sensor_calibration
 {
 namespace
 {
+constexpr double kSlabToleranceM = 0.001;
+
 template <typename PointT>
 void downsample(const typename pcl::PointCloud<PointT>::ConstPtr& in, const pcl::IndicesPtr& indices,
                 const PreprocessSettings& s, pcl::PointCloud<PointT>& out)
@@ -167,9 +169,11 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   const bool image = isImageOf(*cloud, K);
   int u0 = 0, v0 = 0, u1 = static_cast<int>(cloud->width) - 1, v1 = static_cast<int>(cloud->height) - 1;
   int stride = 1;  // pixels between the ones looked at, in both directions
+  // The box's depth range seen from the camera (the range of its corners): a pixel outside it is outside the box.
+  float z_lo = -std::numeric_limits<float>::infinity(), z_hi = std::numeric_limits<float>::infinity();
   if (image)
   {
-    double z_far = 0.0;
+    double z_near = std::numeric_limits<double>::infinity(), z_far = 0.0;
     const Eigen::Isometry3d T_camera_base = T_base_camera.inverse();
     double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
     bool all_in_front = true;
@@ -183,6 +187,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       }
       const double u = K.fx * p.x() / p.z() + K.cx, v = K.fy * p.y() / p.z() + K.cy;
       umin = std::min(umin, u), umax = std::max(umax, u), vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+      z_near = std::min(z_near, p.z());
       z_far = std::max(z_far, p.z());
     }
     // The downsampling keeps one point per leaf: two pixels a leaf along each axis, even at the far side of the
@@ -195,6 +200,8 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       u1 = std::min(u1, static_cast<int>(std::ceil(umax)));
       v0 = std::max(v0, static_cast<int>(std::floor(vmin)));
       v1 = std::min(v1, static_cast<int>(std::ceil(vmax)));
+      z_lo = static_cast<float>(z_near - kSlabToleranceM);  // room for the crop box's float arithmetic
+      z_hi = static_cast<float>(z_far + kSlabToleranceM);
     }
   }
   // Finite and in range: indices into the cloud, not a copy.
@@ -213,9 +220,12 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   {
     for (int v = v0; v <= v1; v += stride)
       for (int u = u0; u <= u1; u += stride)
-        if (std::isfinite((*cloud)[static_cast<std::size_t>(v) * cloud->width + u].z) &&
-            !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction))
+      {
+        const float z = (*cloud)[static_cast<std::size_t>(v) * cloud->width + u].z;
+        if (z >= z_lo && z <= z_hi &&  // also false for NaN
+            (s.edge_radius_px <= 0 || !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction)))
           consider(static_cast<std::size_t>(v) * cloud->width + u);
+      }
   }
   else
     for (std::size_t i = 0; i < cloud->size(); ++i)
