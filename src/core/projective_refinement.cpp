@@ -23,6 +23,8 @@ namespace
 constexpr double kTukeyC = 4.685;  // 95 % efficiency for Gaussian residuals
 constexpr double kMadToSigma = 1.4826;
 constexpr double kSignificanceSigmas = 2.0;
+// The stretch of a pose step in a steady sequence (see refineProjective).
+constexpr double kMaxStretch = 3.0, kStretchCosine = 0.9, kStretchRatioMin = 0.2, kStretchRatioMax = 0.8;
 struct Pair
 {
   Eigen::Vector3d source, target, normal;
@@ -79,6 +81,7 @@ double pairWeight(const Pair& q)
 }
 using MatX = Eigen::MatrixXd;
 using VecX = Eigen::VectorXd;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
 /// Per group (a link over all frames): its share of the normal equations, sum w J J^T and sum w r J.
 using Groups = std::map<long, std::pair<MatX, VecX>>;
 
@@ -322,6 +325,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<char> insignificant(N, 0);
   for (int pass = 0; pass < kMaxPasses; ++pass)
   {
+    Vec6 previous_step = Vec6::Zero();  // the last step as solved, before any stretch
+    bool stretched = false;
     for (int it = 0; it < s.projective_iterations; ++it)
     {
       const Eigen::Isometry3d T = out.T_base_camera;
@@ -529,6 +534,27 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       VecX x = solver.solve(rhs);
       if (solver.info() != Eigen::Success || !x.allFinite())
         return out;
+      // Where the steps shrink by a steady ratio, each going the same part of the way (the robust weights and the
+      // pairs along the rays follow the pose), the rest of the way is taken at once: the step is stretched by
+      // 1 / (1 - ratio), at most kMaxStretch times, after a step that was not. Only the pose, while nothing else is
+      // estimated.
+      bool pose_only = true;
+      for (int k = kExtra; k < N; ++k)
+        pose_only = pose_only && priorWeight(k) >= kHeld;
+      const Vec6 raw_step = x.head<6>();
+      if (pose_only && !stretched && it > 0 && previous_step.squaredNorm() > 0.0 && raw_step.squaredNorm() > 0.0)
+      {
+        const double ratio = raw_step.dot(previous_step) / previous_step.squaredNorm();
+        const double cosine = raw_step.dot(previous_step) / (raw_step.norm() * previous_step.norm());
+        if (cosine > kStretchCosine && ratio > kStretchRatioMin && ratio < kStretchRatioMax)
+        {
+          x.head<6>() *= std::min(kMaxStretch, 1.0 / (1.0 - ratio));
+          stretched = true;
+        }
+      }
+      else
+        stretched = false;
+      previous_step = raw_step;
       if (any_gated)
       {
         const MatX posterior = solver.solve(MatX::Identity(N, N));
