@@ -52,15 +52,15 @@ struct CameraIntrinsics
   }
 };
 
-/// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
 /// Which of a link's meshes a render takes (see LinkGeometry).
 enum class MeshDetail
 {
-  Full,    ///< LinkGeometry::mesh: the last refinement, the depth images that score a result
+  Full,    ///< LinkGeometry::mesh: the last refinement, and the renders a result is shown or scored on
   Scan,    ///< LinkGeometry::scan_mesh where there is one: the virtual scans of the ICP stage
   Coarse,  ///< LinkGeometry::coarse_mesh where there is one: renders of a pixel of a centimetre or more
 };
 
+/// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
 struct TriangleScene
 {
   std::vector<Eigen::Vector3f> v0, v1, v2;  ///< triangle corners, base frame

@@ -186,7 +186,6 @@ TriangleMesh weldVertices(const TriangleMesh& mesh)
   return out;
 }
 
-
 TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
 {
 #ifdef VSC_HAVE_MESHOPTIMIZER
