@@ -211,6 +211,9 @@ const CameraIntrinsics& Calibrator::intrinsics() const { return impl_->intrinsic
 
 namespace
 {
+// A good solution whose rendered robot agrees with this much of the real depth image has found the robot: the
+// search stops there, however noisy the sensor's depths (its residual then says little).
+constexpr double kSettledDepthMatch = 0.8;
 // Two solutions this close end in the same basin.
 constexpr double kSameEndM = 0.01;
 constexpr double kSameEndRad = 1.0 * kDegToRad;
@@ -498,8 +501,9 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     std::vector<double> wide = r.correspondence_schedule_m;
     if (wide.empty() || wide.front() < 0.15)
       wide.insert(wide.begin(), 0.15);
-    // The search stops at a good solution with a low residual, or at the second good solution that ends where
-    // an earlier one did: two starts that meet have found the basin, whatever the sensor's noise.
+    // The search stops at a good solution with a low residual or a depth image that agrees (kSettledDepthMatch), or
+    // at the second good solution that ends where an earlier one did: two starts that meet have found the basin,
+    // whatever the sensor's noise.
     std::vector<Eigen::Isometry3d> good_ends;
     bool done = false;
     // One kind of hypothesis: made (timed with the registration), then tried until the search is done.
@@ -530,7 +534,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
           best = std::move(candidate);
           best_good = candidate_good;
         }
-        done = met || (best_good && best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m);
+        done = met || (best_good && (best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m ||
+                                     best.agreement.match_ratio >= kSettledDepthMatch));
       }
     };
     // Best first, each kind made only when the ones before have not settled it: the robot's templates slid over
