@@ -325,7 +325,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
       return sol;
     }
     if (pass == 0 && evaluate_start)
-      sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
+      sol.initial_fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m, false);
     if (first_schedule.empty())
     {
       ms.registration += msSince(t0);
@@ -592,7 +592,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   {
     const double gate_m = std::max(settings_.quality.inlier_distance_m, 2.0 * settings_.preprocess.voxel_leaf_m);
     const double at_guess =
-        evaluateFit(*best.source, best.target, best.tree, T_base_camera_guess, settings_.quality, gate_m).truncated_cost;
+        evaluateFit(*best.source, best.target, best.tree, T_base_camera_guess, settings_.quality, gate_m, false)
+            .truncated_cost;
     result.consistent = !(best.fit.truncated_cost > at_guess * 1.05 + 1e-9);
     if (!result.consistent)
       result.reason = fmt("the residual got worse than at the initial guess (%.2f mm vs %.2f mm truncated RMS)",

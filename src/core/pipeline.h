@@ -67,9 +67,11 @@ struct FitStatistics
   Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
+/// The fit of the real points, seen through T_base_camera, to the virtual ones. Without `coverage_and_information`
+/// the statistics leave out the coverage and the information matrix (0), which need the most searches.
 FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPtr& target_base,
                           const RegTree::Ptr& target_tree, const Eigen::Isometry3d& T_base_camera,
-                          const QualitySettings& quality, double gate_m);
+                          const QualitySettings& quality, double gate_m, bool coverage_and_information = true);
 
 Observability analyseObservability(const Eigen::Matrix<double, 6, 6>& information, double weak_ratio);
 

@@ -185,7 +185,7 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
 
 FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPtr& target_base,
                           const RegTree::Ptr& target_tree, const Eigen::Isometry3d& T_base_camera,
-                          const QualitySettings& q, double gate_m)
+                          const QualitySettings& q, double gate_m, bool coverage_and_information)
 {
   FitStatistics st;
   st.points = static_cast<int>(source_camera.size());
@@ -198,7 +198,7 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
   std::vector<float> dist_sq(1);
   SearchIndices near;
   std::vector<float> near_sq;
-  std::vector<char> target_hit(target_base->size(), 0);
+  std::vector<char> target_hit(coverage_and_information ? target_base->size() : 0, 0);
   double sum_sq = 0.0, cost = 0.0;
   std::vector<Eigen::Matrix<double, 6, 1>> rows;
   rows.reserve(source_camera.size());
@@ -221,6 +221,8 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
     {
       ++st.inliers;
       sum_sq += r * r;
+      if (!coverage_and_information)
+        continue;
       // Every virtual point within the inlier distance is matched, not only the nearest: the coverage is then
       // a fraction of the visible surface whatever the two clouds' densities (a camera of 4x the pixels renders
       // a denser virtual scan than the real points that are kept).
@@ -235,8 +237,11 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
   }
   st.truncated_cost = cost / static_cast<double>(st.points);
   if (st.inliers > 0)
-  {
     st.rmse_m = std::sqrt(sum_sq / st.inliers);
+  if (!coverage_and_information)
+    return st;
+  if (st.inliers > 0)
+  {
     centroid /= st.inliers;
     double radius_sq = 0.0;
     for (const auto& p : inlier_points)
