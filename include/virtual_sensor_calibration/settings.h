@@ -47,7 +47,7 @@ struct RegistrationSettings
   std::vector<double> correspondence_schedule_m{0.06, 0.025, 0.012};  ///< the start hypotheses add 0.15 in front
   double point_to_plane_below_m = 0.07;  ///< stages with a wider correspondence distance use point-to-point
   int max_iterations_per_stage = 12;
-  double transformation_epsilon = 1e-9;  ///< squared translation change that ends a stage, m^2
+  double transformation_epsilon = 1e-8;  ///< squared translation change that ends a stage, m^2 (0.1 mm)
   double max_normal_angle_rad = 1.05;  ///< correspondence rejection by normal compatibility (0 = off)
   double trim_ratio = 0.9;  ///< keep this fraction of the closest correspondences (1 = off)
   /// Last refinement: real pixels paired with the model rendered along the same ray, robustly reweighted

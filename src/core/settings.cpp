@@ -182,6 +182,7 @@ CalibrationSettings CalibrationSettings::paperPipeline()
   s.registration.method = IcpMethod::PointToPoint;
   s.registration.correspondence_schedule_m = {0.05};
   s.registration.max_iterations_per_stage = 100;
+  s.registration.transformation_epsilon = 1e-9;  // its ICP is the result: it runs to convergence
   s.registration.max_normal_angle_rad = 0.0;
   s.registration.trim_ratio = 1.0;
   s.registration.projective_refinement = false;
