@@ -200,8 +200,6 @@ FitStatistics evaluateFit(const RegCloud& source_camera, const RegCloud::ConstPt
   std::vector<float> near_sq;
   std::vector<char> target_hit(coverage_and_information ? target_base->size() : 0, 0);
   double sum_sq = 0.0, cost = 0.0;
-  std::vector<Eigen::Matrix<double, 6, 1>> rows;
-  rows.reserve(source_camera.size());
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> inlier_points, inlier_normals;
   for (const auto& sp : source_camera)
