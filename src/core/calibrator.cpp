@@ -311,6 +311,12 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     ms.preprocess += side.preprocess;
     ms.registration += side.registration;
   };
+  // Where the last refinement follows, the ICP only has to bring the pose into its reach, and the refinement uses
+  // every pixel of every frame: the ICP of k frames takes every k-th of their real points (the frames' points are
+  // put together frame by frame, so each frame gives its share), about as many as one frame gives. The checks use
+  // them all.
+  const std::size_t icp_stride = r.projective_refinement && refinable(frames, K) ? frames.size() : 1;
+  RegCloud::Ptr icp_source = sol.source;
   for (int pass = 0; pass <= max_rescans; ++pass)
   {
     // The real cloud is cropped again only when the estimate has moved enough to change what the crop keeps.
@@ -318,6 +324,12 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     const bool recrop = pass == 0 || pass == 1 || moved.translation().norm() > 0.01 ||
                         Eigen::AngleAxisd(moved.linear()).angle() > 0.01;
     prepare(frames, posed, recrop, pass == 0 ? first_margin_m : s.preprocess.crop_margin_m);
+    if (recrop && icp_stride > 1)
+    {
+      icp_source.reset(new RegCloud);
+      for (std::size_t i = 0; i < sol.source->size(); i += icp_stride)
+        icp_source->push_back((*sol.source)[i]);
+    }
     auto t0 = Clock::now();
     if (sol.target->size() < 10 || sol.source->size() < 10)
     {
@@ -332,7 +344,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
       break;
     }
     const std::vector<double> fine{r.correspondence_schedule_m.back()};
-    const AlignOutcome out = alignIcp(sol.source, sol.target, tree, sol.T, r, pass == 0 ? first_schedule : fine);
+    const AlignOutcome out = alignIcp(icp_source, sol.target, tree, sol.T, r, pass == 0 ? first_schedule : fine);
     ms.registration += msSince(t0);
     if (!out.ok)
       return sol;
