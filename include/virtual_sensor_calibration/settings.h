@@ -70,8 +70,10 @@ struct RegistrationSettings
   double joint_offset_prior_rad = 0.005;
   int projective_max_points = 5000;  ///< pixels per frame, a regular grid over the model's image
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
-  double rescan_translation_tolerance_m = 0.0003;
-  double rescan_rotation_tolerance_rad = 0.0005;
+  /// The outer loop stops at a step below both. The last refinement takes the pose on from there: a re-scan moves a
+  /// noisy cloud's ICP by about a millimetre either way, and tighter bounds only add re-scans (docs/BENCHMARKS.md).
+  double rescan_translation_tolerance_m = 0.002;
+  double rescan_rotation_tolerance_rad = 0.00175;
   bool grid_search = true;  ///< nearest neighbours from nanoflann KD-trees (exact within each stage's distance); false: PCL's kd-tree
   double search_epsilon = 0.0;  ///< kd-tree only: approximate neighbours within (1 + this) of the nearest
   bool start_search = true;  ///< refine the guess by a depth-image search before ICP
