@@ -721,8 +721,12 @@ int main(int argc, char** argv)
     const vsc::CalibrationResult r = calibrator.calibrate(frames, T_guess);
     const Errors e = multi.add(r, T_true);
     std::vector<Errors> singles;
+    std::vector<vsc::CalibrationResult> single_results;
     for (const auto& frame : frames)
-      singles.push_back(single_all.add(calibrator.calibrate({frame}, T_guess), T_true));
+    {
+      single_results.push_back(calibrator.calibrate({frame}, T_guess));
+      singles.push_back(single_all.add(single_results.back(), T_true));
+    }
     const auto best = std::min_element(singles.begin(), singles.end(),
                                        [](const Errors& a, const Errors& b) { return a.t_mm < b.t_mm; });
     best_single_t.push_back(best->t_mm);
@@ -742,6 +746,10 @@ int main(int argc, char** argv)
                    r.converged ? "converged" : "rejected:", r.reason.c_str());
       for (const auto& x : singles)
         std::fprintf(stderr, " %.2f", x.t_mm);
+      std::fprintf(stderr, "\n  joint %.1f ms (%d iterations, %d rescans, %d hypotheses); single frames (ms, iterations,"
+                           " hypotheses):", r.ms.total, r.iterations, r.rescans, r.hypotheses);
+      for (const auto& x : single_results)
+        std::fprintf(stderr, " %.1f/%d/%d", x.ms.total, x.iterations, x.hypotheses);
       std::fprintf(stderr, "\n");
     }
     std::cerr << "bench: multi-frame group " << g + 1 << "/" << groups << "\r" << std::flush;
