@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cmath>
 #include <future>
+#include <limits>
 #include <numeric>
 #include <sstream>
 
@@ -315,8 +316,10 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   // every pixel of every frame: the ICP of k frames takes every k-th of their real points (the frames' points are
   // put together frame by frame, so each frame gives its share), about as many as one frame gives. The checks use
   // them all.
-  const std::size_t icp_stride = r.projective_refinement && refinable(frames, K) ? frames.size() : 1;
+  const bool refinement_follows = r.projective_refinement && refinable(frames, K);
+  const std::size_t icp_stride = refinement_follows ? frames.size() : 1;
   RegCloud::Ptr icp_source = sol.source;
+  double last_moved_m = std::numeric_limits<double>::infinity();  // the last re-scan's step at the robot
   for (int pass = 0; pass <= max_rescans; ++pass)
   {
     // The real cloud is cropped again only when the estimate has moved enough to change what the crop keeps.
@@ -351,11 +354,26 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     sol.iterations += out.iterations;
     sol.fitness = out.fitness;
     const Eigen::Isometry3d delta = sol.T.inverse() * out.T_base_camera;
+    // The step at the robot: how far it moved the real points (RMS).
+    double moved_sq = 0.0;
+    for (const auto& q : *icp_source)
+    {
+      const Eigen::Vector3d p(q.x, q.y, q.z);
+      moved_sq += (out.T_base_camera * p - sol.T * p).squaredNorm();
+    }
+    const double moved_m = std::sqrt(moved_sq / static_cast<double>(std::max<std::size_t>(1, icp_source->size())));
     sol.T = out.T_base_camera;
     sol.rescans = pass;
     if (delta.translation().norm() < r.rescan_translation_tolerance_m &&
         Eigen::AngleAxisd(delta.linear()).angle() < r.rescan_rotation_tolerance_rad)
       break;
+    // Re-scans whose steps at the robot no longer shrink do not converge: frames that disagree (the model's error
+    // differs from view to view) pull the correspondences back and forth. The last refinement, which weighs every
+    // pixel robustly, takes the pose on from there.
+    if (refinement_follows && pass >= 2 && moved_m >= last_moved_m)
+      break;
+    if (pass >= 1)
+      last_moved_m = moved_m;
   }
   auto t0 = Clock::now();
   const std::vector<CalibrationFrame>* checked_frames = &frames;
