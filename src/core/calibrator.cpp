@@ -353,27 +353,29 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
       return sol;
     sol.iterations += out.iterations;
     sol.fitness = out.fitness;
-    const Eigen::Isometry3d delta = sol.T.inverse() * out.T_base_camera;
-    // The step at the robot: how far it moved the real points (RMS).
-    double moved_sq = 0.0;
-    for (const auto& q : *icp_source)
-    {
-      const Eigen::Vector3d p(q.x, q.y, q.z);
-      moved_sq += (out.T_base_camera * p - sol.T * p).squaredNorm();
-    }
-    const double moved_m = std::sqrt(moved_sq / static_cast<double>(std::max<std::size_t>(1, icp_source->size())));
+    const Eigen::Isometry3d T_before = sol.T;
+    const Eigen::Isometry3d delta = T_before.inverse() * out.T_base_camera;
     sol.T = out.T_base_camera;
     sol.rescans = pass;
     if (delta.translation().norm() < r.rescan_translation_tolerance_m &&
         Eigen::AngleAxisd(delta.linear()).angle() < r.rescan_rotation_tolerance_rad)
       break;
-    // Re-scans whose steps at the robot no longer shrink do not converge: frames that disagree (the model's error
-    // differs from view to view) pull the correspondences back and forth. The last refinement, which weighs every
-    // pixel robustly, takes the pose on from there.
-    if (refinement_follows && pass >= 2 && moved_m >= last_moved_m)
-      break;
-    if (pass >= 1)
+    // Re-scans whose steps at the robot (the RMS motion of the real points) no longer shrink do not converge: frames
+    // that disagree (the model's error differs from view to view) pull the correspondences back and forth. The last
+    // refinement, which weighs every pixel robustly, takes the pose on from there.
+    if (refinement_follows && pass >= 1)
+    {
+      double moved_sq = 0.0;
+      for (const auto& q : *icp_source)
+      {
+        const Eigen::Vector3d p(q.x, q.y, q.z);
+        moved_sq += (sol.T * p - T_before * p).squaredNorm();
+      }
+      const double moved_m = std::sqrt(moved_sq / static_cast<double>(icp_source->size()));
+      if (moved_m >= last_moved_m)
+        break;
       last_moved_m = moved_m;
+    }
   }
   auto t0 = Clock::now();
   const std::vector<CalibrationFrame>* checked_frames = &frames;
