@@ -360,9 +360,10 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     if (delta.translation().norm() < r.rescan_translation_tolerance_m &&
         Eigen::AngleAxisd(delta.linear()).angle() < r.rescan_rotation_tolerance_rad)
       break;
-    // Re-scans whose steps at the robot (the RMS motion of the real points) no longer shrink do not converge: frames
-    // that disagree (the model's error differs from view to view) pull the correspondences back and forth. The last
-    // refinement, which weighs every pixel robustly, takes the pose on from there.
+    // Re-scans whose steps at the robot (the RMS motion of the real points), already within the last stage's
+    // correspondence distance, no longer shrink do not converge: frames that disagree (the model's error differs
+    // from view to view) pull the correspondences back and forth. The last refinement, which weighs every pixel
+    // robustly, takes the pose on from there. (A longer step is still on its way.)
     if (refinement_follows && pass >= 1)
     {
       double moved_sq = 0.0;
@@ -372,7 +373,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
         moved_sq += (sol.T * p - T_before * p).squaredNorm();
       }
       const double moved_m = std::sqrt(moved_sq / static_cast<double>(icp_source->size()));
-      if (moved_m >= last_moved_m)
+      if (moved_m >= last_moved_m && moved_m < fine.front())
         break;
       last_moved_m = moved_m;
     }
