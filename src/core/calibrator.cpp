@@ -386,7 +386,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   if (r.projective_refinement)
   {
     // On clouds it can use, a refinement that does not refine means the pose is off (cleared below when it does).
-    sol.refinement_failed = refinable(frames, K);
+    sol.refinement_failed = refinement_follows;
     const ProjectiveOutcome refined = early_refinement.valid()
                                           ? early_refinement.get()
                                           : refineProjective(model, posed, frames, K, sol.T, r, s.preprocess);
