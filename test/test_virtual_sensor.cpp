@@ -681,6 +681,7 @@ TEST(VisibleScan, ResolutionFractionScalesThePointCount)
   {
     VirtualSensorSettings settings;
     settings.resolution_fraction = fraction;
+    settings.min_pixel_rad = 0.0;  // the fraction alone
     VirtualSensor sensor(*model, CameraIntrinsics(), settings);
     VirtualScan scan;
     sensor.scan(posed, T_base_camera, scan);
@@ -689,6 +690,62 @@ TEST(VisibleScan, ResolutionFractionScalesThePointCount)
   ASSERT_GT(counts[0.5], 0u);
   const double ratio = static_cast<double>(counts[1.0]) / static_cast<double>(counts[0.5]);
   EXPECT_NEAR(ratio, 4.0, 0.4);
+}
+
+TEST(VisibleScan, AFineCameraIsRenderedAtTheCoarsestPixelsAllowed)
+{
+  // A 1280 x 720 camera (fx 912 px) at half its resolution would have pixels of 2.2 mrad; with pixels of at least
+  // 5 mrad it is rendered at 0.22 of its resolution, and every point lies on a ray of that camera's pixels.
+  const auto model = RobotModel::fromUrdfString(kTwoLinkUrdf);
+  const PosedRobot posed = model->forwardKinematics({{"joint_1", kJoint1}});
+  const Eigen::Isometry3d T_base_camera = lookAt(Eigen::Vector3d(1.2, -0.8, 0.9), Eigen::Vector3d(0.1, 0.0, 0.3));
+  CameraIntrinsics K;
+  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
+  std::map<double, std::size_t> counts;
+  for (double min_pixel_rad : {0.0, 0.005})
+  {
+    VirtualSensorSettings settings;
+    settings.resolution_fraction = 0.5;
+    settings.min_pixel_rad = min_pixel_rad;
+    const CameraIntrinsics R = K.scaled(0.5).withPixelsOf(min_pixel_rad > 0.0 ? min_pixel_rad : 1e-9);
+    VirtualSensor sensor(*model, K, settings);
+    VirtualScan scan;
+    sensor.scan(posed, T_base_camera, scan);
+    ASSERT_GT(scan.points.size(), 200u);
+    for (const auto& pt : scan.points)
+    {
+      const Eigen::Vector3d q = T_base_camera.inverse() * position(pt);
+      const double u = R.fx * q.x() / q.z() + R.cx, v = R.fy * q.y() / q.z() + R.cy;
+      ASSERT_NEAR(u, std::round(u), 1e-2) << "min_pixel_rad " << min_pixel_rad;
+      ASSERT_NEAR(v, std::round(v), 1e-2) << "min_pixel_rad " << min_pixel_rad;
+    }
+    counts[min_pixel_rad] = scan.points.size();
+  }
+  const double fraction = 1.0 / (0.5 * 912.0 * 0.005);
+  const double ratio = static_cast<double>(counts[0.005]) / static_cast<double>(counts[0.0]);
+  EXPECT_NEAR(ratio, fraction * fraction, 0.2 * fraction * fraction);
+}
+
+TEST(CameraIntrinsics, WithPixelsOfCoarsensOnlyFinerCameras)
+{
+  const CameraIntrinsics kinect;  // fx 365.5 px: 2.7 mrad pixels
+  const CameraIntrinsics eighth = kinect.scaled(0.125);
+  const CameraIntrinsics bounded = kinect.withPixelsOf(1.0 / (0.125 * 365.5));
+  EXPECT_EQ(bounded.width, eighth.width);
+  EXPECT_EQ(bounded.height, eighth.height);
+  EXPECT_DOUBLE_EQ(bounded.fx, eighth.fx);
+  EXPECT_DOUBLE_EQ(bounded.cy, eighth.cy);
+  // Coarser than asked already: as it is.
+  const CameraIntrinsics same = kinect.withPixelsOf(0.001);
+  EXPECT_EQ(same.width, kinect.width);
+  EXPECT_DOUBLE_EQ(same.fx, kinect.fx);
+  // A finer camera gets pixels of about the angle asked, and keeps its field of view.
+  CameraIntrinsics hd;
+  hd.width = 1280, hd.height = 720, hd.fx = 912.0, hd.fy = 911.0, hd.cx = 640.5, hd.cy = 362.0;
+  const CameraIntrinsics low = hd.withPixelsOf(0.02);
+  EXPECT_NEAR(1.0 / low.fx, 0.02, 0.001);
+  EXPECT_NEAR(static_cast<double>(low.width) / low.fx, 1280.0 / 912.0, 0.02);
+  EXPECT_NEAR(static_cast<double>(low.height) / low.fy, 720.0 / 911.0, 0.02);
 }
 
 TEST(VisibleScan, RepeatedScansAreIdenticalAndFollowTheJoints)

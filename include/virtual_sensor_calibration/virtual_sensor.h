@@ -27,6 +27,9 @@ struct CameraIntrinsics
 
   /// The same camera at `fraction` of the resolution (0 < fraction <= 1).
   CameraIntrinsics scaled(double fraction) const;
+  /// The same camera with pixels of at least `pixel_rad` across at the image centre: scaled down where its own are
+  /// finer, as it is otherwise. A render for a coarse comparison then costs about the same for any camera.
+  CameraIntrinsics withPixelsOf(double pixel_rad) const;
   /// The camera of every stride-th pixel in both directions: its pixel (u, v) is this one's (stride u, stride v).
   CameraIntrinsics strided(int stride) const;
   /// The camera of a window of the image: its pixel (u, v) is this one's (u0 + u, v0 + v).
@@ -110,6 +113,11 @@ struct VirtualSensorSettings
   VirtualScanMode mode = VirtualScanMode::Visible;
   /// Visible mode: render at this fraction of the sensor resolution (0..1].
   double resolution_fraction = 0.5;
+  /// Visible mode: the render's pixels are at least this wide at the image centre (rad; 0: the fraction alone), so
+  /// that a camera of fine pixels costs what one of these would. The points are downsampled to a voxel leaf anyway.
+  /// The default leaves a Kinect V2 (fx 365.5 px) at half its resolution and renders a 1280 x 720 RealSense
+  /// (fx 912 px) at 0.22 of its own.
+  double min_pixel_rad = 0.005;
   /// Surface mode: number of samples, or, when > 0, samples per square metre instead.
   int surface_points = 20000;
   double surface_density_per_m2 = 0.0;

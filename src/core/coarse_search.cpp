@@ -17,6 +17,10 @@ namespace virtual_sensor_calibration
 namespace
 {
 constexpr double kMatchDepthM = 0.04;
+// The angular size of the pixels that the start search and the depth check compare, whatever the camera: those
+// of a Kinect V2 depth image (fx 365.5 px) at about an eighth and a quarter of its resolution, which it keeps.
+constexpr double kSearchPixelRad = 1.25 * M_PI / 180.0;
+constexpr double kCheckPixelRad = 0.625 * M_PI / 180.0;
 
 // The real cloud as a low-resolution depth image of the camera: the nearest return per pixel.
 std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K)
@@ -133,14 +137,15 @@ void addAgreement(const TriangleScene& scene, RealDepth& real, const CameraIntri
   }
 }
 
-// The depth images and robot scenes of all frames at a reduced resolution, and how a pose agrees with them.
+// The depth images and robot scenes of all frames at a reduced resolution (pixels of `pixel_rad`), and how a pose
+// agrees with them.
 class DepthScorer
 {
 public:
   DepthScorer(const RobotModel& model, const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
-              const CameraIntrinsics& intrinsics, double resolution_fraction = 0.125, double tolerance_m = kMatchDepthM,
+              const CameraIntrinsics& intrinsics, double pixel_rad = kSearchPixelRad, double tolerance_m = kMatchDepthM,
               bool interior_only = false)
-    : K_(intrinsics.scaled(resolution_fraction))
+    : K_(intrinsics.withPixelsOf(pixel_rad))
     , tolerance_m_(static_cast<float>(tolerance_m))
     , interior_only_(interior_only)
     , scenes_(frames.size())
@@ -254,7 +259,7 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
                               const Eigen::Isometry3d& T_base_camera, double tolerance_m)
 {
-  const Agreement a = DepthScorer(model, posed, frames, intrinsics, 0.25, tolerance_m, true).agreement(T_base_camera);
+  const Agreement a = DepthScorer(model, posed, frames, intrinsics, kCheckPixelRad, tolerance_m, true).agreement(T_base_camera);
   DepthAgreement out;
   if (a.robot_pixels > 0.0)
   {
@@ -532,11 +537,9 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
                                                   const CameraIntrinsics& intrinsics, const Eigen::Isometry3d& T_guess,
                                                   int count)
 {
-  constexpr double kPixelRad = 1.25 * M_PI / 180.0;  // the images' angular resolution, whatever the camera
   constexpr double kRollStepRad = 10.0 * M_PI / 180.0, kShiftStepM = 0.2;
   constexpr int kRolls = 3, kShifts = 1, kMaxTemplatePixels = 400;
-  const CameraIntrinsics K =
-      intrinsics.scaled(std::min(1.0, 1.0 / (std::max(intrinsics.fx, intrinsics.fy) * kPixelRad)));
+  const CameraIntrinsics K = intrinsics.withPixelsOf(kSearchPixelRad);
   const int W = K.width, H = K.height;
   // The templates are rendered on a canvas three times the image, so the robot is in them even where the
   // guess puts it outside the camera's view.

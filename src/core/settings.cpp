@@ -60,6 +60,7 @@ std::vector<Entry> buildTable()
     t.push_back(e);
   }
   t.push_back(VSC_NUM("virtual_resolution_fraction", T::Double, "", 0.05, 1.0, "visible mode: render at this fraction of the sensor resolution", virtual_sensor.resolution_fraction));
+  t.push_back(VSC_NUM("virtual_min_pixel_rad", T::Double, "rad", 0.0, 0.1, "visible mode: the render's pixels are at least this wide at the image centre, whatever the camera (0: the fraction alone)", virtual_sensor.min_pixel_rad));
   t.push_back(VSC_NUM("surface_points", T::Int, "points", 100, 5e6, "surface mode: number of samples", virtual_sensor.surface_points));
   t.push_back(VSC_NUM("surface_density_per_m2", T::Double, "1/m^2", 0, 1e8, "surface mode: samples per square metre (0: use surface_points)", virtual_sensor.surface_density_per_m2));
   t.push_back(VSC_NUM("mesh_simplification_m", T::Double, "m", 0.0, 0.05, "the robot's meshes are simplified when loaded, to this geometric error (0: as loaded)", virtual_sensor.mesh_simplification_m));

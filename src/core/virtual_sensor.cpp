@@ -61,6 +61,11 @@ CameraIntrinsics CameraIntrinsics::strided(int stride) const
   return c;
 }
 
+CameraIntrinsics CameraIntrinsics::withPixelsOf(double pixel_rad) const
+{
+  return scaled(std::min(1.0, 1.0 / (std::max(fx, fy) * pixel_rad)));
+}
+
 CameraIntrinsics CameraIntrinsics::window(int u0, int v0, int window_width, int window_height) const
 {
   CameraIntrinsics c = *this;
@@ -278,7 +283,9 @@ VirtualSensor::VirtualSensor(const RobotModel& model, const CameraIntrinsics& in
                              const VirtualSensorSettings& settings, int threads)
   : model_(model)
   , intrinsics_(intrinsics)
-  , render_intrinsics_(intrinsics.scaled(settings.resolution_fraction))
+  , render_intrinsics_(settings.min_pixel_rad > 0.0 ? intrinsics.scaled(settings.resolution_fraction)
+                                                          .withPixelsOf(settings.min_pixel_rad)
+                                                    : intrinsics.scaled(settings.resolution_fraction))
   , settings_(settings)
   , threads_(threads)
 {

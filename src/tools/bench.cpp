@@ -530,6 +530,7 @@ int main(int argc, char** argv)
     const Eigen::Isometry3d T_cam = vsc::lookAtOptical({1.6, 0.4, 0.8}, {0.15, 0.0, 0.35});
     vsc::VirtualSensorSettings full;
     full.resolution_fraction = 1.0;
+    full.min_pixel_rad = 0.0;
     vsc::VirtualSensor visible(*model, {}, full);
     vsc::VirtualSensorSettings surf;
     surf.mode = vsc::VirtualScanMode::Surface;

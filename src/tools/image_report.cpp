@@ -92,6 +92,7 @@ cv::Mat residualImage(const RobotModel& model, const PosedRobot& posed, const pc
 {
   VirtualSensorSettings vs;
   vs.resolution_fraction = 1.0;
+  vs.min_pixel_rad = 0.0;
   VirtualSensor sensor(model, K, vs);
   VirtualScan scan;
   sensor.scan(posed, T_base_camera, scan);
