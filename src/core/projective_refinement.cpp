@@ -108,6 +108,26 @@ PixelBox modelBox(const DepthImage& render)
   return b;
 }
 
+/// Weighted sums over the rows of a linear system (N values a row, one row after the other in `rows`), of the rows
+/// given by `index`: A += sum_i a_i row_i row_i^T (its lower triangle) and g += sum_i b_i row_i, with a_i >= 0. One
+/// product of the scaled rows, blocked and vectorized, where a rank-one update a row costs about twice as much.
+/// Only the first `used` unknowns are summed (the others held at 0 need no data), so A and g keep zeros beyond them.
+void addNormalEquations(const std::vector<double>& rows, int N, int used, const std::vector<std::size_t>& index,
+                        const std::vector<double>& a, const std::vector<double>& b, MatX& A, VecX& g)
+{
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> scaled(static_cast<Eigen::Index>(index.size()),
+                                                                                 used);
+  auto g_used = g.head(used);
+  for (std::size_t k = 0; k < index.size(); ++k)
+  {
+    const std::size_t i = index[k];
+    const Eigen::Map<const VecX> row(&rows[i * static_cast<std::size_t>(N)], used);
+    scaled.row(static_cast<Eigen::Index>(k)) = std::sqrt(a[i]) * row.transpose();
+    g_used.noalias() += b[i] * row;
+  }
+  A.topLeftCorner(used, used).selfadjointView<Eigen::Lower>().rankUpdate(scaled.transpose());
+}
+
 /// A symmetric matrix whose lower triangle was accumulated (rank updates): its upper triangle made to match.
 void fillUpper(MatX& M)
 {
@@ -311,6 +331,12 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<double> rows;
   auto rowOf = [&](std::size_t i) { return Eigen::Map<VecX>(&rows[i * static_cast<std::size_t>(N)], N); };
   double scale_m = 0.0;
+  // Per pair: its weight and weighted residual; the pairs of non-zero weight, and those of each group.
+  std::vector<double> weight, weighted_residual;
+  std::vector<std::size_t> weighted;
+  std::map<long, std::vector<std::size_t>> by_group;
+  // The unknowns that the data are summed for: the pose alone where nothing else is asked for, all of them otherwise.
+  const int used = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any() ? N : kExtra;
   MatX A(N, N), B(N, N);
   VecX g(N);
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
@@ -446,26 +472,30 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       g.setZero();
       Groups iteration_groups;
       const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
+      weight.resize(pairs.size());
+      weighted_residual.resize(pairs.size());
+      weighted.clear();
+      by_group.clear();
       for (std::size_t i = 0; i < pairs.size(); ++i)
       {
         const Pair& q = pairs[i];
-        auto row = rowOf(i);
-        row.head<3>() = (q.source - centre).cross(q.normal);
-        const double w = pairWeight(q);
-        if (!(w > 0.0))
+        rowOf(i).head<3>() = (q.source - centre).cross(q.normal);
+        weight[i] = pairWeight(q);
+        weighted_residual[i] = weight[i] * q.residual;
+        if (!(weight[i] > 0.0))
           continue;
-        A.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
-        g.noalias() += (w * q.residual) * row;
+        weighted.push_back(i);
         if (any_gated)
-        {
-          auto& grp = iteration_groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-          grp.first.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
-          grp.second.noalias() += (w * q.residual) * row;
-        }
+          by_group[q.group].push_back(i);
       }
+      addNormalEquations(rows, N, used, weighted, weight, weighted_residual, A, g);
       fillUpper(A);
-      for (auto& grp : iteration_groups)
-        fillUpper(grp.second.first);
+      for (const auto& grp : by_group)
+      {
+        auto& sums = iteration_groups.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+        addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
+        fillUpper(sums.first);
+      }
       // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
       // marginal over everything else, is below half the prior's. The pixels are not independent, and model error
       // (a link's mesh, its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the
@@ -617,26 +647,36 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   g.setZero();
   Groups groups;
   out.robot_points_base.clear();
+  weight.resize(pairs.size());
+  weighted_residual.resize(pairs.size());
+  std::vector<double> squared_residual(pairs.size());  // w^2 r^2, the weights of B
+  weighted.clear();
+  by_group.clear();
   for (std::size_t i = 0; i < pairs.size(); ++i)
   {
     const Pair& q = pairs[i];
-    const double w = pairWeight(q);
-    if (!(w > 0.0))
+    weight[i] = pairWeight(q);
+    weighted_residual[i] = weight[i] * q.residual;
+    squared_residual[i] = weighted_residual[i] * weighted_residual[i];
+    if (!(weight[i] > 0.0))
       continue;
-    auto row = rowOf(i);  // the last use of the rows: the pose part is made about the robot's centre in place
-    row.head<3>() = (q.target - out.centre_base).cross(q.normal);
-    A.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
-    B.selfadjointView<Eigen::Lower>().rankUpdate(row, w * w * q.residual * q.residual);
-    g.noalias() += (w * q.residual) * row;
-    auto& grp = groups.emplace(q.group, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-    grp.first.selfadjointView<Eigen::Lower>().rankUpdate(row, w);
-    grp.second.noalias() += (w * q.residual) * row;
+    // The last use of the rows: the pose part is made about the robot's centre in place.
+    rowOf(i).head<3>() = (q.target - out.centre_base).cross(q.normal);
+    weighted.push_back(i);
+    by_group[q.group].push_back(i);
     out.robot_points_base.push_back(q.target);
   }
+  addNormalEquations(rows, N, used, weighted, weight, weighted_residual, A, g);
+  VecX unused = VecX::Zero(N);  // B has no right-hand side
+  addNormalEquations(rows, N, used, weighted, squared_residual, weighted_residual, B, unused);
   fillUpper(A);
   fillUpper(B);
-  for (auto& grp : groups)
-    fillUpper(grp.second.first);
+  for (const auto& grp : by_group)
+  {
+    auto& sums = groups.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+    addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
+    fillUpper(sums.first);
+  }
   VecX lambda = VecX::Zero(N);
   for (int k = kExtra; k < N; ++k)
     lambda(k) = priorWeight(k) * inflation(k);
