@@ -254,7 +254,7 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_realistic_world PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_realistic_world ${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
-  add_dependencies(test_tools calibrate simulate bench)
+  add_dependencies(test_tools calibrate simulate bench model_info)
   add_dependencies(test_fuzz calibrate)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
   set_source_files_properties(test/test_kd_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

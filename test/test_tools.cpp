@@ -503,6 +503,20 @@ TEST(Calibrate, HelpExitsZero)
   EXPECT_TRUE(contains(r.out + r.err, "--initial")) << r;
 }
 
+TEST(Tools, HelpGoesToStandardOutputAndExitsZero)
+{
+  // `tool --help | less` shows the usage; a bad argument prints it on stderr and exits 2.
+  for (const std::string tool : {"calibrate", "simulate", "bench", "model_info"})
+  {
+    const std::string path = std::string(VSC_TOOL_DIR) + "/" + tool;
+    const RunResult help = run(path, {"--help"});
+    EXPECT_EQ(help.code, 0) << tool << "\n" << help;
+    EXPECT_TRUE(contains(help.out, "usage: " + tool)) << tool << "\n" << help;
+    const RunResult bad = run(path, {"--no-such-option"});
+    EXPECT_EQ(bad.code, 2) << tool << "\n" << bad;
+  }
+}
+
 // ---- result files and report ----------------------------------------------------------------------------
 
 TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)

@@ -18,7 +18,8 @@ namespace
 {
 constexpr double kMatchDepthM = 0.04;
 // The angular size of the pixels that the start search and the depth check compare, whatever the camera: those
-// of a Kinect V2 depth image (fx 365.5 px) at about an eighth and a quarter of its resolution, which it keeps.
+// of a Kinect V2 depth image (fx 365.5 px) at about an eighth and a quarter of its resolution (for a Kinect V2, its
+// images of an eighth and a quarter to the pixel).
 constexpr double kSearchPixelRad = 1.25 * M_PI / 180.0;
 constexpr double kCheckPixelRad = 0.625 * M_PI / 180.0;
 

@@ -110,7 +110,7 @@ PixelBox modelBox(const DepthImage& render)
 
 /// Weighted sums over the rows of a linear system (N values a row, one row after the other in `rows`), of the rows
 /// given by `index`: A += sum_i a_i row_i row_i^T (its lower triangle) and g += sum_i b_i row_i, with a_i >= 0. One
-/// product of the scaled rows, blocked and vectorized, where a rank-one update a row costs about twice as much.
+/// product of the scaled rows, blocked and vectorized, where a rank-one update a row costs more.
 /// Only the first `used` unknowns are summed (the others held at 0 need no data), so A and g keep zeros beyond them.
 void addNormalEquations(const std::vector<double>& rows, int N, int used, const std::vector<std::size_t>& index,
                         const std::vector<double>& a, const std::vector<double>& b, MatX& A, VecX& g)
@@ -335,8 +335,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<double> weight, weighted_residual;
   std::vector<std::size_t> weighted;
   std::map<long, std::vector<std::size_t>> by_group;
-  // The unknowns that the data are summed for: the pose alone where nothing else is asked for, all of them otherwise.
-  const int used = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any() ? N : kExtra;
+  // Whether anything beyond the pose is asked for; the unknowns that the data are summed for: the pose alone where
+  // nothing else is asked for, all of them otherwise.
+  const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
+  const int used = any_gated ? N : kExtra;
   MatX A(N, N), B(N, N);
   VecX g(N);
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
@@ -471,7 +473,6 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       B.setZero();
       g.setZero();
       Groups iteration_groups;
-      const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
       weight.resize(pairs.size());
       weighted_residual.resize(pairs.size());
       weighted.clear();

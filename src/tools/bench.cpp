@@ -340,9 +340,9 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
 }
 #endif  // VSC_HAVE_NANOFLANN
 
-void usage()
+void usage(std::ostream& out = std::cerr)
 {
-  std::cerr << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
+  out << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
                "             [--suite ideal,realistic,multi,mismatch,workloads] [--groups N] (multi-frame and mismatch\n"
                "             groups of 5 frames) [--mismatch-estimate depth_offset,depth_scale,joint_offsets]\n"
                "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
@@ -414,10 +414,15 @@ int main(int argc, char** argv)
       realistic_off = next();
     else if (a == "--mismatch-estimate")
       mismatch_estimate = next();
+    else if (a == "--help")
+    {
+      usage(std::cout);
+      return 0;
+    }
     else
     {
       usage();
-      return a == "--help" ? 0 : 2;
+      return 2;
     }
   }
   std::set<std::string> suites;

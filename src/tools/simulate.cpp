@@ -15,9 +15,9 @@ namespace vsc = virtual_sensor_calibration;
 
 namespace
 {
-void usage()
+void usage(std::ostream& out = std::cerr)
 {
-  std::cerr << "usage: simulate --urdf ROBOT.urdf --out-dir DIR --name NAME\n"
+  out << "usage: simulate --urdf ROBOT.urdf --out-dir DIR --name NAME\n"
                "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\" |\n"
                "                 --look-at \"eye_x eye_y eye_z target_x target_y target_z\")\n"
                "                --joints \"q1 q2 ...\" [--joints ...] [--seed N] [--no-noise] [--clutter N]\n"
@@ -88,7 +88,7 @@ int main(int argc, char** argv)
         clutter = std::stoi(next());
       else if (a == "--help")
       {
-        usage();
+        usage(std::cout);
         return 0;
       }
       else
