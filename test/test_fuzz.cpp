@@ -215,8 +215,8 @@ public:
     mesh_ = vsc_test::binaryStl(vsc_test::tetrahedron(0.3f));
     urdf_ = readFile(kSource + "/urdf/sia5.urdf");
     const std::string tool =
-        "  <link name=\"fuzz_tool\"><visual><geometry><mesh filename=\"file://" + dir_ +
-        "/MESH\"/></geometry></visual></link>\n"
+        "  <link name=\"fuzz_tool\"><visual><geometry><mesh filename=\"file://CASEDIR/MESH\"/></geometry></visual>"
+        "</link>\n"
         "  <joint name=\"fuzz_tool_joint\" type=\"fixed\"><parent link=\"tool0\"/><child link=\"fuzz_tool\"/>"
         "<origin xyz=\"0 0 0.01\" rpy=\"0 0 0\"/></joint>\n";
     urdf_.insert(urdf_.rfind("</robot>"), tool);
@@ -278,7 +278,11 @@ public:
           camera_info = mutateText(camera_info, dice);
         break;
     }
+    // The case's directory and mesh are named after the corruption, so that a case is the same in every run (the
+    // directory's name is random, and its characters would change what the corruption picks).
     std::string named_urdf = urdf;
+    for (std::size_t at = named_urdf.find("CASEDIR"); at != std::string::npos; at = named_urdf.find("CASEDIR", at + 1))
+      named_urdf.replace(at, 7, dir_);
     for (std::size_t at = named_urdf.find("MESH"); at != std::string::npos; at = named_urdf.find("MESH", at + 1))
       named_urdf.replace(at, 4, "case.stl");
     vsc_test::writeFile(stem + ".urdf", named_urdf);
