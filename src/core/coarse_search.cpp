@@ -260,7 +260,8 @@ DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRo
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
                               const Eigen::Isometry3d& T_base_camera, double tolerance_m)
 {
-  const Agreement a = DepthScorer(model, posed, frames, intrinsics, kCheckPixelRad, tolerance_m, true).agreement(T_base_camera);
+  const Agreement a =
+      DepthScorer(model, posed, frames, intrinsics, kCheckPixelRad, tolerance_m, true).agreement(T_base_camera);
   DepthAgreement out;
   if (a.robot_pixels > 0.0)
   {

@@ -343,18 +343,18 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
 void usage(std::ostream& out = std::cerr)
 {
   out << "usage: bench [--urdf ROBOT.urdf] [--trials N] [--seed S] [--levels small,medium,large] [--json]\n"
-               "             [--suite ideal,realistic,multi,mismatch,workloads] [--groups N] (multi-frame and mismatch\n"
-               "             groups of 5 frames) [--mismatch-estimate depth_offset,depth_scale,joint_offsets]\n"
-               "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
-               "             ../shared/data/real, skipped when absent)\n"
-               "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
-               "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
-               "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor; noise is\n"
-               "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
-               "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
-               "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
-               "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
-               "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
+         "             [--suite ideal,realistic,multi,mismatch,workloads] [--groups N] (multi-frame and mismatch\n"
+         "             groups of 5 frames) [--mismatch-estimate depth_offset,depth_scale,joint_offsets]\n"
+         "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
+         "             ../shared/data/real, skipped when absent)\n"
+         "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
+         "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
+         "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor; noise is\n"
+         "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
+         "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
+         "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
+         "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
+         "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
 

@@ -11,8 +11,9 @@ int main(int argc, char** argv)
 {
   if (argc < 2 || std::string(argv[1]) == "--help")
   {
-    (argc < 2 ? std::cerr : std::cout) << "usage: model_info ROBOT.urdf [--collision] [--simplify ERROR_M]\n"
-                 "  --simplify  simplify the meshes to this geometric error (m), as mesh_simplification_m does\n";
+    std::ostream& out = argc < 2 ? std::cerr : std::cout;  // asked for: stdout; a missing argument: stderr
+    out << "usage: model_info ROBOT.urdf [--collision] [--simplify ERROR_M]\n"
+           "  --simplify  simplify the meshes to this geometric error (m), as mesh_simplification_m does\n";
     return argc < 2 ? 2 : 0;
   }
   vsc::RobotModelOptions options;

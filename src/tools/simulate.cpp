@@ -18,17 +18,17 @@ namespace
 void usage(std::ostream& out = std::cerr)
 {
   out << "usage: simulate --urdf ROBOT.urdf --out-dir DIR --name NAME\n"
-               "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\" |\n"
-               "                 --look-at \"eye_x eye_y eye_z target_x target_y target_z\")\n"
-               "                --joints \"q1 q2 ...\" [--joints ...] [--seed N] [--no-noise] [--clutter N]\n"
-               "                [--compressed]\n"
-               "  --camera       pose of the cloud's optical frame in the URDF root frame (m, rad)\n"
-               "  --camera-link  pose of the camera body (x forward, z up), e.g. kinect2_link; the optical\n"
-               "                 frame is rpy (-pi/2, 0, -pi/2) from it\n"
-               "  --look-at      the optical frame at eye, looking at target, image rows horizontal\n"
-               "  --compressed   write binary_compressed PCD instead of binary\n"
-               "  --joints       positions of the URDF's active joints in order; one frame per --joints\n"
-               "Writes DIR/NAME_K.pcd, DIR/NAME_K.yaml (joints) and DIR/NAME_truth.yaml.\n";
+         "                (--camera \"x y z roll pitch yaw\" | --camera-link \"x y z roll pitch yaw\" |\n"
+         "                 --look-at \"eye_x eye_y eye_z target_x target_y target_z\")\n"
+         "                --joints \"q1 q2 ...\" [--joints ...] [--seed N] [--no-noise] [--clutter N]\n"
+         "                [--compressed]\n"
+         "  --camera       pose of the cloud's optical frame in the URDF root frame (m, rad)\n"
+         "  --camera-link  pose of the camera body (x forward, z up), e.g. kinect2_link; the optical\n"
+         "                 frame is rpy (-pi/2, 0, -pi/2) from it\n"
+         "  --look-at      the optical frame at eye, looking at target, image rows horizontal\n"
+         "  --compressed   write binary_compressed PCD instead of binary\n"
+         "  --joints       positions of the URDF's active joints in order; one frame per --joints\n"
+         "Writes DIR/NAME_K.pcd, DIR/NAME_K.yaml (joints) and DIR/NAME_truth.yaml.\n";
 }
 }  // namespace
 
