@@ -10,6 +10,7 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -66,11 +67,17 @@ enum class MeshDetail
 /// A scene of triangles in the base frame, each tagged with an id (a link index, or -1 for the environment).
 struct TriangleScene
 {
-  std::vector<Eigen::Vector3f> v0, v1, v2;  ///< triangle corners, base frame
+  std::vector<Eigen::Vector3f> vertices;  ///< base frame, shared by the triangles of a mesh
+  std::vector<std::array<std::uint32_t, 3>> corners;  ///< per triangle: its corners' indices into `vertices`
   std::vector<Eigen::Vector3f> normal;  ///< unit outward face normals, base frame
   std::vector<int> tag;
 
+  /// Corner k (0, 1 or 2) of triangle t.
+  const Eigen::Vector3f& corner(std::size_t t, int k) const { return vertices[corners[t][static_cast<std::size_t>(k)]]; }
+
   void clear();
+  /// Room for this many triangles and vertices in all.
+  void reserve(std::size_t triangles, std::size_t vertex_count);
   void add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int tag);
   /// The posed robot: every link's geometry, tagged with its link index, in the detail given.
   void addRobot(const RobotModel& model, const PosedRobot& posed, MeshDetail detail = MeshDetail::Full);
@@ -87,6 +94,10 @@ struct DepthImage
   /// The second thread's z-buffer and triangles (see renderDepth), kept to be reused.
   std::vector<float> inverse_depth_second;
   std::vector<std::int32_t> triangle_second;
+  /// The scene's vertices in the camera frame and their pixel coordinates (for those in front of the near plane),
+  /// computed once a render and kept to be reused.
+  std::vector<Eigen::Vector3f> vertex_camera;
+  std::vector<Eigen::Vector2f> vertex_pixel;
 };
 
 /// Renders `scene` seen from T_base_camera into `out`. Back faces (normal pointing away from the camera)

@@ -204,8 +204,9 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       z_hi = static_cast<float>(z_far + kSlabToleranceM);
     }
   }
-  // Finite and in range: indices into the cloud, not a copy.
-  pcl::IndicesPtr valid(new pcl::Indices);
+  // The finite points in range, copied in the cloud's order: the crop box and the voxel grid then work on these
+  // alone (PCL's crop box sizes its output to its whole input cloud, which for a large image is most of the work).
+  pcl::PointCloud<pcl::PointXYZ>::Ptr valid(new pcl::PointCloud<pcl::PointXYZ>);
   const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
   const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
   auto consider = [&](std::size_t i) {
@@ -214,10 +215,12 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       return;
     const float r2 = p.x * p.x + p.y * p.y + p.z * p.z;
     if (r2 >= min_sq && r2 <= max_sq)
-      valid->push_back(static_cast<int>(i));
+      valid->push_back(p);
   };
   if (image)
   {
+    if (u1 >= u0 && v1 >= v0)
+      valid->reserve(static_cast<std::size_t>((u1 - u0) / stride + 1) * static_cast<std::size_t>((v1 - v0) / stride + 1));
     for (int v = v0; v <= v1; v += stride)
       for (int u = u0; u <= u1; u += stride)
       {
@@ -230,23 +233,28 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   else
     for (std::size_t i = 0; i < cloud->size(); ++i)
       consider(i);
+  valid->width = static_cast<std::uint32_t>(valid->size());
+  valid->height = 1;
+  valid->is_dense = true;
+  valid->header = cloud->header;
+  valid->sensor_origin_ = cloud->sensor_origin_;
+  valid->sensor_orientation_ = cloud->sensor_orientation_;
 
   pcl::IndicesPtr inside(new pcl::Indices);
   pcl::CropBox<pcl::PointXYZ> crop;
-  crop.setInputCloud(cloud);
-  crop.setIndices(valid);
+  crop.setInputCloud(valid);
   crop.setMin(homogeneous(box.min()));
   crop.setMax(homogeneous(box.max()));
   crop.setTransform(Eigen::Affine3f(T_base_camera.cast<float>().matrix()));
   crop.filter(*inside);
   if (cropped)
-    pcl::copyPointCloud(*cloud, *inside, *cropped);
+    pcl::copyPointCloud(*valid, *inside, *cropped);
   const int cropped_count = static_cast<int>(inside->size()) * stride * stride;  // the pixels they stand for
   if (inside->empty())
     return 0;
 
   pcl::PointCloud<pcl::PointXYZ>::Ptr reduced(new pcl::PointCloud<pcl::PointXYZ>);
-  downsample<pcl::PointXYZ>(cloud, inside, s, *reduced);
+  downsample<pcl::PointXYZ>(valid, inside, s, *reduced);
   if (s.remove_table_plane)
     removeTablePlane(*reduced, s, T_base_camera);
   if (s.outlier_removal && reduced->size() > static_cast<std::size_t>(s.outlier_mean_k))

@@ -78,51 +78,73 @@ CameraIntrinsics CameraIntrinsics::window(int u0, int v0, int window_width, int 
 
 void TriangleScene::clear()
 {
-  v0.clear();
-  v1.clear();
-  v2.clear();
+  vertices.clear();
+  corners.clear();
   normal.clear();
   tag.clear();
 }
 
 void TriangleScene::add(const TriangleMesh& mesh, const Eigen::Isometry3f& T_base_mesh, int triangle_tag)
 {
-  const std::size_t n = size() + mesh.triangles.size();
-  v0.reserve(n);
-  v1.reserve(n);
-  v2.reserve(n);
-  normal.reserve(n);
-  tag.reserve(n);
+  // Room for every triangle (degenerate ones are dropped at the end); a scene of several meshes grows geometrically.
+  const std::size_t first = size();
+  const std::size_t n = first + mesh.triangles.size();
+  const std::size_t vertex_count = vertices.size() + mesh.vertices.size();
+  reserve(tag.capacity() < n ? std::max(n, 2 * tag.capacity()) : 0,
+          vertices.capacity() < vertex_count ? std::max(vertex_count, 2 * vertices.capacity()) : 0);
+  corners.resize(n);
+  normal.resize(n);
+  tag.resize(n, triangle_tag);
+  // Each vertex moved once (a closed mesh has about half as many vertices as triangles, each triangle three corners).
+  const std::uint32_t offset = static_cast<std::uint32_t>(vertices.size());
+  for (const auto& v : mesh.vertices)
+    vertices.push_back(T_base_mesh * v);
+  std::size_t kept = first;
   for (const auto& t : mesh.triangles)
   {
-    const Eigen::Vector3f a = T_base_mesh * mesh.vertices[t[0]];
-    const Eigen::Vector3f b = T_base_mesh * mesh.vertices[t[1]];
-    const Eigen::Vector3f c = T_base_mesh * mesh.vertices[t[2]];
+    const Eigen::Vector3f& a = vertices[offset + t[0]];
+    const Eigen::Vector3f& b = vertices[offset + t[1]];
+    const Eigen::Vector3f& c = vertices[offset + t[2]];
     const Eigen::Vector3f n_raw = (b - a).cross(c - a);
     const float len = n_raw.norm();
     if (!(len > 1e-12f))
       continue;  // degenerate
-    v0.push_back(a);
-    v1.push_back(b);
-    v2.push_back(c);
-    normal.push_back(n_raw / len);
-    tag.push_back(triangle_tag);
+    corners[kept] = {offset + t[0], offset + t[1], offset + t[2]};
+    normal[kept] = n_raw / len;
+    ++kept;
   }
+  corners.resize(kept);
+  normal.resize(kept);
+  tag.resize(kept);
+}
+
+void TriangleScene::reserve(std::size_t triangles, std::size_t vertex_count)
+{
+  vertices.reserve(vertex_count);
+  corners.reserve(triangles);
+  normal.reserve(triangles);
+  tag.reserve(triangles);
 }
 
 void TriangleScene::addRobot(const RobotModel& model, const PosedRobot& posed, MeshDetail detail)
 {
   const auto& geometry = model.geometry();
-  for (std::size_t g = 0; g < geometry.size(); ++g)
-  {
-    const LinkGeometry& lg = geometry[g];
-    const TriangleMesh* mesh = &lg.mesh;
+  auto meshOf = [detail](const LinkGeometry& lg) {
     if (detail == MeshDetail::Coarse && !lg.coarse_mesh.empty())
-      mesh = &lg.coarse_mesh;
-    else if (detail == MeshDetail::Scan && !lg.scan_mesh.empty())
-      mesh = &lg.scan_mesh;
-    add(*mesh, posed.T_base_geometry[g], lg.link_index);
+      return &lg.coarse_mesh;
+    if (detail == MeshDetail::Scan && !lg.scan_mesh.empty())
+      return &lg.scan_mesh;
+    return &lg.mesh;
+  };
+  std::size_t triangles = size(), vertex_count = vertices.size();
+  for (const LinkGeometry& lg : geometry)
+  {
+    triangles += meshOf(lg)->triangles.size();
+    vertex_count += meshOf(lg)->vertices.size();
   }
+  reserve(triangles, vertex_count);
+  for (std::size_t g = 0; g < geometry.size(); ++g)
+    add(*meshOf(geometry[g]), posed.T_base_geometry[g], geometry[g].link_index);
 }
 
 namespace
@@ -136,6 +158,8 @@ struct RasterSetup
   Eigen::Vector3f t, camera_base;
   float fx, fy, cx, cy;
   std::vector<float> ray_x, ray_y;  ///< each column's and row's ray coordinate, x = (u - cx) / fx
+  const Eigen::Vector3f* vertex_camera;  ///< the scene's vertices in the camera frame
+  const Eigen::Vector2f* vertex_pixel;  ///< and their pixel coordinates, where in front of the near plane
 };
 
 void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, const RasterSetup& rs,
@@ -143,17 +167,17 @@ void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, c
 {
   const int W = rs.W, H = rs.H;
   const Eigen::Matrix3f& R = rs.R;
-  const Eigen::Vector3f& t = rs.t;
   const float fx = rs.fx, fy = rs.fy, cx = rs.cx, cy = rs.cy;
   const std::vector<float>& ray_x = rs.ray_x;
   const std::vector<float>& ray_y = rs.ray_y;
   const Eigen::Vector3f& camera_base = rs.camera_base;
-  // Back faces are told in the base frame, before any corner is transformed: about half the triangles.
+  // Back faces are told in the base frame first: about half the triangles.
   for (std::size_t i = begin; i < end; ++i)
   {
-    if (cull_back_faces && scene.normal[i].dot(scene.v0[i] - camera_base) > 1e-5f)
+    const std::array<std::uint32_t, 3>& c = scene.corners[i];
+    if (cull_back_faces && scene.normal[i].dot(scene.vertices[c[0]] - camera_base) > 1e-5f)
       continue;
-    const Eigen::Vector3f p[3] = {R * scene.v0[i] + t, R * scene.v1[i] + t, R * scene.v2[i] + t};
+    const Eigen::Vector3f p[3] = {rs.vertex_camera[c[0]], rs.vertex_camera[c[1]], rs.vertex_camera[c[2]]};
     const Eigen::Vector3f n = R * scene.normal[i];
     const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
     if (cull_back_faces && plane_c >= 0.0f)
@@ -163,9 +187,7 @@ void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, c
     // Screen box of the part in front of the near plane (clip the polygon against z = near).
     float umin = std::numeric_limits<float>::max(), umax = -umin, vmin = umin, vmax = -umin;
     int in_front = 0;
-    auto extend = [&](const Eigen::Vector3f& q) {
-      const float inv_z = 1.0f / q.z();
-      const float u = fx * q.x() * inv_z + cx, v = fy * q.y() * inv_z + cy;
+    auto extendPixel = [&](float u, float v) {
       umin = std::min(umin, u);
       umax = std::max(umax, u);
       vmin = std::min(vmin, v);
@@ -177,13 +199,16 @@ void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, c
       const Eigen::Vector3f& b = p[(k + 1) % 3];
       if (a.z() >= kNearPlaneM)
       {
-        extend(a);
+        const Eigen::Vector2f& px = rs.vertex_pixel[c[static_cast<std::size_t>(k)]];
+        extendPixel(px.x(), px.y());
         ++in_front;
       }
       if ((a.z() >= kNearPlaneM) != (b.z() >= kNearPlaneM))
       {
         const float s = (kNearPlaneM - a.z()) / (b.z() - a.z());
-        extend(a + s * (b - a));
+        const Eigen::Vector3f q = a + s * (b - a);
+        const float inv_z = 1.0f / q.z();
+        extendPixel(fx * q.x() * inv_z + cx, fy * q.y() * inv_z + cy);
       }
     }
     if (in_front == 0 && umin > umax)
@@ -252,6 +277,22 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     rs.ray_x[static_cast<std::size_t>(u)] = (static_cast<float>(u) - rs.cx) / rs.fx;
   for (int v = 0; v < H; ++v)
     rs.ray_y[static_cast<std::size_t>(v)] = (static_cast<float>(v) - rs.cy) / rs.fy;
+
+  // Each vertex moved to the camera frame and projected once, for all the triangles that share it.
+  out.vertex_camera.resize(scene.vertices.size());
+  out.vertex_pixel.resize(scene.vertices.size());
+  for (std::size_t k = 0; k < scene.vertices.size(); ++k)
+  {
+    const Eigen::Vector3f q = rs.R * scene.vertices[k] + rs.t;
+    out.vertex_camera[k] = q;
+    if (q.z() >= kNearPlaneM)
+    {
+      const float inv_z = 1.0f / q.z();
+      out.vertex_pixel[k] = Eigen::Vector2f(rs.fx * q.x() * inv_z + rs.cx, rs.fy * q.y() * inv_z + rs.cy);
+    }
+  }
+  rs.vertex_camera = out.vertex_camera.data();
+  rs.vertex_pixel = out.vertex_pixel.data();
 
   const std::size_t n = scene.size();
   if (threads < 2 || n < 2 * kTrianglesPerThread)

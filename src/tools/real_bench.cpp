@@ -91,7 +91,7 @@ public:
     pcl::PointCloud<pcl::PointXYZ>::Ptr samples(new pcl::PointCloud<pcl::PointXYZ>);
     for (std::size_t t = 0; t < scene_.size(); ++t)
     {
-      const Eigen::Vector3f a = scene_.v0[t], b = scene_.v1[t], c = scene_.v2[t];
+      const Eigen::Vector3f a = scene_.corner(t, 0), b = scene_.corner(t, 1), c = scene_.corner(t, 2);
       const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
       const int n = std::max(1, static_cast<int>(std::ceil(longest / spacing_m)));
       for (int i = 0; i <= n; ++i)
@@ -117,8 +117,8 @@ public:
     {
       const int t = owner_[index[k]];
       if (seen.insert(t).second)
-        best = std::min(best, pointTriangleDistance(p.cast<double>(), scene_.v0[t].cast<double>(), scene_.v1[t].cast<double>(),
-                                                   scene_.v2[t].cast<double>()));
+        best = std::min(best, pointTriangleDistance(p.cast<double>(), scene_.corner(t, 0).cast<double>(),
+                                                   scene_.corner(t, 1).cast<double>(), scene_.corner(t, 2).cast<double>()));
     }
     return best;
   }
