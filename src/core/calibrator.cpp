@@ -78,7 +78,7 @@ PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Iso
 // The frames with screened clouds (frame_io.h): what no search can take is NaN. A frame without a usable
 // point is an input error; left-out points are a warning of the result.
 std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& frames,
-                                           std::vector<std::string>& warnings)
+                                           std::vector<std::string>& warnings, int threads)
 {
   std::vector<CalibrationFrame> screened = frames;
   for (std::size_t f = 0; f < screened.size(); ++f)
@@ -86,7 +86,7 @@ std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& 
     const std::string name = "frame " + std::to_string(f);
     if (!screened[f].cloud || screened[f].cloud->empty())
       throw InputError(name + ": the cloud is empty");
-    const ScreenedCloud s = screenCloud(screened[f].cloud);
+    const ScreenedCloud s = screenCloud(screened[f].cloud, threads);
     if (s.usable == 0)
       throw InputError(name + ": the cloud has no usable point (every point is " + unusablePointsText() + ")");
     if (s.replaced > 0)
@@ -509,7 +509,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   result.frame_count = static_cast<int>(input_frames.size());
   if (input_frames.empty())
     throw InputError("no frames to calibrate");
-  const std::vector<CalibrationFrame> frames = screenFrames(input_frames, result.warnings);
+  const std::vector<CalibrationFrame> frames = screenFrames(input_frames, result.warnings, threadCount(settings_.registration.threads));
   auto t0 = Clock::now();
   poseFrames(*model_, impl_->intrinsics, frames, impl_->posed);
   result.ms.forward_kinematics = msSince(t0);
@@ -656,7 +656,7 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   CalibrationResult result;
   result.T_base_camera_initial = T_base_camera_last;
   result.frame_count = 1;
-  const std::vector<CalibrationFrame> frames = screenFrames({frame}, result.warnings);
+  const std::vector<CalibrationFrame> frames = screenFrames({frame}, result.warnings, threadCount(settings_.registration.threads));
   checkIntrinsicsMatchCloud(impl_->intrinsics, *frames[0].cloud, "tracking frame");
   auto t0 = Clock::now();
   impl_->posed.resize(1);

@@ -1,10 +1,12 @@
 #include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/common.h"
 
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -25,20 +27,37 @@ std::string replacedPointsText(std::size_t replaced)
          std::to_string(static_cast<int>(kMaxCoordinateM)) + " m";
 }
 
-ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
+ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int threads)
 {
   ScreenedCloud out;
   out.cloud = cloud;
   if (!cloud)
     return out;
-  // Without branches: a cloud is often half NaN, in no order a branch could predict.
+  // Without branches: a cloud is often half NaN, in no order a branch could predict. A large cloud in parts, one a
+  // thread.
+  constexpr std::size_t kPointsPerPart = std::size_t{1} << 17;
+  const std::size_t parts =
+      std::max<std::size_t>(1, std::min<std::size_t>(static_cast<std::size_t>(std::max(1, threads)), cloud->size() / kPointsPerPart));
+  std::vector<std::size_t> usable(parts, 0), nans(parts, 0);
+  parallelFor(parts, static_cast<int>(parts), [&](std::size_t part) {
+    const std::size_t begin = cloud->size() * part / parts, end = cloud->size() * (part + 1) / parts;
+    std::size_t u = 0, n = 0;
+    for (std::size_t i = begin; i < end; ++i)
+    {
+      const auto& p = (*cloud)[i];
+      const bool ok = (std::abs(p.x) < kMaxCoordinateM) & (std::abs(p.y) < kMaxCoordinateM) &
+                      (std::abs(p.z) < kMaxCoordinateM);
+      u += ok;
+      n += (!ok) & (std::isnan(p.x) | std::isnan(p.y) | std::isnan(p.z));
+    }
+    usable[part] = u;
+    nans[part] = n;
+  });
   std::size_t nan = 0;
-  for (const auto& p : *cloud)
+  for (std::size_t part = 0; part < parts; ++part)
   {
-    const bool usable = (std::abs(p.x) < kMaxCoordinateM) & (std::abs(p.y) < kMaxCoordinateM) &
-                        (std::abs(p.z) < kMaxCoordinateM);
-    out.usable += usable;
-    nan += (!usable) & (std::isnan(p.x) | std::isnan(p.y) | std::isnan(p.z));
+    out.usable += usable[part];
+    nan += nans[part];
   }
   out.replaced = cloud->size() - out.usable - nan;
   const bool dense = out.usable == cloud->size();

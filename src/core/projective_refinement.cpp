@@ -380,19 +380,30 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         if (J > 0 || time_offset)
           axes[f] = model.jointAxes(posed[f]);
       }
-      // Each frame's pairs and rows on the threads asked for, then put together in the frames' order.
-      std::vector<std::vector<Pair>> frame_pairs(F);
-      std::vector<std::vector<double>> frame_rows(F);
+      // Each frame rendered, then its pairs and rows made in bands of rows (fewer frames than threads: several bands
+      // a frame), on the threads asked for, and put together in the frames' and the rows' order.
+      std::vector<std::pair<int, int>> origins(F, {0, 0});
       parallelFor(F, threads, [&](std::size_t f) {
+        if (isImageOf(*frames[f].cloud, K))
+          origins[f] = renderModel(f, T, renders[f]);
+      });
+      const std::size_t bands = std::max<std::size_t>(1, static_cast<std::size_t>(threads) / std::max<std::size_t>(1, F));
+      std::vector<std::vector<Pair>> frame_pairs(F * bands);
+      std::vector<std::vector<double>> frame_rows(F * bands);
+      parallelFor(F * bands, threads, [&](std::size_t job) {
+        const std::size_t f = job / bands, band = job % bands;
         const auto& cloud = *frames[f].cloud;
         if (!isImageOf(cloud, K))
           return;
-        DepthImage& image = renders[f];
-        std::vector<Pair>& pairs_f = frame_pairs[f];
-        std::vector<double>& rows_f = frame_rows[f];
-        const auto origin = renderModel(f, T, image);
+        const DepthImage& image = renders[f];
+        std::vector<Pair>& pairs_f = frame_pairs[job];
+        std::vector<double>& rows_f = frame_rows[job];
+        const auto origin = origins[f];
         const int Ws = image.width, Hs = image.height;
-        for (int vs = border; vs < Hs - border; ++vs)
+        const int rows_inside = std::max(0, Hs - 2 * border);
+        const int band_begin = border + static_cast<int>(static_cast<std::size_t>(rows_inside) * band / bands);
+        const int band_end = border + static_cast<int>(static_cast<std::size_t>(rows_inside) * (band + 1) / bands);
+        for (int vs = band_begin; vs < band_end; ++vs)
           for (int us = border; us < Ws - border; ++us)
           {
             const std::size_t k = static_cast<std::size_t>(vs) * Ws + us;
@@ -448,7 +459,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             }
           }
       });
-      // The first frame's are taken over, not copied (all there is of a single frame).
+      // The first part is taken over, not copied.
       pairs.clear();
       rows.clear();
       if (F > 0)
@@ -456,10 +467,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         pairs.swap(frame_pairs[0]);
         rows.swap(frame_rows[0]);
       }
-      for (std::size_t f = 1; f < F; ++f)
+      for (std::size_t job = 1; job < frame_pairs.size(); ++job)
       {
-        pairs.insert(pairs.end(), frame_pairs[f].begin(), frame_pairs[f].end());
-        rows.insert(rows.end(), frame_rows[f].begin(), frame_rows[f].end());
+        pairs.insert(pairs.end(), frame_pairs[job].begin(), frame_pairs[job].end());
+        rows.insert(rows.end(), frame_rows[job].begin(), frame_rows[job].end());
       }
       out.points = static_cast<int>(pairs.size());
       if (pairs.size() < 50)

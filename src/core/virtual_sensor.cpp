@@ -178,44 +178,50 @@ void rasterize(const TriangleScene& scene, std::size_t begin, std::size_t end, c
     if (cull_back_faces && scene.normal[i].dot(scene.vertices[c[0]] - camera_base) > 1e-5f)
       continue;
     const Eigen::Vector3f p[3] = {rs.vertex_camera[c[0]], rs.vertex_camera[c[1]], rs.vertex_camera[c[2]]};
-    const Eigen::Vector3f n = R * scene.normal[i];
-    const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
-    if (cull_back_faces && plane_c >= 0.0f)
-      continue;  // facing away from the camera (or seen edge-on)
-    if (std::abs(plane_c) < 1e-9f)
-      continue;
-    // Screen box of the part in front of the near plane (clip the polygon against z = near).
+    // Screen box of the part in front of the near plane (clip the polygon against z = near). It is told before the
+    // plane's test: at a low resolution most triangles cover no pixel centre.
     float umin = std::numeric_limits<float>::max(), umax = -umin, vmin = umin, vmax = -umin;
-    int in_front = 0;
     auto extendPixel = [&](float u, float v) {
       umin = std::min(umin, u);
       umax = std::max(umax, u);
       vmin = std::min(vmin, v);
       vmax = std::max(vmax, v);
     };
-    for (int k = 0; k < 3; ++k)
-    {
-      const Eigen::Vector3f& a = p[k];
-      const Eigen::Vector3f& b = p[(k + 1) % 3];
-      if (a.z() >= kNearPlaneM)
+    if (p[0].z() >= kNearPlaneM && p[1].z() >= kNearPlaneM && p[2].z() >= kNearPlaneM)
+      for (int k = 0; k < 3; ++k)
       {
         const Eigen::Vector2f& px = rs.vertex_pixel[c[static_cast<std::size_t>(k)]];
         extendPixel(px.x(), px.y());
-        ++in_front;
       }
-      if ((a.z() >= kNearPlaneM) != (b.z() >= kNearPlaneM))
+    else
+      for (int k = 0; k < 3; ++k)
       {
-        const float s = (kNearPlaneM - a.z()) / (b.z() - a.z());
-        const Eigen::Vector3f q = a + s * (b - a);
-        const float inv_z = 1.0f / q.z();
-        extendPixel(fx * q.x() * inv_z + cx, fy * q.y() * inv_z + cy);
+        const Eigen::Vector3f& a = p[k];
+        const Eigen::Vector3f& b = p[(k + 1) % 3];
+        if (a.z() >= kNearPlaneM)
+        {
+          const Eigen::Vector2f& px = rs.vertex_pixel[c[static_cast<std::size_t>(k)]];
+          extendPixel(px.x(), px.y());
+        }
+        if ((a.z() >= kNearPlaneM) != (b.z() >= kNearPlaneM))
+        {
+          const float s = (kNearPlaneM - a.z()) / (b.z() - a.z());
+          const Eigen::Vector3f q = a + s * (b - a);
+          const float inv_z = 1.0f / q.z();
+          extendPixel(fx * q.x() * inv_z + cx, fy * q.y() * inv_z + cy);
+        }
       }
-    }
-    if (in_front == 0 && umin > umax)
-      continue;
+    if (umin > umax)
+      continue;  // wholly behind the near plane
     const int u0 = firstPixel(umin, W), u1 = lastPixel(umax, W);
     const int w0 = firstPixel(vmin, H), w1 = lastPixel(vmax, H);
     if (u0 > u1 || w0 > w1)
+      continue;
+    const Eigen::Vector3f n = R * scene.normal[i];
+    const float plane_c = n.dot(p[0]);  // n . X = plane_c on the triangle's plane; camera at the origin
+    if (cull_back_faces && plane_c >= 0.0f)
+      continue;  // facing away from the camera (or seen edge-on)
+    if (std::abs(plane_c) < 1e-9f)
       continue;
 
     // Edge functions e_k(d) = d . (p_k x p_k+1) for the pixel ray d = (x, y, 1): linear in x and y.
