@@ -69,11 +69,16 @@ public:
     blocks(K_low.width, K.width, K_low.fx / K.fx, K_low.cx, K.cx, first_u_);
     blocks(K_low.height, K.height, K_low.fy / K.fy, K_low.cy, K.cy, first_v_);
   }
-  /// Every pixel read now: at() then only reads, and may be called from several threads.
-  void readAll()
+  /// Every pixel read now, in bands of rows on `threads` threads: at() then only reads, and may be called from several
+  /// threads.
+  void readAll(int threads = 1)
   {
-    for (std::size_t k = 0; k < depth_.size(); ++k)
-      at(k);
+    const std::size_t rows = width_ > 0 ? depth_.size() / width_ : 0;
+    const std::size_t bands = std::max<std::size_t>(1, std::min<std::size_t>(rows, static_cast<std::size_t>(threads)));
+    parallelFor(bands, static_cast<int>(bands), [&](std::size_t band) {
+      for (std::size_t k = rows * band / bands * width_; k < rows * (band + 1) / bands * width_; ++k)
+        at(k);
+    });
   }
   float at(std::size_t k)
   {
@@ -160,17 +165,17 @@ public:
   }
   Agreement agreement(const Eigen::Isometry3d& T) { return agreement(T, render_); }
   double score(const Eigen::Isometry3d& T) { return score(T, render_); }
-  /// The same into a render buffer of the caller's: with ready() first, from several threads at once.
+  /// The same into a render buffer of the caller's: with ready(threads) first, from several threads at once.
   double score(const Eigen::Isometry3d& T, DepthImage& render)
   {
     const Agreement a = agreement(T, render);
     return a.match - a.see_through - 0.25 * a.no_return;
   }
   /// Every real depth read now, for score() from several threads.
-  void ready()
+  void ready(int threads)
   {
     for (auto& r : real_)
-      r.readAll();
+      r.readAll(threads);
   }
 
 private:
@@ -207,7 +212,7 @@ Eigen::Isometry3d refine(DepthScorer& scorer, Eigen::Isometry3d T, double& best_
                          double shift_m, int threads = 1)
 {
   if (threads > 1)
-    scorer.ready();
+    scorer.ready(threads);
   std::vector<DepthImage> renders(static_cast<std::size_t>(std::max(1, threads)));
   for (double step : steps_rad)
   {
