@@ -207,6 +207,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   // The finite points in range, copied in the cloud's order: the crop box and the voxel grid then work on these
   // alone (PCL's crop box sizes its output to its whole input cloud, which for a large image is most of the work).
   pcl::PointCloud<pcl::PointXYZ>::Ptr valid(new pcl::PointCloud<pcl::PointXYZ>);
+  pcl::Indices valid_index;  // each one's index in the cloud
   const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
   const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
   auto consider = [&](std::size_t i) {
@@ -215,12 +216,20 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       return;
     const float r2 = p.x * p.x + p.y * p.y + p.z * p.z;
     if (r2 >= min_sq && r2 <= max_sq)
+    {
       valid->push_back(p);
+      valid_index.push_back(static_cast<int>(i));
+    }
   };
   if (image)
   {
     if (u1 >= u0 && v1 >= v0)
-      valid->reserve(static_cast<std::size_t>((u1 - u0) / stride + 1) * static_cast<std::size_t>((v1 - v0) / stride + 1));
+    {
+      const std::size_t looked_at =
+          static_cast<std::size_t>((u1 - u0) / stride + 1) * static_cast<std::size_t>((v1 - v0) / stride + 1);
+      valid->reserve(looked_at);
+      valid_index.reserve(looked_at);
+    }
     for (int v = v0; v <= v1; v += stride)
       for (int u = u0; u <= u1; u += stride)
       {
@@ -254,7 +263,18 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     return 0;
 
   pcl::PointCloud<pcl::PointXYZ>::Ptr reduced(new pcl::PointCloud<pcl::PointXYZ>);
-  downsample<pcl::PointXYZ>(valid, inside, s, *reduced);
+  if (s.downsample == Downsample::Uniform)
+  {
+    // PCL's uniform sampling orders its leaves by a grid over its whole input cloud: given the cloud itself, with the
+    // points' own indices, it keeps them in the order it always did.
+    pcl::IndicesPtr inside_cloud(new pcl::Indices);
+    inside_cloud->reserve(inside->size());
+    for (const int k : *inside)
+      inside_cloud->push_back(valid_index[static_cast<std::size_t>(k)]);
+    downsample<pcl::PointXYZ>(cloud, inside_cloud, s, *reduced);
+  }
+  else
+    downsample<pcl::PointXYZ>(valid, inside, s, *reduced);
   if (s.remove_table_plane)
     removeTablePlane(*reduced, s, T_base_camera);
   if (s.outlier_removal && reduced->size() > static_cast<std::size_t>(s.outlier_mean_k))
