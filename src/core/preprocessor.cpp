@@ -207,7 +207,8 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   // The finite points in range, copied in the cloud's order: the crop box and the voxel grid then work on these
   // alone (PCL's crop box sizes its output to its whole input cloud, which for a large image is most of the work).
   pcl::PointCloud<pcl::PointXYZ>::Ptr valid(new pcl::PointCloud<pcl::PointXYZ>);
-  pcl::Indices valid_index;  // each one's index in the cloud
+  pcl::Indices valid_index;  // each one's index in the cloud, for the uniform sampling (below)
+  const bool keep_index = s.downsample == Downsample::Uniform;
   const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
   const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
   auto consider = [&](std::size_t i) {
@@ -218,7 +219,8 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     if (r2 >= min_sq && r2 <= max_sq)
     {
       valid->push_back(p);
-      valid_index.push_back(static_cast<int>(i));
+      if (keep_index)
+        valid_index.push_back(static_cast<int>(i));
     }
   };
   if (image)
@@ -228,7 +230,8 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       const std::size_t looked_at =
           static_cast<std::size_t>((u1 - u0) / stride + 1) * static_cast<std::size_t>((v1 - v0) / stride + 1);
       valid->reserve(looked_at);
-      valid_index.reserve(looked_at);
+      if (keep_index)
+        valid_index.reserve(looked_at);
     }
     for (int v = v0; v <= v1; v += stride)
       for (int u = u0; u <= u1; u += stride)
@@ -263,7 +266,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
     return 0;
 
   pcl::PointCloud<pcl::PointXYZ>::Ptr reduced(new pcl::PointCloud<pcl::PointXYZ>);
-  if (s.downsample == Downsample::Uniform)
+  if (keep_index)
   {
     // PCL's uniform sampling orders its leaves by a grid over its whole input cloud: given the cloud itself, with the
     // points' own indices, it keeps them in the order it always did.
