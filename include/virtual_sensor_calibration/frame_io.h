@@ -38,8 +38,8 @@ struct ScreenedCloud
 
 /// Screens a cloud before any search (PCL's kd-tree aborts the process on an infinite point, and its voxel
 /// grid passes the whole cloud through when a huge coordinate overflows its indices). Copies only when a point
-/// must change or the cloud claims to be dense while it holds NaN. The organization is kept. A large cloud is read on up
-/// to `threads` threads.
+/// must change or the cloud claims to be dense while it holds NaN. The organization is kept. A large cloud is read
+/// on up to `threads` threads.
 ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int threads = 1);
 
 /// Loads a PCD with float x y z fields (ascii, binary or binary_compressed; organized or not).

@@ -73,7 +73,10 @@ struct TriangleScene
   std::vector<int> tag;
 
   /// Corner k (0, 1 or 2) of triangle t.
-  const Eigen::Vector3f& corner(std::size_t t, int k) const { return vertices[corners[t][static_cast<std::size_t>(k)]]; }
+  const Eigen::Vector3f& corner(std::size_t t, int k) const
+  {
+    return vertices[corners[t][static_cast<std::size_t>(k)]];
+  }
 
   void clear();
   /// Room for this many triangles and vertices in all.

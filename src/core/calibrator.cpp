@@ -509,7 +509,8 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   result.frame_count = static_cast<int>(input_frames.size());
   if (input_frames.empty())
     throw InputError("no frames to calibrate");
-  const std::vector<CalibrationFrame> frames = screenFrames(input_frames, result.warnings, threadCount(settings_.registration.threads));
+  const std::vector<CalibrationFrame> frames =
+      screenFrames(input_frames, result.warnings, threadCount(settings_.registration.threads));
   auto t0 = Clock::now();
   poseFrames(*model_, impl_->intrinsics, frames, impl_->posed);
   result.ms.forward_kinematics = msSince(t0);
@@ -656,7 +657,8 @@ CalibrationResult Calibrator::track(const CalibrationFrame& frame, const Eigen::
   CalibrationResult result;
   result.T_base_camera_initial = T_base_camera_last;
   result.frame_count = 1;
-  const std::vector<CalibrationFrame> frames = screenFrames({frame}, result.warnings, threadCount(settings_.registration.threads));
+  const std::vector<CalibrationFrame> frames =
+      screenFrames({frame}, result.warnings, threadCount(settings_.registration.threads));
   checkIntrinsicsMatchCloud(impl_->intrinsics, *frames[0].cloud, "tracking frame");
   auto t0 = Clock::now();
   impl_->posed.resize(1);

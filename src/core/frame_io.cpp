@@ -36,8 +36,8 @@ ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud,
   // Without branches: a cloud is often half NaN, in no order a branch could predict. A large cloud in parts, one a
   // thread.
   constexpr std::size_t kPointsPerPart = std::size_t{1} << 17;
-  const std::size_t parts =
-      std::max<std::size_t>(1, std::min<std::size_t>(static_cast<std::size_t>(std::max(1, threads)), cloud->size() / kPointsPerPart));
+  const std::size_t parts = std::max<std::size_t>(
+      1, std::min<std::size_t>(static_cast<std::size_t>(std::max(1, threads)), cloud->size() / kPointsPerPart));
   std::vector<std::size_t> usable(parts, 0), nans(parts, 0);
   parallelFor(parts, static_cast<int>(parts), [&](std::size_t part) {
     const std::size_t begin = cloud->size() * part / parts, end = cloud->size() * (part + 1) / parts;

@@ -387,7 +387,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         if (isImageOf(*frames[f].cloud, K))
           origins[f] = renderModel(f, T, renders[f]);
       });
-      const std::size_t bands = std::max<std::size_t>(1, static_cast<std::size_t>(threads) / std::max<std::size_t>(1, F));
+      const std::size_t bands =
+          std::max<std::size_t>(1, static_cast<std::size_t>(threads) / std::max<std::size_t>(1, F));
       std::vector<std::vector<Pair>> frame_pairs(F * bands);
       std::vector<std::vector<double>> frame_rows(F * bands);
       parallelFor(F * bands, threads, [&](std::size_t job) {

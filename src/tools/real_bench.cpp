@@ -118,7 +118,8 @@ public:
       const int t = owner_[index[k]];
       if (seen.insert(t).second)
         best = std::min(best, pointTriangleDistance(p.cast<double>(), scene_.corner(t, 0).cast<double>(),
-                                                   scene_.corner(t, 1).cast<double>(), scene_.corner(t, 2).cast<double>()));
+                                                   scene_.corner(t, 1).cast<double>(),
+                                                   scene_.corner(t, 2).cast<double>()));
     }
     return best;
   }
