@@ -96,6 +96,43 @@ TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
     ASSERT_NEAR(p.z, 1.0f, 1e-4f);
 }
 
+// A near surface and a far one in the same box: each tile of the image steps by what a leaf spans at its own
+// farthest point, so the far surface keeps every leaf although the near one is looked at on every 4th pixel.
+TEST(Preprocess, EachTileStepsByItsOwnDepth)
+{
+  vsc::CameraIntrinsics K;
+  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
+  // Left of column 640 a plane at 1 m, right of it one at 2.5 m (the base frame is the camera's).
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+    {
+      const double z = u < 640 ? 1.0 : 2.5;
+      (*cloud)(u, v) = pcl::PointXYZ(static_cast<float>(z * (u - K.cx) / K.fx), static_cast<float>(z * (v - K.cy) / K.fy),
+                                     static_cast<float>(z));
+    }
+  const Eigen::AlignedBox3d box(Eigen::Vector3d(-0.5, -0.3, 0.95), Eigen::Vector3d(0.8, 0.3, 2.55));
+  int in_box = 0;
+  for (const auto& p : *cloud)
+    in_box += box.contains(p.getVector3fMap().cast<double>());
+  vsc::PreprocessSettings s;
+  s.remove_table_plane = false;
+  s.max_points = 0;
+  vsc::RegCloud out;
+  const int cropped = vsc::preprocessReal(cloud, s, K, box, 0.0, Eigen::Isometry3d::Identity(), 0.0f, out);
+  EXPECT_NEAR(cropped, in_box, 0.1 * in_box);
+  int near = 0, far = 0;
+  for (const auto& p : out)
+    (p.z < 1.5f ? near : far) += 1;
+  // The near plane's part of the box spans x in [-0.5, 0] (to the image's middle column), the far one's [0, 0.8].
+  const double near_leaves = (0.5 / s.voxel_leaf_m) * (0.6 / s.voxel_leaf_m);
+  const double far_leaves = (0.8 / s.voxel_leaf_m) * (0.6 / s.voxel_leaf_m);
+  EXPECT_GT(near, 0.9 * near_leaves) << "near leaves without points";
+  EXPECT_LT(near, 1.2 * near_leaves);
+  EXPECT_GT(far, 0.9 * far_leaves) << "far leaves without points";
+  EXPECT_LT(far, 1.2 * far_leaves);
+}
+
 TEST(Preprocess, TheTablePlaneModelCountsAndSelectsAsPclDoes)
 {
   // The stored frame's points, and planes through three of them (many points lie near such a plane, some within

@@ -11,16 +11,77 @@
 #include <pcl/sample_consensus/ransac.h>
 #include <pcl/search/kdtree.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
 namespace
 {
 constexpr double kSlabToleranceM = 0.001;
+
+// The pixels of the crop box's projection, in square tiles of this many pixels.
+constexpr int kTilePx = 16;
+
+struct ImageTiles
+{
+  int column0 = 0, row0 = 0, columns = 0;  // the first tile's column and row, the tiles in a row
+  std::vector<std::uint8_t> stride;        // each tile's step in pixels; 0 where no point is in the box
+  std::size_t looked_at = 0;               // the pixels that the steps look at, at most
+};
+
+// Which pixels of an organized cloud are worth a look. A tile with no point in the box (grown by the slab's
+// tolerance, so that none that PCL's crop box keeps is missed) is passed over. In the others, when `strided`,
+// every k-th pixel along each axis is looked at, k being the number of pixels that a downsampling leaf spans at
+// the tile's farthest point in the box, halved: every leaf still gets two pixels along each axis, and a near
+// robot in a camera of many pixels costs about what it does in one of few.
+ImageTiles strideTiles(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, double leaf_m,
+                       bool strided, const Eigen::AlignedBox3d& box, const Eigen::Isometry3d& T_base_camera, int u0,
+                       int v0, int u1, int v1, float z_lo, float z_hi)
+{
+  ImageTiles tiles;
+  tiles.column0 = u0 / kTilePx;
+  tiles.row0 = v0 / kTilePx;
+  tiles.columns = u1 / kTilePx - tiles.column0 + 1;
+  const int rows = v1 / kTilePx - tiles.row0 + 1;
+  std::vector<float> farthest(static_cast<std::size_t>(tiles.columns) * rows, 0.0f);
+  const Eigen::Isometry3f T = T_base_camera.cast<float>();
+  const Eigen::Array3f lo = (box.min().array() - kSlabToleranceM).cast<float>();
+  const Eigen::Array3f hi = (box.max().array() + kSlabToleranceM).cast<float>();
+  const std::size_t W = cloud.width;
+  for (int v = v0; v <= v1; ++v)
+  {
+    float* row = &farthest[static_cast<std::size_t>(v / kTilePx - tiles.row0) * tiles.columns];
+    for (int u = u0; u <= u1; ++u)
+    {
+      const pcl::PointXYZ& p = cloud[static_cast<std::size_t>(v) * W + u];
+      float& far = row[u / kTilePx - tiles.column0];
+      if (!(p.z >= z_lo && p.z <= z_hi) || p.z <= far)  // outside the slab, NaN, or no farther than one found
+        continue;
+      const Eigen::Array3f b = (T * p.getVector3fMap()).array();
+      if ((b >= lo).all() && (b <= hi).all())  // false for a non-finite coordinate
+        far = p.z;
+    }
+  }
+  const double f_px = std::min(K.fx, K.fy);
+  tiles.stride.resize(farthest.size());
+  for (std::size_t t = 0; t < farthest.size(); ++t)
+  {
+    if (!(farthest[t] > 0.0f))
+      continue;
+    const int k = strided ? std::max(1, std::min(8, static_cast<int>(std::floor(f_px * leaf_m / (2.0 * farthest[t])))))
+                          : 1;
+    tiles.stride[t] = static_cast<std::uint8_t>(k);
+    const std::size_t side = static_cast<std::size_t>((kTilePx + k - 1) / k);
+    tiles.looked_at += side * side;
+  }
+  return tiles;
+}
 
 template <typename PointT>
 void downsample(const typename pcl::PointCloud<PointT>::ConstPtr& in, const pcl::IndicesPtr& indices,
@@ -168,15 +229,15 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   // box need a look, and neighbouring pixels give each point's normal.
   const bool image = isImageOf(*cloud, K);
   int u0 = 0, v0 = 0, u1 = static_cast<int>(cloud->width) - 1, v1 = static_cast<int>(cloud->height) - 1;
-  int stride = 1;  // pixels between the ones looked at, in both directions
   // The box's depth range seen from the camera (the range of its corners): a pixel outside it is outside the box.
   float z_lo = -std::numeric_limits<float>::infinity(), z_hi = std::numeric_limits<float>::infinity();
+  bool all_in_front = false;
   if (image)
   {
     double z_near = std::numeric_limits<double>::infinity(), z_far = 0.0;
     const Eigen::Isometry3d T_camera_base = T_base_camera.inverse();
     double umin = 1e9, umax = -1e9, vmin = 1e9, vmax = -1e9;
-    bool all_in_front = true;
+    all_in_front = true;
     for (int c = 0; c < 8; ++c)
     {
       const Eigen::Vector3d p = T_camera_base * box.corner(static_cast<Eigen::AlignedBox3d::CornerType>(c));
@@ -190,10 +251,6 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       z_near = std::min(z_near, p.z());
       z_far = std::max(z_far, p.z());
     }
-    // The downsampling keeps one point per leaf: two pixels a leaf along each axis, even at the far side of the
-    // box, are enough, so a camera of many pixels costs about what one of few does.
-    if (all_in_front && s.downsample != Downsample::None)
-      stride = std::max(1, static_cast<int>(std::floor(std::min(K.fx, K.fy) * s.voxel_leaf_m / (2.0 * z_far))));
     if (all_in_front)
     {
       u0 = std::max(u0, static_cast<int>(std::floor(umin)));
@@ -208,41 +265,50 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   // alone (PCL's crop box sizes its output to its whole input cloud, which for a large image is most of the work).
   pcl::PointCloud<pcl::PointXYZ>::Ptr valid(new pcl::PointCloud<pcl::PointXYZ>);
   pcl::Indices valid_index;  // each one's index in the cloud, for the uniform sampling (below)
+  std::vector<std::uint8_t> valid_stride;  // each one's tile step (an image only): it stands for step x step pixels
   const bool keep_index = s.downsample == Downsample::Uniform;
   const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
   const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
   auto consider = [&](std::size_t i) {
     const auto& p = (*cloud)[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
-      return;
+      return false;
     const float r2 = p.x * p.x + p.y * p.y + p.z * p.z;
-    if (r2 >= min_sq && r2 <= max_sq)
-    {
-      valid->push_back(p);
-      if (keep_index)
-        valid_index.push_back(static_cast<int>(i));
-    }
+    if (r2 < min_sq || r2 > max_sq)
+      return false;
+    valid->push_back(p);
+    if (keep_index)
+      valid_index.push_back(static_cast<int>(i));
+    return true;
   };
-  if (image)
+  if (image && u1 >= u0 && v1 >= v0)
   {
-    if (u1 >= u0 && v1 >= v0)
-    {
-      const std::size_t looked_at =
-          static_cast<std::size_t>((u1 - u0) / stride + 1) * static_cast<std::size_t>((v1 - v0) / stride + 1);
-      valid->reserve(looked_at);
-      if (keep_index)
-        valid_index.reserve(looked_at);
-    }
-    for (int v = v0; v <= v1; v += stride)
-      for (int u = u0; u <= u1; u += stride)
+    const ImageTiles tiles = strideTiles(*cloud, K, s.voxel_leaf_m, all_in_front && s.downsample != Downsample::None,
+                                         box, T_base_camera, u0, v0, u1, v1, z_lo, z_hi);
+    const std::size_t W = cloud->width;
+    valid->reserve(tiles.looked_at);
+    valid_stride.reserve(tiles.looked_at);
+    if (keep_index)
+      valid_index.reserve(tiles.looked_at);
+    for (int v = v0; v <= v1; ++v)
+      for (int tu = 0; tu < tiles.columns; ++tu)
       {
-        const float z = (*cloud)[static_cast<std::size_t>(v) * cloud->width + u].z;
-        if (z >= z_lo && z <= z_hi &&  // also false for NaN
-            (s.edge_radius_px <= 0 || !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction)))
-          consider(static_cast<std::size_t>(v) * cloud->width + u);
+        const int k = tiles.stride[static_cast<std::size_t>((v / kTilePx - tiles.row0) * tiles.columns + tu)];
+        if (k == 0 || v % k != 0)
+          continue;  // no point of the box in the tile, or a row between the ones looked at
+        const int tile_u0 = (tiles.column0 + tu) * kTilePx;
+        const int first = std::max(u0, tile_u0), last = std::min(u1, tile_u0 + kTilePx - 1);
+        for (int u = (first + k - 1) / k * k; u <= last; u += k)
+        {
+          const float z = (*cloud)[static_cast<std::size_t>(v) * W + u].z;
+          if (z >= z_lo && z <= z_hi &&  // also false for NaN
+              (s.edge_radius_px <= 0 || !atDepthEdge(*cloud, u, v, s.edge_radius_px, s.edge_jump_fraction)) &&
+              consider(static_cast<std::size_t>(v) * W + u))
+            valid_stride.push_back(static_cast<std::uint8_t>(k));
+        }
       }
   }
-  else
+  else if (!image)
     for (std::size_t i = 0; i < cloud->size(); ++i)
       consider(i);
   valid->width = static_cast<std::uint32_t>(valid->size());
@@ -261,9 +327,14 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
   crop.filter(*inside);
   if (cropped)
     pcl::copyPointCloud(*valid, *inside, *cropped);
-  const int cropped_count = static_cast<int>(inside->size()) * stride * stride;  // the pixels they stand for
   if (inside->empty())
     return 0;
+  int cropped_count = 0;  // the pixels they stand for
+  if (valid_stride.empty())
+    cropped_count = static_cast<int>(inside->size());
+  else
+    for (const int k : *inside)
+      cropped_count += valid_stride[static_cast<std::size_t>(k)] * valid_stride[static_cast<std::size_t>(k)];
 
   pcl::PointCloud<pcl::PointXYZ>::Ptr reduced(new pcl::PointCloud<pcl::PointXYZ>);
   if (keep_index)
