@@ -68,24 +68,60 @@ TEST(DepthEdges, DepthStepsAreEdgesFlatSurfacesAndDropoutsAreNot)
   EXPECT_FALSE(vsc::atDepthEdge(cloud, 18, 15, 0, 0.02)) << "radius 0 is off";
 }
 
+namespace
+{
+// A RealSense D435's depth stream at 1280 x 720.
+vsc::CameraIntrinsics manyPixels()
+{
+  vsc::CameraIntrinsics K;
+  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
+  return K;
+}
+
+// An organized cloud of K's size that sees, in each column u, a plane facing the camera at depth_m(u) (the base
+// frame is the camera's).
+template <typename Depth>
+pcl::PointCloud<pcl::PointXYZ>::Ptr frontalPlanes(const vsc::CameraIntrinsics& K, Depth depth_m)
+{
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+    {
+      const double z = depth_m(u);
+      (*cloud)(u, v) = pcl::PointXYZ(static_cast<float>(z * (u - K.cx) / K.fx), static_cast<float>(z * (v - K.cy) / K.fy),
+                                     static_cast<float>(z));
+    }
+  return cloud;
+}
+
+int pointsIn(const pcl::PointCloud<pcl::PointXYZ>& cloud, const Eigen::AlignedBox3d& box)
+{
+  int in_box = 0;
+  for (const auto& p : cloud)
+    in_box += box.contains(p.getVector3fMap().cast<double>());
+  return in_box;
+}
+
+// Every point the voxel grid keeps, with no table to remove.
+vsc::PreprocessSettings everyLeaf()
+{
+  vsc::PreprocessSettings s;
+  s.remove_table_plane = false;
+  s.max_points = 0;
+  return s;
+}
+}  // namespace
+
 // A camera of many pixels: the crop steps over pixels where a leaf spans many, yet every leaf of the surface
 // still gets points, and the crop's count stands for all the pixels it looked over.
 TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
 {
-  vsc::CameraIntrinsics K;
-  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
-  // A plane 1 m in front of the camera (the base frame is the camera's), and a box 0.6 x 0.4 m on it.
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
-  for (int v = 0; v < K.height; ++v)
-    for (int u = 0; u < K.width; ++u)
-      (*cloud)(u, v) = pcl::PointXYZ(static_cast<float>((u - K.cx) / K.fx), static_cast<float>((v - K.cy) / K.fy), 1.0f);
+  const vsc::CameraIntrinsics K = manyPixels();
+  // A plane 1 m in front of the camera, and a box 0.6 x 0.4 m on it.
+  const auto cloud = frontalPlanes(K, [](int) { return 1.0; });
   const Eigen::AlignedBox3d box(Eigen::Vector3d(-0.3, -0.2, 0.95), Eigen::Vector3d(0.3, 0.2, 1.05));
-  int in_box = 0;
-  for (const auto& p : *cloud)
-    in_box += box.contains(p.getVector3fMap().cast<double>());
-  vsc::PreprocessSettings s;
-  s.remove_table_plane = false;
-  s.max_points = 0;
+  const int in_box = pointsIn(*cloud, box);
+  const vsc::PreprocessSettings s = everyLeaf();
   vsc::RegCloud out;
   const int cropped = vsc::preprocessReal(cloud, s, K, box, 0.0, Eigen::Isometry3d::Identity(), 0.0f, out);
   EXPECT_NEAR(cropped, in_box, 0.1 * in_box);
@@ -100,24 +136,12 @@ TEST(Preprocess, ManyPixelsAreSteppedOverAndEveryLeafStillGetsPoints)
 // farthest point, so the far surface keeps every leaf although the near one is looked at on every 4th pixel.
 TEST(Preprocess, EachTileStepsByItsOwnDepth)
 {
-  vsc::CameraIntrinsics K;
-  K.width = 1280, K.height = 720, K.fx = 912.0, K.fy = 911.0, K.cx = 640.5, K.cy = 362.0;
-  // Left of column 640 a plane at 1 m, right of it one at 2.5 m (the base frame is the camera's).
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
-  for (int v = 0; v < K.height; ++v)
-    for (int u = 0; u < K.width; ++u)
-    {
-      const double z = u < 640 ? 1.0 : 2.5;
-      (*cloud)(u, v) = pcl::PointXYZ(static_cast<float>(z * (u - K.cx) / K.fx), static_cast<float>(z * (v - K.cy) / K.fy),
-                                     static_cast<float>(z));
-    }
+  const vsc::CameraIntrinsics K = manyPixels();
+  // Left of column 640 a plane at 1 m, right of it one at 2.5 m.
+  const auto cloud = frontalPlanes(K, [](int u) { return u < 640 ? 1.0 : 2.5; });
   const Eigen::AlignedBox3d box(Eigen::Vector3d(-0.5, -0.3, 0.95), Eigen::Vector3d(0.8, 0.3, 2.55));
-  int in_box = 0;
-  for (const auto& p : *cloud)
-    in_box += box.contains(p.getVector3fMap().cast<double>());
-  vsc::PreprocessSettings s;
-  s.remove_table_plane = false;
-  s.max_points = 0;
+  const int in_box = pointsIn(*cloud, box);
+  const vsc::PreprocessSettings s = everyLeaf();
   vsc::RegCloud out;
   const int cropped = vsc::preprocessReal(cloud, s, K, box, 0.0, Eigen::Isometry3d::Identity(), 0.0f, out);
   EXPECT_NEAR(cropped, in_box, 0.1 * in_box);
