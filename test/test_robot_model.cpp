@@ -607,7 +607,8 @@ TEST(LinkGeometry, CoarseCylindersHaveFewerSidesWithinTheCoarseError)
       urdfLink("base") + urdfLink("wide", R"(<visual><geometry><cylinder radius="0.06" length="0.2"/></geometry></visual>)") +
       urdfLink("thin", R"(<visual><geometry><cylinder radius="0.01" length="0.1"/></geometry></visual>)") +
       urdfJoint("jw", "fixed", "base", "wide") + urdfJoint("jt", "fixed", "base", "thin"));
-  RobotModelOptions options;  // 32 sides, a coarse error of 3 mm
+  RobotModelOptions options;  // 32 sides
+  options.coarse_mesh_error_m = 0.003;
   const auto model = RobotModel::fromUrdfString(urdf, options);
   for (const auto& [name, radius, length] : {std::make_tuple("wide", 0.06, 0.2), std::make_tuple("thin", 0.01, 0.1)})
   {
@@ -633,6 +634,10 @@ TEST(LinkGeometry, CoarseCylindersHaveFewerSidesWithinTheCoarseError)
         EXPECT_GE(r, radius - options.coarse_mesh_error_m - 1e-6) << name;
       }
   }
+  options.coarse_mesh_error_m = 0.01;  // the default: as wide as the thin one's radius
+  const auto coarser = RobotModel::fromUrdfString(urdf, options);
+  EXPECT_FALSE(geometryOf(*coarser, "wide")->coarse_mesh.empty());
+  EXPECT_TRUE(geometryOf(*coarser, "thin")->coarse_mesh.empty()) << "a cylinder no wider than the error keeps its sides";
   options.coarse_mesh_error_m = 0.0;
   EXPECT_TRUE(geometryOf(*RobotModel::fromUrdfString(urdf, options), "wide")->coarse_mesh.empty())
       << "no coarse error, no coarse mesh";

@@ -37,7 +37,7 @@ struct RobotModelOptions
   /// The low-resolution renders (the start search, the start hypotheses, the depth checks: a pixel of 1 cm or
   /// more at 1 m) use the meshes simplified further, and cylinders of fewer sides, to this geometric error (m); 0:
   /// the same geometry.
-  double coarse_mesh_error_m = 0.003;
+  double coarse_mesh_error_m = 0.01;
   /// The virtual scans of the ICP stage (a pixel of 5 mm or more at 1 m, downsampled to 1 cm) use the meshes
   /// simplified to this geometric error (m); the last refinement, which makes the result, renders them as
   /// mesh_simplification_m leaves them. 0: the same meshes. Boxes, cylinders and spheres are scanned as they are.
