@@ -1,8 +1,11 @@
 // LabelledKdSearch (nanoflann) against a brute force and against the labelled kd-tree inside
-// pcl::IterativeClosestPoint.
+// pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
 #include "../src/core/labelled_kd_search.h"
+#include "../src/core/normal_angle_rejector.h"
 
+#include <pcl/conversions.h>
 #include <pcl/point_representation.h>
+#include <pcl/registration/correspondence_rejection_surface_normal.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/transformation_estimation_svd.h>
 
@@ -482,4 +485,67 @@ int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
+}
+
+// The ICP's normal-angle rejection keeps what PCL's surface-normal rejector keeps when fed as ICP feeds it (the
+// clouds as blobs), in the same order, at several angles; also when its input and output are one list.
+TEST(NormalAngleRejector, KeepsWhatPclsSurfaceNormalRejectorKeeps)
+{
+  std::mt19937 rng(5);
+  std::normal_distribution<float> gauss(0.0f, 1.0f);
+  auto randomCloud = [&](std::size_t n) {
+    Cloud::Ptr cloud(new Cloud);
+    for (std::size_t i = 0; i < n; ++i)
+    {
+      Point p;
+      p.x = gauss(rng), p.y = gauss(rng), p.z = gauss(rng);
+      const Eigen::Vector3f normal = Eigen::Vector3f(gauss(rng), gauss(rng), gauss(rng)).normalized();
+      p.normal_x = normal.x(), p.normal_y = normal.y(), p.normal_z = normal.z();
+      cloud->push_back(p);
+    }
+    return cloud;
+  };
+  const Cloud::Ptr source = randomCloud(400), target = randomCloud(300);
+  pcl::CorrespondencesPtr all(new pcl::Correspondences);
+  std::uniform_int_distribution<int> in_source(0, 399), in_target(0, 299);
+  for (int i = 0; i < 2000; ++i)
+    all->emplace_back(in_source(rng), in_target(rng), 0.0f);
+  pcl::PCLPointCloud2::Ptr source_blob(new pcl::PCLPointCloud2), target_blob(new pcl::PCLPointCloud2);
+  pcl::toPCLPointCloud2(*source, *source_blob);
+  pcl::toPCLPointCloud2(*target, *target_blob);
+  vsc::NormalAngleRejector::Estimation::Ptr estimation(new vsc::NormalAngleRejector::Estimation);
+  estimation->setInputSource(source);
+  estimation->setInputTarget(target);
+  for (const double angle_deg : {10.0, 45.0, 90.0, 150.0})
+  {
+    const double cosine = std::cos(angle_deg * M_PI / 180.0);
+    pcl::registration::CorrespondenceRejectorSurfaceNormal theirs;
+    theirs.setThreshold(cosine);
+    theirs.setSourcePoints(source_blob);
+    theirs.setSourceNormals(source_blob);
+    theirs.setTargetPoints(target_blob);
+    theirs.setTargetNormals(target_blob);
+    theirs.setInputCorrespondences(all);
+    pcl::Correspondences expected;
+    theirs.getCorrespondences(expected);
+
+    vsc::NormalAngleRejector ours(estimation, cosine);
+    ours.setInputCorrespondences(all);
+    pcl::Correspondences kept;
+    ours.getCorrespondences(kept);
+    pcl::Correspondences in_place = *all;
+    ours.getRemainingCorrespondences(in_place, in_place);
+
+    EXPECT_GT(expected.size(), 0u) << angle_deg;
+    EXPECT_LT(expected.size(), all->size()) << angle_deg;
+    for (const pcl::Correspondences* list : {&kept, &in_place})
+    {
+      ASSERT_EQ(list->size(), expected.size()) << angle_deg;
+      for (std::size_t i = 0; i < expected.size(); ++i)
+      {
+        EXPECT_EQ((*list)[i].index_query, expected[i].index_query) << angle_deg << " " << i;
+        EXPECT_EQ((*list)[i].index_match, expected[i].index_match) << angle_deg << " " << i;
+      }
+    }
+  }
 }

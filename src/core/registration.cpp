@@ -1,11 +1,11 @@
 #include "pipeline.h"
 
 #include "labelled_representation.h"
+#include "normal_angle_rejector.h"
 #ifdef VSC_HAVE_NANOFLANN
 #include "labelled_kd_search.h"
 #endif
 
-#include <pcl/registration/correspondence_rejection_surface_normal.h>
 #include <pcl/registration/correspondence_rejection_trimmed.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/transformation_estimation_point_to_plane_lls.h>
@@ -124,6 +124,8 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
     return outcome;
 
   pcl::IterativeClosestPoint<RegPoint, RegPoint> icp;
+  const NormalAngleRejector::Estimation::Ptr estimation(new NormalAngleRejector::Estimation);
+  icp.setCorrespondenceEstimation(estimation);
   icp.setInputSource(source_camera);
   icp.setInputTarget(target_base);
   icp.setSearchMethodTarget(target_tree, true);
@@ -132,12 +134,8 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
   const GuardedEstimation::Base::Ptr point_to_point(new GuardedEstimation(
       GuardedEstimation::Base::Ptr(new pcl::registration::TransformationEstimationSVD<RegPoint, RegPoint>)));
   if (s.max_normal_angle_rad > 0.0)
-  {
-    pcl::registration::CorrespondenceRejectorSurfaceNormal::Ptr normals(
-        new pcl::registration::CorrespondenceRejectorSurfaceNormal);
-    normals->setThreshold(std::cos(s.max_normal_angle_rad));
-    icp.addCorrespondenceRejector(normals);
-  }
+    icp.addCorrespondenceRejector(pcl::registration::CorrespondenceRejector::Ptr(
+        new NormalAngleRejector(estimation, std::cos(s.max_normal_angle_rad))));
   if (s.trim_ratio < 1.0)
   {
     pcl::registration::CorrespondenceRejectorTrimmed::Ptr trimmed(new pcl::registration::CorrespondenceRejectorTrimmed);
