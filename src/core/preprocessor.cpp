@@ -281,7 +281,10 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
       valid_index.push_back(static_cast<int>(i));
     return true;
   };
-  if (image && u1 >= u0 && v1 >= v0)
+  if (!image)
+    for (std::size_t i = 0; i < cloud->size(); ++i)
+      consider(i);
+  else if (u1 >= u0 && v1 >= v0)
   {
     const ImageTiles tiles = strideTiles(*cloud, K, s.voxel_leaf_m, all_in_front && s.downsample != Downsample::None,
                                          box, T_base_camera, u0, v0, u1, v1, z_lo, z_hi);
@@ -308,9 +311,6 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
         }
       }
   }
-  else if (!image)
-    for (std::size_t i = 0; i < cloud->size(); ++i)
-      consider(i);
   valid->width = static_cast<std::uint32_t>(valid->size());
   valid->height = 1;
   valid->is_dense = true;
