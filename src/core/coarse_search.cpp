@@ -9,8 +9,10 @@
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 namespace virtual_sensor_calibration
 {
@@ -41,19 +43,26 @@ std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, c
 // The real cloud as a low-resolution depth image (K_low, a scaled() camera of K), the nearest return per pixel. A
 // cloud that is an image of K is read only where asked: a low pixel is the minimum over the block of the cloud's
 // pixels that it covers (the pixel a point of an image lies on is the one it projects to). Any other cloud is
-// projected whole at once.
+// projected whole at once. at() may be called from several threads at once: a pixel that two of them read at the same
+// time is read twice, to the same value.
 class RealDepth
 {
 public:
   RealDepth(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, const CameraIntrinsics& K_low)
-    : cloud_(cloud), width_(K_low.width)
+    : cloud_(cloud)
+    , width_(static_cast<std::size_t>(K_low.width))
+    , size_(width_ * static_cast<std::size_t>(K_low.height))
+    , depth_(new std::atomic<float>[size_])
   {
     if (!isImageOf(cloud, K))
     {
-      depth_ = realDepthImage(cloud, K_low);
+      const std::vector<float> projected = realDepthImage(cloud, K_low);
+      for (std::size_t k = 0; k < size_; ++k)
+        depth_[k].store(projected[k], std::memory_order_relaxed);
       return;
     }
-    depth_.assign(static_cast<std::size_t>(K_low.width) * K_low.height, kNotRead);
+    for (std::size_t k = 0; k < size_; ++k)
+      depth_[k].store(kNotRead, std::memory_order_relaxed);
     // The cloud's columns and rows that fall on each low one (by the rounding of pixelOf).
     auto blocks = [](int low, int full, double scale, double c_low, double c_full, std::vector<int>& first) {
       first.assign(static_cast<std::size_t>(low) + 1, full);
@@ -69,20 +78,9 @@ public:
     blocks(K_low.width, K.width, K_low.fx / K.fx, K_low.cx, K.cx, first_u_);
     blocks(K_low.height, K.height, K_low.fy / K.fy, K_low.cy, K.cy, first_v_);
   }
-  /// Every pixel read now, in bands of rows on `threads` threads: at() then only reads, and may be called from several
-  /// threads.
-  void readAll(int threads = 1)
+  float at(std::size_t k) const
   {
-    const std::size_t rows = width_ > 0 ? depth_.size() / width_ : 0;
-    const std::size_t bands = std::max<std::size_t>(1, std::min<std::size_t>(rows, static_cast<std::size_t>(threads)));
-    parallelFor(bands, static_cast<int>(bands), [&](std::size_t band) {
-      for (std::size_t k = rows * band / bands * width_; k < rows * (band + 1) / bands * width_; ++k)
-        at(k);
-    });
-  }
-  float at(std::size_t k)
-  {
-    float& d = depth_[k];
+    float d = depth_[k].load(std::memory_order_relaxed);
     if (d != kNotRead)
       return d;
     const std::size_t u = k % width_, v = k / width_;
@@ -94,14 +92,15 @@ public:
         if (z > 0.0f && z < d)
           d = z;
       }
+    depth_[k].store(d, std::memory_order_relaxed);
     return d;
   }
 
 private:
   static constexpr float kNotRead = -1.0f;
   const pcl::PointCloud<pcl::PointXYZ>& cloud_;
-  std::size_t width_;
-  std::vector<float> depth_;
+  std::size_t width_, size_;
+  std::unique_ptr<std::atomic<float>[]> depth_;  ///< kNotRead until read
   std::vector<int> first_u_, first_v_;  ///< per low column / row: its first full one; one more entry, the end
 };
 
@@ -114,7 +113,7 @@ struct Agreement
 // camera sees through the virtual robot (real farther), and where there is no return at all.
 // `interior_only`: the model's silhouette pixels do not count, where a sub-pixel offset, a mesh slightly larger than
 // the robot, or a sensor's smeared edge decides between robot and background.
-void addAgreement(const TriangleScene& scene, RealDepth& real, const CameraIntrinsics& K,
+void addAgreement(const TriangleScene& scene, const RealDepth& real, const CameraIntrinsics& K,
                   const Eigen::Isometry3d& T, float tolerance_m, bool interior_only, DepthImage& render, Agreement& a)
 {
   renderDepth(scene, K, T, true, render);
@@ -165,19 +164,12 @@ public:
   }
   Agreement agreement(const Eigen::Isometry3d& T) { return agreement(T, render_); }
   double score(const Eigen::Isometry3d& T) { return score(T, render_); }
-  /// The same into a render buffer of the caller's: with ready(threads) first, from several threads at once.
+  /// The same into a render buffer of the caller's, from several threads at once.
   double score(const Eigen::Isometry3d& T, DepthImage& render)
   {
     const Agreement a = agreement(T, render);
     return a.match - a.see_through - 0.25 * a.no_return;
   }
-  /// Every real depth read now, for score() from several threads.
-  void ready(int threads)
-  {
-    for (auto& r : real_)
-      r.readAll(threads);
-  }
-
 private:
   Agreement agreement(const Eigen::Isometry3d& T, DepthImage& render)
   {
@@ -211,8 +203,6 @@ Eigen::Isometry3d offsetPose(const Eigen::Isometry3d& T, double pan, double tilt
 Eigen::Isometry3d refine(DepthScorer& scorer, Eigen::Isometry3d T, double& best_score, const std::vector<double>& steps_rad,
                          double shift_m, int threads = 1)
 {
-  if (threads > 1)
-    scorer.ready(threads);
   std::vector<DepthImage> renders(static_cast<std::size_t>(std::max(1, threads)));
   for (double step : steps_rad)
   {
