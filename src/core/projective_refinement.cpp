@@ -404,6 +404,13 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
         const int rows_inside = std::max(0, Hs - 2 * border);
         const int band_begin = border + static_cast<int>(static_cast<std::size_t>(rows_inside) * band / bands);
         const int band_end = border + static_cast<int>(static_cast<std::size_t>(rows_inside) * (band + 1) / bands);
+        // Room for a pair at each of the model's pixels, the rows zeroed at once; cut to the pairs made at the end.
+        std::size_t model_pixels = 0;
+        for (int vs = band_begin; vs < band_end; ++vs)
+          for (int us = border; us < Ws - border; ++us)
+            model_pixels += image.triangle[static_cast<std::size_t>(vs) * Ws + us] >= 0;
+        pairs_f.reserve(model_pixels);
+        rows_f.assign(model_pixels * static_cast<std::size_t>(N), 0.0);
         for (int vs = band_begin; vs < band_end; ++vs)
           for (int us = border; us < Ws - border; ++us)
           {
@@ -438,9 +445,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
             const double incidence = std::abs(n.dot(R * ray.normalized()));
             const int link = scenes[f].tag[tri];
+            Eigen::Map<VecX> row(&rows_f[pairs_f.size() * static_cast<std::size_t>(N)], N);
             pairs_f.push_back({source, target, n, n.dot(source - target), link, zr, incidence, 0.0});
-            rows_f.resize(rows_f.size() + static_cast<std::size_t>(N), 0.0);
-            Eigen::Map<VecX> row(&rows_f[rows_f.size() - static_cast<std::size_t>(N)], N);
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
             row(kDepthScale) = n.dot(R * p_raw);
@@ -459,6 +465,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
               row(kTimeOffset) += velocity[f][j] * d;
             }
           }
+        rows_f.resize(pairs_f.size() * static_cast<std::size_t>(N));
       });
       // The first part is taken over, not copied.
       pairs.clear();
