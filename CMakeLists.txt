@@ -124,6 +124,11 @@ target_link_libraries(${PROJECT_NAME}_core
   ${PCL_SEARCH_LIBRARIES} ${PCL_FEATURES_LIBRARIES} ${PCL_REGISTRATION_LIBRARIES}
   ${PCL_SAMPLE_CONSENSUS_LIBRARIES} ${PCL_SEGMENTATION_LIBRARIES}
   ${urdfdom_LIBRARIES} ${VSC_ASSIMP_LIBRARIES} ${VSC_YAML_LIBRARIES} Threads::Threads)
+# The library's worker threads (common.h, runOnWorker) wait in its code for as long as the process lives: a nodelet
+# manager that unloads the last nodelet using it must not unmap it.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_property(TARGET ${PROJECT_NAME}_core APPEND_STRING PROPERTY LINK_FLAGS " -Wl,-z,nodelete")
+endif()
 
 # ---- Simulator: the simulated Kinect V2 and the realistic world (a cell that differs from the model) -------
 # Not part of the core: the calibration and its nodelet never link it; simulate, bench, the sim nodelets and

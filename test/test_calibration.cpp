@@ -7,6 +7,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <numeric>
+#include <thread>
 
 namespace vsc = virtual_sensor_calibration;
 
@@ -333,4 +337,39 @@ TEST(ParallelFor, RunsEveryIndexOnceOnEveryThreadCountAndRethrows)
   }
   EXPECT_GE(vsc::threadCount(0), 1);
   EXPECT_EQ(vsc::threadCount(3), 3);
+}
+
+TEST(Workers, AreReusedServeNestedJobsAndHandOnResultsAndExceptions)
+{
+  // Warm: the workers that one parallelFor on 3 threads needs.
+  vsc::parallelFor(3, 3, [](std::size_t) {});
+  const std::size_t warm = vsc::workerCount();
+  ASSERT_GE(warm, 2u);
+  // One after the other, the same workers serve every call. A worker may still be on its way back to idle when the
+  // next call comes, which then makes another: so the pool grows by at most the two helpers of one call.
+  std::atomic<int> sum{0};
+  for (int i = 0; i < 200; ++i)
+    vsc::parallelFor(3, 3, [&](std::size_t k) { sum += static_cast<int>(k); });
+  EXPECT_EQ(sum.load(), 200 * 3);
+  EXPECT_LE(vsc::workerCount(), warm + 2);
+
+  // A result and an exception handed on; a job that starts other jobs (all workers busy: new ones are made).
+  vsc::Beside<int> answer = vsc::runBeside([] {
+    std::vector<int> parts(8, 0);
+    vsc::parallelFor(parts.size(), 4, [&](std::size_t k) { parts[k] = static_cast<int>(k); });
+    return std::accumulate(parts.begin(), parts.end(), 0);
+  });
+  vsc::Beside<void> failing = vsc::runBeside([] { throw vsc::InputError("beside"); });
+  EXPECT_EQ(answer.get(), 28);
+  EXPECT_THROW(failing.get(), vsc::InputError);
+
+  // The destructor waits for the job, as std::async's future does: what the job refers to outlives it.
+  std::atomic<bool> finished{false};
+  {
+    vsc::Beside<void> slow = vsc::runBeside([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      finished = true;
+    });
+  }
+  EXPECT_TRUE(finished.load());
 }

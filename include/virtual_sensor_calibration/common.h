@@ -8,7 +8,9 @@
 #include <Eigen/Geometry>
 
 #include <functional>
+#include <future>
 #include <map>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -42,8 +44,56 @@ void logMessage(LogLevel level, const std::string& message);
 /// that is set to a positive number.
 int threadCount(int threads);
 /// Runs body(i) for every i in [0, n), on up to `threads` threads (the caller's included), each index once; with 1
-/// thread, in order on the caller. The first exception a body throws is rethrown once all have ended.
+/// thread, in order on the caller. The first exception a body throws is rethrown once all have ended. The other
+/// threads are workers of runOnWorker().
 void parallelFor(std::size_t n, int threads, const std::function<void(std::size_t)>& body);
+
+/// Runs `job` on another thread: an idle worker of the process's pool, or a new worker when none is idle. Workers
+/// live as long as the process and sleep while idle, so a job costs a wake-up, not a thread's start. `job` must not
+/// throw (runBeside() hands an exception on to its future).
+void runOnWorker(std::function<void()> job);
+/// The workers that runOnWorker() has made so far, idle or not.
+std::size_t workerCount();
+
+/// The result of a job run beside the caller (runBeside()). As with std::async, the destructor waits for the job, so
+/// what it refers to outlives it.
+template <typename R>
+class Beside
+{
+public:
+  Beside() = default;
+  explicit Beside(std::future<R> future) : future_(std::move(future)) {}
+  Beside(Beside&&) = default;
+  Beside& operator=(Beside&& other)
+  {
+    wait();
+    future_ = std::move(other.future_);
+    return *this;
+  }
+  ~Beside() { wait(); }
+  bool valid() const { return future_.valid(); }
+  /// The job's result, or its exception rethrown.
+  R get() { return future_.get(); }
+
+private:
+  void wait()
+  {
+    if (future_.valid())
+      future_.wait();
+  }
+  std::future<R> future_;
+};
+
+/// std::async(std::launch::async, f) on a worker of runOnWorker().
+template <typename F>
+auto runBeside(F f) -> Beside<decltype(f())>
+{
+  using R = decltype(f());
+  auto task = std::make_shared<std::packaged_task<R()>>(std::move(f));
+  Beside<R> result(task->get_future());
+  runOnWorker([task] { (*task)(); });
+  return result;
+}
 
 Eigen::Isometry3d poseFromXyzRpy(const Eigen::Vector3d& xyz_m, const Eigen::Vector3d& rpy_rad);
 Eigen::Isometry3d poseFromXyzQuat(const Eigen::Vector3d& xyz_m, const Eigen::Quaterniond& q);

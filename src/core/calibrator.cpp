@@ -9,7 +9,6 @@
 #include <chrono>
 #include <cstdio>
 #include <cmath>
-#include <future>
 #include <limits>
 #include <numeric>
 #include <sstream>
@@ -234,9 +233,9 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   const int threads = threadCount(r.threads);
   // A solve without ICP (a tracking update) refines from its start at once, on another thread, beside the crop
   // and the fit at the start.
-  std::future<ProjectiveOutcome> early_refinement;
+  Beside<ProjectiveOutcome> early_refinement;
   if (first_schedule.empty() && r.projective_refinement && threads > 1 && refinable(frames, K))
-    early_refinement = std::async(std::launch::async, [&] {
+    early_refinement = runBeside([&] {
       return refineProjective(model, posed, frames, K, T_start, r, s.preprocess);
     });
   const double gate_m = std::max(s.quality.inlier_distance_m, 2.0 * s.preprocess.voxel_leaf_m);
@@ -281,9 +280,9 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
       tree = sol.target->size() >= 10 ? makeLabelledTree(sol.target, r.search_epsilon, r.grid_search) : nullptr;
       side.registration += msSince(t0);
     };
-    std::future<void> beside;
+    Beside<void> beside;
     if (recrop && threads > 1 && fs.size() == 1 && !early_refinement.valid())
-      beside = std::async(std::launch::async, virtualSide);
+      beside = runBeside(virtualSide);
     if (recrop)
     {
       const auto t0 = Clock::now();
@@ -422,9 +421,9 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   auto agreement = [&] {
     return depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m);
   };
-  std::future<DepthAgreement> agreement_beside;
+  Beside<DepthAgreement> agreement_beside;
   if (threads > 1)
-    agreement_beside = std::async(std::launch::async, agreement);
+    agreement_beside = runBeside(agreement);
   sol.fit = evaluateFit(*sol.source, sol.target, tree, sol.T, s.quality, gate_m);
   sol.tree = tree;
   sol.agreement = agreement_beside.valid() ? agreement_beside.get() : agreement();

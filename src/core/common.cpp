@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -46,6 +47,80 @@ int threadCount(int threads)
   return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 }
 
+namespace
+{
+// Threads that wait for jobs. A worker is made when a job finds none idle; it then serves jobs until the process
+// ends. The pool and its workers are never destroyed: a worker may still be waiting when static objects go away.
+class WorkerPool
+{
+public:
+  void run(std::function<void()> job)
+  {
+    Worker* worker = nullptr;
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      if (!idle_.empty())
+      {
+        worker = idle_.back();
+        idle_.pop_back();
+      }
+    }
+    if (!worker)
+    {
+      worker = new Worker;
+      std::thread([this, worker] { serve(*worker); }).detach();
+      ++made_;
+    }
+    {
+      const std::lock_guard<std::mutex> lock(worker->mutex);
+      worker->job = std::move(job);
+    }
+    worker->wake.notify_one();
+  }
+
+  std::size_t made() const { return made_; }
+
+private:
+  struct Worker
+  {
+    std::mutex mutex;
+    std::condition_variable wake;
+    std::function<void()> job;  // empty while idle
+  };
+
+  void serve(Worker& worker)
+  {
+    for (;;)
+    {
+      std::function<void()> job;
+      {
+        std::unique_lock<std::mutex> lock(worker.mutex);
+        worker.wake.wait(lock, [&] { return static_cast<bool>(worker.job); });
+        job.swap(worker.job);
+      }
+      job();
+      job = nullptr;  // what the job holds is released before the worker is idle again
+      const std::lock_guard<std::mutex> lock(mutex_);
+      idle_.push_back(&worker);
+    }
+  }
+
+  std::mutex mutex_;
+  std::vector<Worker*> idle_;
+  std::atomic<std::size_t> made_{0};
+};
+
+WorkerPool& workerPool()
+{
+  static WorkerPool* pool = new WorkerPool;
+  return *pool;
+}
+}  // namespace
+
+void runOnWorker(std::function<void()> job) { workerPool().run(std::move(job)); }
+
+std::size_t workerCount() { return workerPool().made(); }
+
 void parallelFor(std::size_t n, int threads, const std::function<void(std::size_t)>& body)
 {
   const std::size_t workers = std::min(n, static_cast<std::size_t>(std::max(1, threads)));
@@ -57,7 +132,9 @@ void parallelFor(std::size_t n, int threads, const std::function<void(std::size_
   }
   std::atomic<std::size_t> next{0};
   std::exception_ptr failure;
-  std::mutex failure_mutex;
+  std::mutex mutex;  // guards failure and helping
+  std::condition_variable ended;
+  std::size_t helping = workers - 1;  // the other threads still at work
   auto work = [&] {
     for (std::size_t i = next++; i < n; i = next++)
     {
@@ -67,18 +144,22 @@ void parallelFor(std::size_t n, int threads, const std::function<void(std::size_
       }
       catch (...)
       {
-        const std::lock_guard<std::mutex> lock(failure_mutex);
+        const std::lock_guard<std::mutex> lock(mutex);
         if (!failure)
           failure = std::current_exception();
       }
     }
   };
-  std::vector<std::thread> pool;
   for (std::size_t t = 1; t < workers; ++t)
-    pool.emplace_back(work);
+    runOnWorker([&] {
+      work();
+      const std::lock_guard<std::mutex> lock(mutex);
+      if (--helping == 0)
+        ended.notify_one();
+    });
   work();
-  for (auto& t : pool)
-    t.join();
+  std::unique_lock<std::mutex> lock(mutex);
+  ended.wait(lock, [&] { return helping == 0; });
   if (failure)
     std::rethrow_exception(failure);
 }

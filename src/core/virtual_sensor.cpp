@@ -1,9 +1,9 @@
 #include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/common.h"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <thread>
 
 namespace virtual_sensor_calibration
 {
@@ -309,11 +309,12 @@ void renderDepth(const TriangleScene& scene, const CameraIntrinsics& K, const Ei
     // only where strictly nearer, so the image is the serial one to the bit.
     out.inverse_depth_second.assign(pixels, 0.0f);
     out.triangle_second.assign(pixels, -1);
-    std::thread second([&] {
-      rasterize(scene, n / 2, n, rs, cull_back_faces, out.inverse_depth_second.data(), out.triangle_second.data());
+    parallelFor(2, 2, [&](std::size_t half) {
+      if (half == 0)
+        rasterize(scene, 0, n / 2, rs, cull_back_faces, out.inverse_depth.data(), out.triangle.data());
+      else
+        rasterize(scene, n / 2, n, rs, cull_back_faces, out.inverse_depth_second.data(), out.triangle_second.data());
     });
-    rasterize(scene, 0, n / 2, rs, cull_back_faces, out.inverse_depth.data(), out.triangle.data());
-    second.join();
     for (std::size_t k = 0; k < pixels; ++k)
       if (out.triangle_second[k] >= 0 && out.inverse_depth_second[k] > out.inverse_depth[k])
       {
