@@ -2,6 +2,7 @@
 // pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
 #include "../src/core/labelled_kd_search.h"
 #include "../src/core/normal_angle_rejector.h"
+#include "../src/core/parallel_correspondences.h"
 
 #include <pcl/conversions.h>
 #include <pcl/point_representation.h>
@@ -548,4 +549,66 @@ TEST(NormalAngleRejector, KeepsWhatPclsSurfaceNormalRejectorKeeps)
       }
     }
   }
+}
+
+// The ICP's correspondence search on several threads finds PCL's serial correspondences, in the same order, with the
+// package's search and with PCL's kd-tree; also with source indices that skip points, and with too few points to share.
+TEST(ParallelCorrespondenceEstimation, FindsWhatPclsSerialSearchFinds)
+{
+  std::mt19937 rng(9);
+  std::normal_distribution<float> gauss(0.0f, 0.2f);
+  auto randomCloud = [&](std::size_t n, float label_of_odd) {
+    Cloud::Ptr cloud(new Cloud);
+    for (std::size_t i = 0; i < n; ++i)
+    {
+      Point p;
+      p.x = gauss(rng), p.y = gauss(rng), p.z = gauss(rng);
+      p.intensity = i % 2 ? label_of_odd : 0.0f;
+      cloud->push_back(p);
+    }
+    return cloud;
+  };
+  const Cloud::Ptr source = randomCloud(5000, 1.0f), target = randomCloud(3000, 1.0f);
+  pcl::IndicesPtr every_third(new pcl::Indices);
+  for (int i = 0; i < 5000; i += 3)
+    every_third->push_back(i);
+  vsc::LabelledKdSearch::Ptr ours_tree(new vsc::LabelledKdSearch(0.05));
+  ours_tree->setInputCloud(target);
+  pcl::search::KdTree<Point>::Ptr pcl_tree(new pcl::search::KdTree<Point>(false));
+  pcl_tree->setInputCloud(target);
+  for (const pcl::search::KdTree<Point>::Ptr& tree : {pcl::search::KdTree<Point>::Ptr(ours_tree), pcl_tree})
+    for (const pcl::IndicesPtr& indices : {pcl::IndicesPtr(), every_third})
+      for (const std::size_t n : {std::size_t{5000}, std::size_t{300}})
+      {
+        Cloud::Ptr part(new Cloud);
+        part->insert(part->end(), source->begin(), source->begin() + static_cast<std::ptrdiff_t>(n));
+        pcl::registration::CorrespondenceEstimation<Point, Point, float> serial;
+        serial.setInputSource(part);
+        serial.setInputTarget(target);
+        serial.setSearchMethodTarget(tree, true);
+        if (indices && n == 5000)
+          serial.setIndicesSource(indices);
+        pcl::Correspondences expected;
+        serial.determineCorrespondences(expected, 0.05);
+        ASSERT_GT(expected.size(), 0u);
+        ASSERT_LT(expected.size(), indices && n == 5000 ? indices->size() : n);
+        for (const int threads : {1, 2, 3})
+        {
+          vsc::ParallelCorrespondenceEstimation parallel(threads);
+          parallel.setInputSource(part);
+          parallel.setInputTarget(target);
+          parallel.setSearchMethodTarget(tree, true);
+          if (indices && n == 5000)
+            parallel.setIndicesSource(indices);
+          pcl::Correspondences found;
+          parallel.determineCorrespondences(found, 0.05);
+          ASSERT_EQ(found.size(), expected.size()) << threads << " threads, " << n << " points";
+          for (std::size_t i = 0; i < expected.size(); ++i)
+          {
+            EXPECT_EQ(found[i].index_query, expected[i].index_query) << threads << " " << i;
+            EXPECT_EQ(found[i].index_match, expected[i].index_match) << threads << " " << i;
+            EXPECT_EQ(found[i].distance, expected[i].distance) << threads << " " << i;
+          }
+        }
+      }
 }

@@ -2,6 +2,7 @@
 
 #include "labelled_representation.h"
 #include "normal_angle_rejector.h"
+#include "parallel_correspondences.h"
 #ifdef VSC_HAVE_NANOFLANN
 #include "labelled_kd_search.h"
 #endif
@@ -124,7 +125,10 @@ AlignOutcome alignIcp(const RegCloud::ConstPtr& source_camera, const RegCloud::C
     return outcome;
 
   pcl::IterativeClosestPoint<RegPoint, RegPoint> icp;
-  const NormalAngleRejector::Estimation::Ptr estimation(new NormalAngleRejector::Estimation);
+  // The package's own search answers on both threads; the paper's pipeline (PCL's kd-tree, as the method was
+  // published) searches on one.
+  const ParallelCorrespondenceEstimation::Ptr estimation(
+      new ParallelCorrespondenceEstimation(s.grid_search ? threadCount(s.threads) : 1));
   icp.setCorrespondenceEstimation(estimation);
   icp.setInputSource(source_camera);
   icp.setInputTarget(target_base);
