@@ -57,15 +57,22 @@ ImageTiles strideTiles(const pcl::PointCloud<pcl::PointXYZ>& cloud, const Camera
   for (int v = v0; v <= v1; ++v)
   {
     float* row = &farthest[static_cast<std::size_t>(v / kTilePx - tiles.row0) * tiles.columns];
-    for (int u = u0; u <= u1; ++u)
+    // Tile by tile, its farthest point so far held apart from the image it is compared with.
+    for (int t = 0; t < tiles.columns; ++t)
     {
-      const pcl::PointXYZ& p = cloud[static_cast<std::size_t>(v) * W + u];
-      float& far = row[u / kTilePx - tiles.column0];
-      if (!(p.z >= z_lo && p.z <= z_hi) || p.z <= far)  // outside the slab, NaN, or no farther than one found
-        continue;
-      const Eigen::Array3f b = (T * p.getVector3fMap()).array();
-      if ((b >= lo).all() && (b <= hi).all())  // false for a non-finite coordinate
-        far = p.z;
+      const int first = std::max(u0, (tiles.column0 + t) * kTilePx);
+      const int last = std::min(u1, (tiles.column0 + t) * kTilePx + kTilePx - 1);
+      float far = row[t];
+      const pcl::PointXYZ* p = &cloud[static_cast<std::size_t>(v) * W + static_cast<std::size_t>(first)];
+      for (int u = first; u <= last; ++u, ++p)
+      {
+        if (!(p->z >= z_lo && p->z <= z_hi) || p->z <= far)  // outside the slab, NaN, or no farther than one found
+          continue;
+        const Eigen::Array3f b = (T * p->getVector3fMap()).array();
+        if ((b >= lo).all() && (b <= hi).all())  // false for a non-finite coordinate
+          far = p->z;
+      }
+      row[t] = far;
     }
   }
   const double f_px = std::min(K.fx, K.fy);
