@@ -345,13 +345,12 @@ TEST(Workers, AreReusedServeNestedJobsAndHandOnResultsAndExceptions)
   vsc::parallelFor(3, 3, [](std::size_t) {});
   const std::size_t warm = vsc::workerCount();
   ASSERT_GE(warm, 2u);
-  // One after the other, the same workers serve every call. A worker may still be on its way back to idle when the
-  // next call comes, which then makes another: so the pool grows by at most the two helpers of one call.
+  // One after the other, the same workers serve every call: a worker is idle again before its call ends.
   std::atomic<int> sum{0};
   for (int i = 0; i < 200; ++i)
     vsc::parallelFor(3, 3, [&](std::size_t k) { sum += static_cast<int>(k); });
   EXPECT_EQ(sum.load(), 200 * 3);
-  EXPECT_LE(vsc::workerCount(), warm + 2);
+  EXPECT_EQ(vsc::workerCount(), warm);
 
   // A result and an exception handed on; a job that starts other jobs (all workers busy: new ones are made).
   vsc::Beside<int> answer = vsc::runBeside([] {

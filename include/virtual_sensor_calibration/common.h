@@ -7,10 +7,12 @@
 
 #include <Eigen/Geometry>
 
+#include <exception>
 #include <functional>
 #include <future>
 #include <map>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -49,9 +51,10 @@ int threadCount(int threads);
 void parallelFor(std::size_t n, int threads, const std::function<void(std::size_t)>& body);
 
 /// Runs `job` on another thread: an idle worker of the process's pool, or a new worker when none is idle. Workers
-/// live as long as the process and sleep while idle, so a job costs a wake-up, not a thread's start. `job` must not
-/// throw (runBeside() hands an exception on to its future).
-void runOnWorker(std::function<void()> job);
+/// live as long as the process and sleep while idle, so a job costs a wake-up, not a thread's start. `then`, when
+/// given, runs after `job` once the worker is idle again (so that a caller it releases finds the worker idle): it may
+/// only signal, never wait. Neither may throw (runBeside() hands an exception on to its future).
+void runOnWorker(std::function<void()> job, std::function<void()> then = nullptr);
 /// The workers that runOnWorker() has made so far, idle or not.
 std::size_t workerCount();
 
@@ -84,14 +87,75 @@ private:
   std::future<R> future_;
 };
 
+namespace detail
+{
+// A job's result or exception, kept until it is handed to the job's future.
+template <typename R>
+struct Outcome
+{
+  std::optional<R> value;
+  std::exception_ptr error;
+  template <typename F>
+  void run(F& f)
+  {
+    try
+    {
+      value.emplace(f());
+    }
+    catch (...)
+    {
+      error = std::current_exception();
+    }
+  }
+  void deliver(std::promise<R>& promise)
+  {
+    if (error)
+      promise.set_exception(error);
+    else
+      promise.set_value(std::move(*value));
+  }
+};
+template <>
+struct Outcome<void>
+{
+  std::exception_ptr error;
+  template <typename F>
+  void run(F& f)
+  {
+    try
+    {
+      f();
+    }
+    catch (...)
+    {
+      error = std::current_exception();
+    }
+  }
+  void deliver(std::promise<void>& promise)
+  {
+    if (error)
+      promise.set_exception(error);
+    else
+      promise.set_value();
+  }
+};
+}  // namespace detail
+
 /// std::async(std::launch::async, f) on a worker of runOnWorker().
 template <typename F>
 auto runBeside(F f) -> Beside<decltype(f())>
 {
   using R = decltype(f());
-  auto task = std::make_shared<std::packaged_task<R()>>(std::move(f));
-  Beside<R> result(task->get_future());
-  runOnWorker([task] { (*task)(); });
+  struct State
+  {
+    explicit State(F job) : f(std::move(job)) {}
+    F f;
+    detail::Outcome<R> outcome;
+    std::promise<R> promise;
+  };
+  auto state = std::make_shared<State>(std::move(f));
+  Beside<R> result(state->promise.get_future());
+  runOnWorker([state] { state->outcome.run(state->f); }, [state] { state->outcome.deliver(state->promise); });
   return result;
 }
 

@@ -54,7 +54,7 @@ namespace
 class WorkerPool
 {
 public:
-  void run(std::function<void()> job)
+  void run(std::function<void()> job, std::function<void()> then)
   {
     Worker* worker = nullptr;
     {
@@ -74,6 +74,7 @@ public:
     {
       const std::lock_guard<std::mutex> lock(worker->mutex);
       worker->job = std::move(job);
+      worker->then = std::move(then);
     }
     worker->wake.notify_one();
   }
@@ -85,23 +86,29 @@ private:
   {
     std::mutex mutex;
     std::condition_variable wake;
-    std::function<void()> job;  // empty while idle
+    std::function<void()> job, then;  // job empty while idle
   };
 
   void serve(Worker& worker)
   {
     for (;;)
     {
-      std::function<void()> job;
+      std::function<void()> job, then;
       {
         std::unique_lock<std::mutex> lock(worker.mutex);
         worker.wake.wait(lock, [&] { return static_cast<bool>(worker.job); });
         job.swap(worker.job);
+        then.swap(worker.then);
       }
       job();
       job = nullptr;  // what the job holds is released before the worker is idle again
-      const std::lock_guard<std::mutex> lock(mutex_);
-      idle_.push_back(&worker);
+      {
+        const std::lock_guard<std::mutex> lock(mutex_);
+        idle_.push_back(&worker);
+      }
+      // Idle before the job's end is told: a caller that goes on to another part finds this worker idle.
+      if (then)
+        then();
     }
   }
 
@@ -117,7 +124,10 @@ WorkerPool& workerPool()
 }
 }  // namespace
 
-void runOnWorker(std::function<void()> job) { workerPool().run(std::move(job)); }
+void runOnWorker(std::function<void()> job, std::function<void()> then)
+{
+  workerPool().run(std::move(job), std::move(then));
+}
 
 std::size_t workerCount() { return workerPool().made(); }
 
@@ -151,8 +161,7 @@ void parallelFor(std::size_t n, int threads, const std::function<void(std::size_
     }
   };
   for (std::size_t t = 1; t < workers; ++t)
-    runOnWorker([&] {
-      work();
+    runOnWorker(work, [&] {
       const std::lock_guard<std::mutex> lock(mutex);
       if (--helping == 0)
         ended.notify_one();
