@@ -582,26 +582,24 @@ TEST(ParallelCorrespondenceEstimation, FindsWhatPclsSerialSearchFinds)
       {
         Cloud::Ptr part(new Cloud);
         part->insert(part->end(), source->begin(), source->begin() + static_cast<std::ptrdiff_t>(n));
+        auto search = [&](pcl::registration::CorrespondenceEstimation<Point, Point, float>& estimation) {
+          estimation.setInputSource(part);
+          estimation.setInputTarget(target);
+          estimation.setSearchMethodTarget(tree, true);
+          if (indices && n == 5000)
+            estimation.setIndicesSource(indices);
+          pcl::Correspondences found;
+          estimation.determineCorrespondences(found, 0.05);
+          return found;
+        };
         pcl::registration::CorrespondenceEstimation<Point, Point, float> serial;
-        serial.setInputSource(part);
-        serial.setInputTarget(target);
-        serial.setSearchMethodTarget(tree, true);
-        if (indices && n == 5000)
-          serial.setIndicesSource(indices);
-        pcl::Correspondences expected;
-        serial.determineCorrespondences(expected, 0.05);
+        const pcl::Correspondences expected = search(serial);
         ASSERT_GT(expected.size(), 0u);
         ASSERT_LT(expected.size(), indices && n == 5000 ? indices->size() : n);
         for (const int threads : {1, 2, 3})
         {
           vsc::ParallelCorrespondenceEstimation parallel(threads);
-          parallel.setInputSource(part);
-          parallel.setInputTarget(target);
-          parallel.setSearchMethodTarget(tree, true);
-          if (indices && n == 5000)
-            parallel.setIndicesSource(indices);
-          pcl::Correspondences found;
-          parallel.determineCorrespondences(found, 0.05);
+          const pcl::Correspondences found = search(parallel);
           ASSERT_EQ(found.size(), expected.size()) << threads << " threads, " << n << " points";
           for (std::size_t i = 0; i < expected.size(); ++i)
           {

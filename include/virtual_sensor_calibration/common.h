@@ -15,6 +15,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace virtual_sensor_calibration
 {
@@ -89,18 +90,24 @@ private:
 
 namespace detail
 {
-// A job's result or exception, kept until it is handed to the job's future.
+// A job's result (none for void) or exception, kept until it is handed to the job's future.
 template <typename R>
 struct Outcome
 {
-  std::optional<R> value;
+  std::optional<std::conditional_t<std::is_void_v<R>, bool, R>> value;
   std::exception_ptr error;
   template <typename F>
   void run(F& f)
   {
     try
     {
-      value.emplace(f());
+      if constexpr (std::is_void_v<R>)
+      {
+        f();
+        value.emplace(true);
+      }
+      else
+        value.emplace(f());
     }
     catch (...)
     {
@@ -111,32 +118,10 @@ struct Outcome
   {
     if (error)
       promise.set_exception(error);
+    else if constexpr (std::is_void_v<R>)
+      promise.set_value();
     else
       promise.set_value(std::move(*value));
-  }
-};
-template <>
-struct Outcome<void>
-{
-  std::exception_ptr error;
-  template <typename F>
-  void run(F& f)
-  {
-    try
-    {
-      f();
-    }
-    catch (...)
-    {
-      error = std::current_exception();
-    }
-  }
-  void deliver(std::promise<void>& promise)
-  {
-    if (error)
-      promise.set_exception(error);
-    else
-      promise.set_value();
   }
 };
 }  // namespace detail
