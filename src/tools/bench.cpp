@@ -33,6 +33,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <mutex>
 #include <random>
 #include <set>
 #include <sstream>
@@ -153,11 +154,17 @@ struct SearchOp
   bool radius_search;
 };
 
-/// Every search made over one target (one tree of the calibrator).
+/// Every search made over one target (one tree of the calibrator). The ICP queries it from several threads at once.
 struct RecordedSearch
 {
   vsc::RegCloud::ConstPtr target;
   std::vector<SearchOp> ops;
+  std::mutex mutex;  ///< guards ops
+  void record(const SearchOp& op)
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    ops.push_back(op);
+  }
 };
 
 /// The registration's search, recording each query before answering it.
@@ -169,13 +176,13 @@ public:
   using vsc::LabelledKdSearch::radiusSearch;
   int nearestKSearch(const PointT& p, int k, vsc::SearchIndices& indices, std::vector<float>& sq) const override
   {
-    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), 0.0, k, false});
+    log_->record({p.x, p.y, p.z, p.intensity, getSearchRadius(), 0.0, k, false});
     return vsc::LabelledKdSearch::nearestKSearch(p, k, indices, sq);
   }
   int radiusSearch(const PointT& p, double radius, vsc::SearchIndices& indices, std::vector<float>& sq,
                    unsigned int max_nn) const override
   {
-    log_->ops.push_back({p.x, p.y, p.z, p.intensity, getSearchRadius(), radius, static_cast<int>(max_nn), true});
+    log_->record({p.x, p.y, p.z, p.intensity, getSearchRadius(), radius, static_cast<int>(max_nn), true});
     return vsc::LabelledKdSearch::radiusSearch(p, radius, indices, sq, max_nn);
   }
 
