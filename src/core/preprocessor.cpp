@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <limits>
 #include <random>
+#include <utility>
 #include <vector>
 
 namespace virtual_sensor_calibration
@@ -33,6 +34,12 @@ struct ImageTiles
   int column0 = 0, row0 = 0, columns = 0;  // the first tile's column and row, the tiles in a row
   std::vector<std::uint8_t> stride;        // each tile's step in pixels; 0 where no point is in the box
   std::size_t looked_at = 0;               // the pixels that the steps look at, at most
+  // The first and last column of tile t (of a row) within [u0, u1].
+  std::pair<int, int> span(int t, int u0, int u1) const
+  {
+    const int tile_u0 = (column0 + t) * kTilePx;
+    return {std::max(u0, tile_u0), std::min(u1, tile_u0 + kTilePx - 1)};
+  }
 };
 
 // Which pixels of an organized cloud are worth a look. A tile with no point in the box (grown by the slab's
@@ -60,8 +67,7 @@ ImageTiles strideTiles(const pcl::PointCloud<pcl::PointXYZ>& cloud, const Camera
     // Tile by tile, its farthest point so far held apart from the image it is compared with.
     for (int t = 0; t < tiles.columns; ++t)
     {
-      const int first = std::max(u0, (tiles.column0 + t) * kTilePx);
-      const int last = std::min(u1, (tiles.column0 + t) * kTilePx + kTilePx - 1);
+      const auto [first, last] = tiles.span(t, u0, u1);
       float far = row[t];
       const pcl::PointXYZ* p = &cloud[static_cast<std::size_t>(v) * W + static_cast<std::size_t>(first)];
       for (int u = first; u <= last; ++u, ++p)
@@ -306,8 +312,7 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
         const int k = tiles.stride[static_cast<std::size_t>((v / kTilePx - tiles.row0) * tiles.columns + tu)];
         if (k == 0 || v % k != 0)
           continue;  // no point of the box in the tile, or a row between the ones looked at
-        const int tile_u0 = (tiles.column0 + tu) * kTilePx;
-        const int first = std::max(u0, tile_u0), last = std::min(u1, tile_u0 + kTilePx - 1);
+        const auto [first, last] = tiles.span(tu, u0, u1);
         for (int u = (first + k - 1) / k * k; u <= last; u += k)
         {
           const float z = (*cloud)[static_cast<std::size_t>(v) * W + u].z;
