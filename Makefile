@@ -1,17 +1,21 @@
 # Two commands for a new user: `make demo` and `make test`. Each installs what is missing, builds the
 # package in Release into .catkin_ws/ at the package root, and runs.
+# `make deps` leaves all that the README's commands use: the system packages and the built workspace, so that
+# `source .catkin_ws/devel/setup.bash && rosrun virtual_sensor_calibration calibrate --help` works after it.
 SHELL := /bin/bash
 WS ?= $(CURDIR)/.catkin_ws
 export VSC_WS := $(WS)
 export PATH := /usr/bin:/bin:$(PATH)
 
-.PHONY: deps build test demo bench lint clean fixtures screenshot
+.PHONY: system-deps deps build test demo bench lint clean fixtures screenshot
 
-deps:
+system-deps:
 	@scripts/install_deps.sh
 
-build: deps
+build: system-deps
 	@scripts/build.sh
+
+deps: build
 
 test: build
 	@scripts/run_tests.sh
@@ -36,7 +40,7 @@ fixtures: build
 screenshot: build
 	@scripts/screenshot.sh
 
-lint: deps
+lint: system-deps
 	@catkin_lint -W1 $(CURDIR) || true
 	@catkin_lint -W0 --strict $(CURDIR)
 
