@@ -130,10 +130,11 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set_property(TARGET ${PROJECT_NAME}_core APPEND_STRING PROPERTY LINK_FLAGS " -Wl,-z,nodelete")
 endif()
 
-# ---- Simulator: the simulated Kinect V2 and the realistic world (a cell that differs from the model) -------
+# ---- Simulator: the simulated Kinect V2, the fixture writer and the realistic world (a cell that differs from the model)
 # Not part of the core: the calibration and its nodelet never link it; simulate, bench, the sim nodelets and
 # their tests do.
 add_library(${PROJECT_NAME}_sim STATIC
+  src/sim/fixture_writer.cpp
   src/sim/kinect_simulator.cpp
   src/sim/ray_caster.cpp
   src/sim/realistic_world.cpp
@@ -153,10 +154,14 @@ option(VSC_CORE_ONLY "Build only the core library and tools (no nodelets, no ros
 
 # ---- ROS layer: nodelets (wiring only) -------------------------------------------------------------------
 if(NOT VSC_CORE_ONLY)
+# The calibration nodelet, and its parts of its own (parameters, TF frames, messages to frames, status, rviz clouds).
 add_library(${PROJECT_NAME}_nodelets
   src/ros/calibration_nodelet.cpp
-  src/ros/calibration_nodelet_setup.cpp
-  src/ros/calibration_nodelet_outputs.cpp
+  src/ros/calibration_parameters.cpp
+  src/ros/calibration_status.cpp
+  src/ros/camera_frames.cpp
+  src/ros/debug_clouds.cpp
+  src/ros/frame_intake.cpp
 )
 target_include_directories(${PROJECT_NAME}_nodelets SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(${PROJECT_NAME}_nodelets PRIVATE ${VSC_WARNINGS})

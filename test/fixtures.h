@@ -2,8 +2,8 @@
 // test/data/README.md) and the error measures the calibration tests share.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <algorithm>
 #include <fstream>

@@ -3,8 +3,8 @@
 
 #include "fixtures.h"
 
-#include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <pcl_conversions/pcl_conversions.h>

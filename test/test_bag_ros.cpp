@@ -7,10 +7,10 @@
 #include "run_tool.h"
 #include "test_util.h"
 
-#include "virtual_sensor_calibration/joint_state_buffer.h"
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/joint_state_buffer.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
-#include "virtual_sensor_calibration/session.h"
+#include "virtual_sensor_calibration/core/session.h"
 
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>
@@ -196,7 +196,9 @@ TEST(CalibrateBag, ABagOfTheSimulatedCellCalibratesAsWellAsItsPcdFiles)
   EXPECT_LT(e_bag.translation_m, 0.003);
   EXPECT_LT(e_bag.rotation_deg, 0.15);
   EXPECT_LT(e_pcd.translation_m, 0.003);
+  EXPECT_LT(e_pcd.rotation_deg, 0.15);
   EXPECT_LT(e_bag.translation_m, e_pcd.translation_m + 0.001) << "the bag calibrates worse than its PCD files";
+  EXPECT_LT(e_bag.rotation_deg, e_pcd.rotation_deg + 0.05) << "the bag calibrates worse than its PCD files";
 }
 
 int main(int argc, char** argv)

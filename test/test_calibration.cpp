@@ -2,7 +2,7 @@
 // Kinect V2 noise; see test/data/README.md).
 #include "fixtures.h"
 
-#include "virtual_sensor_calibration/tracker.h"
+#include "virtual_sensor_calibration/core/tracker.h"
 
 #include <gtest/gtest.h>
 

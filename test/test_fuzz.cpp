@@ -1,8 +1,8 @@
 // Mutation fuzzing of the offline tool: `calibrate` is run on valid inputs of which one at a time (the PCD
 // cloud, the URDF, a mesh it names, the joints YAML, the parameters YAML, the camera_info YAML) is corrupted,
-// with fixed seeds. Whatever the corruption, the tool must end with one of its documented exit codes (0
-// converged, 2 bad input, 3 not converged), never with a signal, an abort or a hang, and a bad input must be
-// named on stderr.
+// with fixed seeds (half the corrupt clouds with `--report` too). Whatever the corruption, the tool must end with
+// one of its documented exit codes (0 converged, 2 bad input, 3 not converged), never with a signal, an abort or a
+// hang, and a bad input must be named on stderr.
 #include "fixtures.h"
 #include "run_tool.h"
 #include "test_util.h"
@@ -297,6 +297,12 @@ public:
     {
       args.push_back("--camera-info");
       args.push_back(stem + "_camera_info.yaml");
+    }
+    // Half the corrupt clouds also go through the residual images, which search the cloud once more.
+    if (corrupt && input == Input::Cloud && dice.chance(50))
+    {
+      args.push_back("--report");
+      args.push_back(stem + "_report");
     }
     return args;
   }

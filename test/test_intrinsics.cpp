@@ -4,8 +4,8 @@
 #include "fixtures.h"
 #include "test_util.h"
 
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <gtest/gtest.h>

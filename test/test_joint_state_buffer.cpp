@@ -1,5 +1,5 @@
 // The joint-state buffer of the ROS layer: merging, interpolation, velocity, bad and out-of-order input.
-#include "virtual_sensor_calibration/joint_state_buffer.h"
+#include "virtual_sensor_calibration/core/joint_state_buffer.h"
 
 #include <gtest/gtest.h>
 

@@ -2,7 +2,7 @@
 // TriangleMesh helpers.
 #include "test_util.h"
 
-#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/core/mesh.h"
 
 #include <gtest/gtest.h>
 

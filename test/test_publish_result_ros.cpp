@@ -7,7 +7,7 @@
 #include "ros_test_helpers.h"
 #include "test_util.h"
 
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <gtest/gtest.h>
 #include <ros/ros.h>

@@ -5,8 +5,8 @@
 #include "virtual_sensor_calibration/sim/realistic_world.h"
 
 #include "../src/core/pipeline.h"
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
 // Result files: YAML, roslaunch and URDF snippets, atomic writes with a .bak of the previous file.
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>

@@ -2,8 +2,8 @@
 // Expected poses are worked out by hand from the URDF numbers.
 #include "test_util.h"
 
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <gtest/gtest.h>
 

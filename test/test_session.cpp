@@ -3,7 +3,7 @@
 // fixtures in test/data.
 #include "fixtures.h"
 
-#include "virtual_sensor_calibration/session.h"
+#include "virtual_sensor_calibration/core/session.h"
 
 #include <gtest/gtest.h>
 

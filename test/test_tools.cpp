@@ -5,10 +5,10 @@
 #include "test_util.h"
 #include "run_tool.h"
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
-#include "virtual_sensor_calibration/result_io.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/result_io.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>

@@ -2,8 +2,8 @@
 // and geometric checks on triangle meshes.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/mesh.h"
 
 #include <gtest/gtest.h>
 

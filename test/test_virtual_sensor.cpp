@@ -2,7 +2,7 @@
 // `visible` scan (points on the surface, normals, link indices) and the `surface` sampler (density,
 // uniformity, determinism). Geometry comes from inline URDF strings with box primitives, or from
 // hand-built triangle scenes, so every expected value is computed analytically here.
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <gtest/gtest.h>
 

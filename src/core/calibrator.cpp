@@ -1,9 +1,9 @@
-#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
 
 #include "pipeline.h"
 
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <algorithm>
 #include <chrono>

@@ -1,6 +1,6 @@
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <yaml-cpp/yaml.h>
 

@@ -1,5 +1,5 @@
 #include "pipeline.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/sample_consensus/method_types.h>

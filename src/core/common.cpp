@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <algorithm>
 #include <atomic>

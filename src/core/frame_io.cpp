@@ -1,5 +1,5 @@
-#include "virtual_sensor_calibration/frame_io.h"
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/conversions.h>

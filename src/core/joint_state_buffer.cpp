@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/joint_state_buffer.h"
+#include "virtual_sensor_calibration/core/joint_state_buffer.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/core/mesh.h"
 
 #include <array>
 #include <cmath>

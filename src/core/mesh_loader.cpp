@@ -1,5 +1,5 @@
-#include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/mesh.h"
 
 #include <assimp/Importer.hpp>
 #include <assimp/postprocess.h>

@@ -2,7 +2,7 @@
 #pragma once
 
 #include "pipeline.h"
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <pcl/registration/correspondence_estimation.h>
 

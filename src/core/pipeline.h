@@ -3,7 +3,7 @@
 // holds the frame index, so several frames share one ICP problem without mixing correspondences.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
 
 #include <pcl/search/kdtree.h>
 

@@ -1,5 +1,5 @@
 #include "pipeline.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 #include "plane_model.h"
 
 #include <pcl/features/normal_3d.h>

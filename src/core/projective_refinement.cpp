@@ -6,7 +6,7 @@
 // mixed pixels count for little or nothing, whatever the sensor. Real pixels at depth discontinuities and the
 // model's own silhouette and depth steps are left out.
 #include "pipeline.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 
 #include <Eigen/Cholesky>
 

@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <yaml-cpp/yaml.h>
 
@@ -285,6 +285,21 @@ std::string correctedJointsUrdf(const ResultRecord& r, const RobotModel& model)
         << " " << num(rpy.y()) << " " << num(rpy.z()) << "\"/>\n</joint>\n";
   }
   return out.str();
+}
+
+bool saveResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model, std::string& message)
+{
+  try
+  {
+    writeResultFiles(record, path, model);
+  }
+  catch (const std::exception& e)
+  {
+    message = std::string("could not save: ") + e.what();
+    return false;
+  }
+  message = "saved " + record.parent_frame + " -> " + record.child_frame + " to " + path;
+  return true;
 }
 
 void writeResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model)

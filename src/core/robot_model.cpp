@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <urdf_parser/urdf_parser.h>
 

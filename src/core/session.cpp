@@ -1,7 +1,7 @@
-#include "virtual_sensor_calibration/session.h"
+#include "virtual_sensor_calibration/core/session.h"
 
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <algorithm>
 #include <cmath>

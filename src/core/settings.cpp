@@ -1,6 +1,6 @@
-#include "virtual_sensor_calibration/settings.h"
+#include "virtual_sensor_calibration/core/settings.h"
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <yaml-cpp/yaml.h>
 

@@ -1,4 +1,4 @@
-#include "virtual_sensor_calibration/tracker.h"
+#include "virtual_sensor_calibration/core/tracker.h"
 
 #include <cstdio>
 

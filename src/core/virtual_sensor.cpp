@@ -1,5 +1,5 @@
-#include "virtual_sensor_calibration/virtual_sensor.h"
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <algorithm>
 #include <cmath>

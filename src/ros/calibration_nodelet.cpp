@@ -1,31 +1,21 @@
-// The calibration nodelet's way in: the callbacks that copy messages, and the worker that turns clouds into
-// frames for the session. See calibration_nodelet.h.
+// The calibration nodelet: start-up, the callbacks that copy messages, the worker that turns clouds into frames
+// for the session, and what goes out (TF, clouds, services, diagnostics, result files). See calibration_nodelet.h.
 #include "calibration_nodelet.h"
 
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
+#include <pcl/console/print.h>
 #include <pluginlib/class_list_macros.hpp>
 
 #include <chrono>
-#include <cstdarg>
-#include <cstdio>
 
 namespace virtual_sensor_calibration
 {
-std::string fmt(const char* format, ...)
-{
-  char buf[512];
-  va_list args;
-  va_start(args, format);
-  std::vsnprintf(buf, sizeof(buf), format, args);
-  va_end(args);
-  return buf;
-}
-
 namespace
 {
-const char* const kLogger = kCalibrationLogger;
+const char* const kLogger = "calibration";
 
 double steadySeconds()
 {
@@ -34,6 +24,89 @@ double steadySeconds()
 
 }  // namespace
 
+// ---- Start and stop ------------------------------------------------------------------------------------
+
+CalibrationNodelet::~CalibrationNodelet()
+{
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  calibrate_requests_.stop();
+  if (worker_.joinable())
+    worker_.join();
+}
+
+void CalibrationNodelet::onInit()
+{
+  installRosLogSink();
+  // PCL prints its own notes (for example RANSAC finding no plane) to stderr; the nodelet reports for itself.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  ros::NodeHandle& nh = getNodeHandle();
+  ros::NodeHandle& pnh = getPrivateNodeHandle();
+  const CalibrationNodeParameters& p = params_;
+  try
+  {
+    ROS_INFO_NAMED(kLogger, "[%s] parameters in force:", getName().c_str());
+    params_ = readCalibrationNodeParameters(nh, pnh, kLogger);
+    std::string key;
+    model_ = loadRobotModelParam(nh, p.robot_description_param, p.base_frame, &key,
+                                 p.settings.virtual_sensor.mesh_simplification_m);
+    base_frame_ = model_->baseFrame();
+    ROS_INFO_NAMED(kLogger, "[%s] robot '%s' from %s: %zu links, %zu triangles, base frame %s", getName().c_str(),
+                   model_->name().c_str(), key.c_str(), model_->linkNames().size(), model_->triangleCount(),
+                   base_frame_.c_str());
+    session_.reset(new CalibrationSession(model_, p.settings, p.session, p.nominal_intrinsics));
+  }
+  catch (const std::exception& e)
+  {
+    ROS_FATAL_NAMED(kLogger, "[%s] not started: %s", getName().c_str(), e.what());
+    throw;  // the nodelet loader reports the failure and unloads this nodelet
+  }
+  intake_.reset(new FrameIntake(model_->activeJointNames(), p.session, p.joint_hold_s,
+                                static_cast<std::size_t>(p.settings.quality.min_points)));
+  if (p.have_nominal_intrinsics)
+    intake_->setNominal(p.nominal_intrinsics, "the ~image_width ... ~cy parameters");
+  if (!p.camera_info_topic.empty())
+  {
+    intake_->setCameraInfoTopic(nh.resolveName(p.camera_info_topic));
+    camera_info_sub_ = nh.subscribe(p.camera_info_topic, 1, &CalibrationNodelet::cameraInfoCallback, this);
+  }
+
+  camera_frames_.reset(new CameraFrameTracker(nh,
+                                              {base_frame_, p.camera_frame, p.cloud_frame, p.initial_frame,
+                                               p.T_base_cloud_initial, p.camera_tf_timeout_s},
+                                              !p.session.continuous, kLogger, "[" + getName() + "]"));
+  have_initial_ = p.have_initial_pose && p.initial_frame.empty();
+  session_->setInitialGuess(p.T_base_cloud_initial);
+
+  debug_clouds_.advertise(pnh);
+  updater_.reset(new diagnostic_updater::Updater(nh, pnh, getName()));
+  updater_->setHardwareID(p.camera_frame.empty() ? "camera" : p.camera_frame);
+  updater_->add("calibration", this, &CalibrationNodelet::diagnose);
+  ros::NodeHandle& mt_pnh = getMTPrivateNodeHandle();
+  calibrate_srv_ = mt_pnh.advertiseService("calibrate", &CalibrationNodelet::calibrateService, this);
+  reset_srv_ = mt_pnh.advertiseService("reset", &CalibrationNodelet::resetService, this);
+  save_srv_ = mt_pnh.advertiseService("save", &CalibrationNodelet::saveService, this);
+
+  worker_ = std::thread(&CalibrationNodelet::workerLoop, this);
+
+  publish_timer_ = nh.createTimer(ros::Duration(1.0 / p.rate_hz), [this](const ros::TimerEvent&) {
+    if (params_.session.continuous)
+      sendTransform(ros::Time::now());
+  });
+  diagnostics_timer_ = nh.createTimer(ros::Duration(0.5), [this](const ros::TimerEvent&) { updater_->update(); });
+  cloud_sub_ = nh.subscribe("points", 2, &CalibrationNodelet::cloudCallback, this);
+  joint_sub_ = nh.subscribe("joint_states", 200, &CalibrationNodelet::jointCallback, this);
+
+  ROS_INFO_NAMED(kLogger, "[%s] %s mode: calibrating %s from %s; publishing %s -> %s", getName().c_str(),
+                 p.session.continuous ? "continuous" : "once", cloud_sub_.getTopic().c_str(),
+                 joint_sub_.getTopic().c_str(), base_frame_.c_str(),
+                 p.camera_frame.empty() ? "(the cloud frame)" : p.camera_frame.c_str());
+  ROS_INFO_NAMED(kLogger, "[%s] intrinsics: %s", getName().c_str(), intake_->plan().c_str());
+}
+
 // ---- Callbacks: copy and return --------------------------------------------------------------------------
 
 void CalibrationNodelet::cloudCallback(const sensor_msgs::PointCloud2::ConstPtr& msg)
@@ -41,7 +114,7 @@ void CalibrationNodelet::cloudCallback(const sensor_msgs::PointCloud2::ConstPtr&
   {
     std::lock_guard<std::mutex> lock(mutex_);
     latest_cloud_ = msg;
-    ++clouds_received_;
+    ++status_.clouds_received;
   }
   wake_.notify_one();
 }
@@ -49,40 +122,19 @@ void CalibrationNodelet::cloudCallback(const sensor_msgs::PointCloud2::ConstPtr&
 void CalibrationNodelet::jointCallback(const sensor_msgs::JointState::ConstPtr& msg)
 {
   std::string error;
-  bool ok;
-  {
-    std::lock_guard<std::mutex> lock(joint_mutex_);
-    const double stamp = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
-    ok = joints_.add(stamp, msg->name, msg->position, &error);
-    if (ok)
-      last_joint_time_ = ros::WallTime::now();
-  }
-  if (!ok)
-  {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] joint state ignored: %s", getName().c_str(), error.c_str());
-    setProblem("joint state ignored: " + error);
-  }
+  if (!intake_->addJointState(*msg, error))
+    reportProblem("joint state ignored: " + error);
 }
 
 void CalibrationNodelet::cameraInfoCallback(const sensor_msgs::CameraInfo::ConstPtr& msg)
 {
-  CameraIntrinsics K;
   try
   {
-    K = intrinsicsFromCameraInfo(*msg, "camera_info on " + camera_info_sub_.getTopic());
+    intake_->addCameraInfo(*msg);
   }
   catch (const InputError& e)
   {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] camera_info ignored: %s", getName().c_str(), e.what());
-    setProblem(std::string("camera_info ignored: ") + e.what());
-    return;
-  }
-  std::lock_guard<std::mutex> lock(mutex_);
-  ++camera_info_received_;
-  if (camera_info_version_ == 0 || !sameIntrinsics(K, latest_camera_info_))
-  {
-    latest_camera_info_ = K;
-    ++camera_info_version_;
+    reportProblem(std::string("camera_info ignored: ") + e.what());
   }
 }
 
@@ -95,18 +147,14 @@ void CalibrationNodelet::workerLoop()
   while (true)
   {
     sensor_msgs::PointCloud2::ConstPtr msg;
-    bool reset = false, start_calibration = false;
+    bool reset = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait_for(lock, std::chrono::milliseconds(100), [&] {
-        return stop_ || latest_cloud_ || reset_requested_ || calibrate_requested_ > calibrate_done_;
-      });
+      wake_.wait_for(lock, std::chrono::milliseconds(100),
+                     [&] { return stop_ || latest_cloud_ || reset_requested_ || calibrate_requests_.pending(); });
       if (stop_)
         break;
-      reset = reset_requested_;
-      reset_requested_ = false;
-      start_calibration = calibrate_requested_ > calibrate_done_ &&
-                          session_->phase() != CalibrationSession::Phase::Collecting;
+      std::swap(reset, reset_requested_);
       msg = latest_cloud_;
       latest_cloud_.reset();
     }
@@ -116,17 +164,12 @@ void CalibrationNodelet::workerLoop()
       {
         session_->reset();
         std::lock_guard<std::mutex> lock(mutex_);
-        T_base_cloud_ = session_->estimate();
-        have_estimate_ = have_initial_;
-        estimate_is_result_ = false;
-        have_good_result_ = false;
-        tracker_state_ = session_->trackerState();
-        status_ = "reset to the initial guess";
+        status_.recordReset(session_->estimate(), have_initial_, session_->trackerState());
         ROS_INFO_NAMED(kLogger, "[%s] reset to the initial guess", getName().c_str());
       }
-      if (reset && static_broadcaster_)
+      if (reset && !params_.session.continuous)
         sendTransform(ros::Time::now());
-      if (start_calibration)
+      if (calibrate_requests_.pending() && session_->phase() != CalibrationSession::Phase::Collecting)
         session_->startCollecting(steadySeconds());
       // A collection that found too few distinct poses calibrates with what it has.
       CalibrationDebug debug;
@@ -136,208 +179,218 @@ void CalibrationNodelet::workerLoop()
       const bool tracking = session_->phase() == CalibrationSession::Phase::Tracking;
       if (tracking)
       {
-        const double period = 1.0 / max_update_rate_hz_;
+        const double period = 1.0 / params_.max_update_rate_hz;
         const double since = std::chrono::duration<double>(Clock::now() - last_update).count();
         if (since < period)
         {
           std::this_thread::sleep_for(std::chrono::duration<double>(period - since));
           std::lock_guard<std::mutex> lock(mutex_);  // a newer cloud may have come in meanwhile
           if (latest_cloud_)
-          {
-            msg = latest_cloud_;
-            latest_cloud_.reset();
-          }
+            msg = std::move(latest_cloud_);
         }
         last_update = Clock::now();
       }
       processCloud(msg);
       if (tracking && !msg->header.stamp.isZero())
       {
-        const double age_ms = (ros::Time::now() - msg->header.stamp).toSec() * 1e3;
         std::lock_guard<std::mutex> lock(mutex_);
-        update_age_last_ms_ = age_ms;
-        update_age_max_ms_ = std::max(update_age_max_ms_, age_ms);
-        ++tracking_updates_;
+        status_.recordTrackingUpdate((ros::Time::now() - msg->header.stamp).toSec() * 1e3);
       }
     }
     catch (const std::exception& e)
     {
-      ROS_ERROR_THROTTLE_NAMED(5.0, kLogger, "[%s] frame skipped: %s", getName().c_str(), e.what());
-      setProblem(std::string("frame skipped: ") + e.what());
+      reportProblem(std::string("frame skipped: ") + e.what(), true);
     }
   }
 }
 
 void CalibrationNodelet::handle(const CalibrationSession::Update& update, const CalibrationDebug& debug)
 {
-  const bool once = !session_options_.continuous;
   if (!update.status.empty())
-    setStatus(update.status + (once && update.accepted ? " (static transform published)" : ""));
+    setStatus(update.status + (!params_.session.continuous && update.accepted ? " (static transform published)" : ""));
   if (!update.ran)
     return;
   const CalibrationResult& result = update.result;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    last_result_ = result;
-    have_result_ = true;
-    tracker_state_ = session_->trackerState();
+    status_.recordResult(result, update.accepted, session_->estimate(), session_->trackerState());
   }
-  if (update.accepted)
-    accept(result, session_->estimate());
+  if (update.accepted && !params_.session.continuous)
+    sendTransform(ros::Time::now());
   if (update.full_calibration)
   {
-    if (update.accepted)
-      finishRequest(true, fmt("calibrated from %d frames: RMSE %.2f mm, inlier ratio %.2f; ", result.frame_count,
-                              result.rmse_m * 1e3, result.inlier_ratio) +
-                              describePose(result.T_base_camera));
-    else
-      finishRequest(false, "calibration rejected: " + result.reason);
+    calibrate_requests_.answer(update.accepted, describeCalibration(result, update.accepted));
     std::string message;
-    if (update.accepted && save_on_success_)
+    if (update.accepted && params_.save_on_success)
       saveResult(message);
   }
-  publishDebug(debug, result.T_base_camera, ros::Time::now());
+  debug_clouds_.publish(debug, result.T_base_camera, base_frame_, ros::Time::now());
+}
+
+bool CalibrationNodelet::framesReady(const std::string& frame)
+{
+  if (!frames_resolved_)
+    setStatus("waiting for TF");
+  bool resolved_now = false;
+  std::string problem;
+  if (!camera_frames_->ready(frame, resolved_now, problem))
+  {
+    reportProblem(problem);
+    return false;
+  }
+  if (!resolved_now)
+    return true;
+  const Eigen::Isometry3d T_base_cloud_initial = camera_frames_->frames().T_base_cloud_initial;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    status_.T_base_cloud = T_base_cloud_initial;
+    have_initial_ = status_.have_estimate = true;
+  }
+  session_->setInitialGuess(T_base_cloud_initial);
+  if (!params_.session.continuous)
+    sendTransform(ros::Time::now());
+  frames_resolved_ = true;
+  setStatus(session_->phase() == CalibrationSession::Phase::Collecting ? "collecting frames" : "waiting for a usable frame");
+  return true;
 }
 
 void CalibrationNodelet::processCloud(const sensor_msgs::PointCloud2::ConstPtr& msg)
 {
-  const std::string& frame = msg->header.frame_id;
-  if (frame.empty())
-  {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: no frame_id", getName().c_str());
-    setProblem("cloud ignored: no frame_id");
+  if (msg->header.frame_id.empty())
+    return reportProblem("cloud ignored: no frame_id");
+  if (!framesReady(msg->header.frame_id))
     return;
-  }
-  if (!frames_resolved_)
-  {
-    const std::string expected = cloud_frame_param_.empty() ? frame : cloud_frame_param_;
-    if (frame != expected)
-    {
-      ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: frame '%s', ~cloud_frame is '%s'", getName().c_str(),
-                              frame.c_str(), expected.c_str());
-      setProblem("cloud in frame '" + frame + "', expected '" + expected + "'");
-      return;
-    }
-    setStatus("waiting for TF");
-    if (!resolveFrames(frame))
-      return;
-    setStatus(session_->phase() == CalibrationSession::Phase::Collecting ? "collecting frames" : "waiting for a usable frame");
-  }
-  else if (frame != cloud_frame_)
-  {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: frame '%s', expected '%s'", getName().c_str(),
-                            frame.c_str(), cloud_frame_.c_str());
-    setProblem("cloud in frame '" + frame + "', expected '" + cloud_frame_ + "'");
-    return;
-  }
-
-  const bool want_robot_free = robot_free_pub_.getNumSubscribers() > 0;
+  const bool want_robot_free = debug_clouds_.robotFreeWanted();
   if (!session_->wantsFrames() && !want_robot_free)
     return;
 
   const double stamp = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
-  CalibrationFrame frame_data;
-  std::string problem;
-  bool usable;
-  {
-    std::lock_guard<std::mutex> lock(joint_mutex_);
-    usable = frameJointsAt(joints_, model_->activeJointNames(), stamp, session_options_, frame_data, problem);
-  }
-  if (!usable)
-  {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: %s", getName().c_str(), problem.c_str());
-    setProblem(problem);
-    return;
-  }
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
-  try
-  {
-    cloud = cloudFromMsg(*msg);
-  }
-  catch (const InputError& e)
-  {
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud ignored: %s", getName().c_str(), e.what());
-    setProblem(std::string("cloud ignored: ") + e.what());
-    return;
-  }
-  // Infinite and huge coordinates become NaN here, before any search can see them.
-  const ScreenedCloud screened = screenCloud(cloud);
-  if (screened.usable < static_cast<std::size_t>(settings_.quality.min_points))
-  {
-    const std::string problem = fmt("cloud ignored: only %zu valid points (the others are %s, or it is empty)",
-                                    screened.usable, unusablePointsText().c_str());
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
-    setProblem(problem);
-    return;
-  }
-  if (!applyIntrinsics(*screened.cloud))
-    return;
-  frame_data.cloud = screened.cloud;
+  CalibrationFrame frame;
+  const FrameIntake::Outcome in = intake_->frameOf(*msg, stamp, "cloud on " + cloud_sub_.getTopic(), frame);
+  if (!in.problem.empty())
+    return reportProblem(in.intrinsics_failed ? "cloud not used: " + in.problem : in.problem, in.intrinsics_failed,
+                         in.intrinsics_failed ? in.problem : "");
+  session_->setIntrinsics(in.intrinsics.intrinsics);
+  if (in.intrinsics_changed)
+    ROS_INFO_NAMED(kLogger, "[%s] intrinsics in use: %s", getName().c_str(), intake_->describe(in.intrinsics).c_str());
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    ++clouds_used_;
-    if ((ros::WallTime::now() - problem_time_).toSec() > 1.0)
-      problem_.clear();
+    ++status_.clouds_used;
+    if ((ros::WallTime::now() - status_.problem_time).toSec() > 1.0)
+      status_.problem.clear();
+    status_.intrinsics_in_use = in.intrinsics.summary();
+    status_.intrinsics_source = intrinsicsSourceName(in.intrinsics.source);
+    status_.intrinsics_error.clear();
   }
-  if (screened.replaced > 0)
-  {
-    const std::string problem = "cloud used without " + replacedPointsText(screened.replaced);
-    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
-    setProblem(problem);
-  }
+  if (in.replaced > 0)
+    reportProblem("cloud used without " + replacedPointsText(in.replaced));
   if (want_robot_free)
-    publishRobotFree(frame_data, msg->header);
+    debug_clouds_.publishRobotFree(*model_, frame, session_->estimate(), params_.robot_free_distance_m,
+                                   session_->calibrator().intrinsics(), msg->header);
   if (!session_->wantsFrames())
     return;
   const bool collecting = session_->phase() == CalibrationSession::Phase::Collecting;
   CalibrationDebug debug;
-  const bool want_debug = collecting || virtual_pub_.getNumSubscribers() > 0 || aligned_pub_.getNumSubscribers() > 0;
-  handle(session_->addFrame(frame_data, steadySeconds(), want_debug ? &debug : nullptr), debug);
+  const bool want_debug = collecting || debug_clouds_.wanted();
+  handle(session_->addFrame(frame, steadySeconds(), want_debug ? &debug : nullptr), debug);
 }
 
-bool CalibrationNodelet::applyIntrinsics(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+// ---- Out -----------------------------------------------------------------------------------------------
+
+void CalibrationNodelet::sendTransform(const ros::Time& stamp)
 {
-  std::uint64_t version;
-  CameraIntrinsics camera_info;
+  Eigen::Isometry3d T_base_cloud;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    version = camera_info_version_;
-    camera_info = latest_camera_info_;
+    if (!status_.have_estimate || (!status_.estimate_is_result && !params_.publish_initial_guess))
+      return;
+    T_base_cloud = status_.T_base_cloud;
   }
-  ResolvedIntrinsics resolved;
-  try
-  {
-    if (version != camera_info_applied_)
-    {
-      intrinsics_resolver_.setCameraInfo(camera_info, "camera_info on " + camera_info_sub_.getTopic());
-      camera_info_applied_ = version;
-    }
-    resolved = intrinsics_resolver_.resolve(cloud, "cloud on " + cloud_sub_.getTopic());
-  }
-  catch (const InputError& e)
-  {
-    ROS_ERROR_THROTTLE_NAMED(5.0, kLogger, "[%s] cloud not used: %s", getName().c_str(), e.what());
-    setProblem(std::string("cloud not used: ") + e.what());
-    std::lock_guard<std::mutex> lock(mutex_);
-    intrinsics_error_ = e.what();
-    return false;
-  }
-  const CameraIntrinsics& K = resolved.intrinsics;
-  session_->setIntrinsics(K);
-  const std::string summary = resolved.summary();
-  if (summary != intrinsics_logged_)
-  {
-    ROS_INFO_NAMED(kLogger, "[%s] intrinsics in use: %s%s", getName().c_str(), summary.c_str(),
-                   resolved.source == IntrinsicsSource::FittedFromCloud && !camera_info_topic_.empty()
-                       ? (" (no camera_info on " + camera_info_sub_.getTopic() + " yet)").c_str()
-                       : "");
-    intrinsics_logged_ = summary;
-  }
+  camera_frames_->publish(T_base_cloud, stamp);
+}
+
+void CalibrationNodelet::reportProblem(const std::string& problem, bool error, const std::string& intrinsics_error)
+{
+  if (error)
+    ROS_ERROR_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
+  else
+    ROS_WARN_THROTTLE_NAMED(5.0, kLogger, "[%s] %s", getName().c_str(), problem.c_str());
   std::lock_guard<std::mutex> lock(mutex_);
-  intrinsics_in_use_ = summary;
-  intrinsics_source_ = intrinsicsSourceName(resolved.source);
-  intrinsics_error_.clear();
+  status_.setProblem(problem);
+  if (!intrinsics_error.empty())
+    status_.intrinsics_error = intrinsics_error;
+}
+
+void CalibrationNodelet::setStatus(const std::string& state)
+{
+  std::lock_guard<std::mutex> lock(mutex_);
+  status_.state = state;
+}
+
+bool CalibrationNodelet::calibrateService(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res)
+{
+  const auto wake = [this] {
+    { std::lock_guard<std::mutex> lock(mutex_); }  // the worker is waiting, or will see the request
+    wake_.notify_one();
+  };
+  bool success = false;
+  calibrate_requests_.ask(params_.session.collect_timeout_s + 120.0, wake, success, res.message);
+  res.success = success;
   return true;
+}
+
+bool CalibrationNodelet::resetService(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res)
+{
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    reset_requested_ = true;
+  }
+  wake_.notify_one();
+  res.success = true;
+  res.message = "estimate reset to the initial guess";
+  return true;
+}
+
+bool CalibrationNodelet::saveService(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res)
+{
+  res.success = saveResult(res.message);
+  return true;
+}
+
+bool CalibrationNodelet::saveResult(std::string& message)
+{
+  const CameraFrames frames = camera_frames_->frames();
+  ResultRecord record;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!status_.have_good_result)
+    {
+      message = "no accepted calibration to save yet";
+      return false;
+    }
+    CalibrationResult result = status_.last_good_result;
+    result.T_base_camera = status_.T_base_cloud;
+    record = makeRecord(result, base_frame_, frames.child_frame, frames.T_camera_cloud.inverse());
+  }
+  const bool saved = saveResultFiles(record, params_.result_file, model_.get(), message);
+  if (saved)
+    ROS_INFO_NAMED(kLogger, "[%s] %s", getName().c_str(), message.c_str());
+  else
+    ROS_ERROR_NAMED(kLogger, "[%s] %s", getName().c_str(), message.c_str());
+  return saved;
+}
+
+void CalibrationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat)
+{
+  StatusContext context;
+  intake_->describe(context);
+  context.continuous = params_.session.continuous;
+  context.base_frame = base_frame_;
+  context.cloud_topic = cloud_sub_.getTopic();
+  context.joint_topic = joint_sub_.getTopic();
+  context.child_frame = camera_frames_->frames().child_frame;
+  std::lock_guard<std::mutex> lock(mutex_);
+  reportCalibrationStatus(status_, context, stat);
 }
 
 }  // namespace virtual_sensor_calibration

@@ -5,7 +5,7 @@
 // rad, one per joint; or one flat list), ~hold_time (s), ~move_time (s), ~rate (Hz), ~loop (bool; at
 // the end, move back to the first waypoint and start again).
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
 #include <nodelet/nodelet.h>

@@ -7,7 +7,7 @@
 //
 // The file is read by the core's reader (readResultYaml). A file that cannot be read, or that holds no
 // valid transform, is reported with its name and what is wrong, and the node exits with status 2.
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
 #include <ros/ros.h>

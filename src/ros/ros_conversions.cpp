@@ -1,5 +1,5 @@
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 
 #include <ros/package.h>
 
@@ -120,6 +120,15 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2&
     }
   }
   return cloud;
+}
+
+ScreenedCloud screenedCloudFromMsg(const sensor_msgs::PointCloud2& msg, std::size_t min_points)
+{
+  const ScreenedCloud screened = screenCloud(cloudFromMsg(msg));
+  if (screened.usable < min_points)
+    throw InputError("only " + std::to_string(screened.usable) + " valid points (the others are " +
+                     unusablePointsText() + ", or it is empty)");
+  return screened;
 }
 
 CameraIntrinsics intrinsicsFromCameraInfo(const sensor_msgs::CameraInfo& msg, const std::string& what)

@@ -19,8 +19,8 @@
 // second.
 
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/joint_state_buffer.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/joint_state_buffer.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
 #include <geometry_msgs/Pose.h>

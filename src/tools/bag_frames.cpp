@@ -1,6 +1,6 @@
 #include "bag_frames.h"
 
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 #include "virtual_sensor_calibration/ros/ros_conversions.h"
 
 #include <rosbag/bag.h>
@@ -50,7 +50,7 @@ BagFrames readBagFrames(const BagOptions& o, const RobotModel& model, std::ostre
     tf2::BufferCore tf(ros::Duration(duration_s + 10.0));
     std::size_t bad_joint_messages = 0;
     std::string joint_error;
-    for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery({o.joint_topic, info_topic, "/tf", "/tf_static"})))
+    for (const rosbag::MessageInstance& m : rosbag::View(bag, rosbag::TopicQuery({o.joint_topic, info_topic, o.tf_topic, o.tf_static_topic})))
     {
       if (m.getTopic() == o.joint_topic)
       {
@@ -71,13 +71,13 @@ BagFrames readBagFrames(const BagOptions& o, const RobotModel& model, std::ostre
           out.camera_info_origin = "camera_info on " + info_topic + " in " + bag_name;
         }
       }
-      else if (const auto tfm = m.instantiate<tf2_msgs::TFMessage>())
+      else if (const auto tfm = m.instantiate<tf2_msgs::TFMessage>())  // o.tf_topic or o.tf_static_topic
       {
         for (const auto& t : tfm->transforms)
         {
           try
           {
-            tf.setTransform(t, "bag", m.getTopic() == "/tf_static");
+            tf.setTransform(t, "bag", m.getTopic() == o.tf_static_topic);
           }
           catch (const tf2::TransformException&)
           {

@@ -3,10 +3,10 @@
 // camera_info and TF.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/session.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/session.h"
 
 #include <optional>
 #include <ostream>
@@ -23,6 +23,8 @@ struct BagOptions
   std::string cloud_topic = "/kinect2/sd/points";
   std::string joint_topic = "/joint_states";
   std::string camera_info_topic;  ///< empty: beside the cloud topic (.../camera_info)
+  std::string tf_topic = "/tf";
+  std::string tf_static_topic = "/tf_static";
   std::string camera_frame;  ///< the camera's root frame; with TF for it, the result is for this frame
   std::string initial_frame;  ///< a TF frame at the guessed pose of camera_frame (or of the cloud frame)
   std::string base_frame;  ///< the robot's base frame (for initial_frame)

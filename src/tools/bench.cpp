@@ -19,8 +19,8 @@
 #endif
 #include "core/pipeline.h"
 #include "virtual_sensor_calibration/sim/realistic_world.h"
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <sys/resource.h>
@@ -572,7 +572,8 @@ int main(int argc, char** argv)
   std::vector<std::unique_ptr<RecordedSearch>> recorded_searches;
   if (search_timing)
     vsc::setLabelledSearchFactory([&recorded_searches](const vsc::RegCloud::ConstPtr& target) {
-      recorded_searches.emplace_back(new RecordedSearch{target, {}});
+      recorded_searches.emplace_back(new RecordedSearch);
+      recorded_searches.back()->target = target;
       vsc::RegTree::Ptr search(new RecordingSearch(recorded_searches.back().get()));
       search->setInputCloud(target);
       return search;

@@ -4,9 +4,9 @@
 
 #include "tool_common.h"
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <Eigen/Geometry>
 

@@ -5,10 +5,10 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/frame_io.h"
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <sys/stat.h>
 
@@ -25,7 +25,8 @@ void usage(std::ostream& out)
          "                 [--camera-info CAMERA.yaml] [--output RESULT.yaml [--child-frame FRAME]] [--report DIR]\n"
          "                 [--json]\n"
          "       calibrate --urdf ROBOT.urdf --bag FILE.bag (--initial \"x y z roll pitch yaw\" | --initial-frame FRAME)\n"
-         "                 [--cloud-topic T] [--joint-topic T] [--camera-info-topic T] [--camera-frame FRAME]\n"
+         "                 [--cloud-topic T] [--joint-topic T] [--camera-info-topic T] [--tf-topic T]\n"
+         "                 [--tf-static-topic T] [--camera-frame FRAME]\n"
          "                 [--frames N] [--min-pose-change RAD] [--max-joint-velocity RAD_PER_S] [other options as above]\n"
          "  --initial   guessed pose of the clouds' frame in the base frame (m, rad, URDF roll-pitch-yaw)\n"
          "  --frame     a joint-state YAML and the cloud taken at that state; several frames are views of one\n"
@@ -41,6 +42,7 @@ void usage(std::ostream& out)
          "              nodelet's rules), with the bag's joint states, camera_info and TF\n"
          "  --cloud-topic / --joint-topic / --camera-info-topic  default /kinect2/sd/points, /joint_states, and\n"
          "              camera_info beside the cloud topic\n"
+         "  --tf-topic / --tf-static-topic  the bag's TF topics (default /tf and /tf_static)\n"
          "  --camera-frame  the camera's root frame (kinect2_link): with its TF to the clouds' frame in the bag, the\n"
          "              --output files are for it\n"
          "  --initial-frame  a TF frame of the bag at the guessed pose of --camera-frame (or of the clouds' frame)\n"
@@ -108,6 +110,10 @@ Args parse(int argc, char** argv)
       a.bag.joint_topic = next();
     else if (arg == "--camera-info-topic")
       a.bag.camera_info_topic = next();
+    else if (arg == "--tf-topic")
+      a.bag.tf_topic = next();
+    else if (arg == "--tf-static-topic")
+      a.bag.tf_static_topic = next();
     else if (arg == "--camera-frame")
       a.bag.camera_frame = next();
     else if (arg == "--initial-frame")

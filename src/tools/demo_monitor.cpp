@@ -6,7 +6,7 @@
 // ~rotation_tolerance (deg) for ~settle_checks checks in a row; exits 1 with the reason after
 // ~timeout (s).
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <ros/ros.h>
 #include <tf2_eigen/tf2_eigen.h>

@@ -1,6 +1,7 @@
 #include "image_report.h"
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -108,7 +109,8 @@ cv::Mat residualImage(const RobotModel& model, const PosedRobot& posed, const pc
   std::vector<float> dist_sq(1);
   for (const auto& p : cloud)
   {
-    if (!(p.z > 0.0f) || !std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
+    // As screenCloud() does before the calibration's searches: no infinite or huge point reaches the kd-tree.
+    if (!(p.z > 0.0f) || !usablePoint(p))
       continue;
     const int u = static_cast<int>(std::lround(K.fx * p.x / p.z + K.cx));
     const int v = static_cast<int>(std::lround(K.fy * p.y / p.z + K.cy));

@@ -4,8 +4,8 @@
 // the nodelets do not.
 #pragma once
 
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <opencv2/core.hpp>
 #include <pcl/point_cloud.h>

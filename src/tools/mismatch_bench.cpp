@@ -2,8 +2,8 @@
 
 #include "bench_common.h"
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/result_io.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/result_io.h"
 
 #include <algorithm>
 #include <cmath>

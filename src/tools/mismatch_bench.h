@@ -11,8 +11,8 @@
 
 #include "tool_common.h"
 
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/settings.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/settings.h"
 #include "virtual_sensor_calibration/sim/realistic_world.h"
 
 #include <cstdio>

@@ -1,6 +1,6 @@
 // Loads a URDF, poses it at a few joint configurations and prints the link poses and mesh statistics.
 #include "tool_common.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <chrono>
 #include <iostream>

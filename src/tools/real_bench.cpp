@@ -2,9 +2,9 @@
 
 #include "bench_common.h"
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/camera_info.h"
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <pcl/kdtree/kdtree_flann.h>

@@ -2,11 +2,10 @@
 // joint states in the `rostopic echo` format, and the ground-truth camera pose.
 #include "tool_common.h"
 
-#include <pcl/console/print.h>
-#include "virtual_sensor_calibration/frame_io.h"
+#include "virtual_sensor_calibration/sim/fixture_writer.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
-#include <pcl/io/pcd_io.h>
+#include <pcl/console/print.h>
 
 #include <iostream>
 #include <sstream>
@@ -116,32 +115,12 @@ int main(int argc, char** argv)
         joints[names[j]] = configs[k][j];
       const vsc::SimulatedFrame frame = sim.render(joints, T_base_camera, seed + static_cast<unsigned>(k));
       const std::string stem = out_dir + "/" + name + "_" + std::to_string(k);
-      const int written = compressed ? pcl::io::savePCDFileBinaryCompressed(stem + ".pcd", *frame.cloud)
-                                     : pcl::io::savePCDFileBinary(stem + ".pcd", *frame.cloud);
-      if (written != 0)
-        throw vsc::InputError("cannot write " + stem + ".pcd");
-      vsc::tools::writeText(stem + ".yaml", vsc::jointsYaml(names, configs[k]));
-      std::size_t robot = 0, valid = 0;
-      for (std::size_t p = 0; p < frame.cloud->size(); ++p)
-      {
-        robot += frame.robot_mask[p];
-        valid += std::isfinite((*frame.cloud)[p].z);
-      }
-      std::cerr << "simulate: " << stem << ".pcd  " << valid << " returns, " << robot << " on the robot\n";
+      const vsc::FixtureFrameCounts counts = vsc::writeFixtureFrame(frame, names, configs[k], stem, compressed);
+      std::cerr << "simulate: " << stem << ".pcd  " << counts.returns << " returns, " << counts.robot
+                << " on the robot\n";
     }
-    const Eigen::Vector3d t = T_base_camera.translation();
-    const Eigen::Quaterniond q(T_base_camera.linear());
-    const Eigen::Vector3d rpy = vsc::rpyFromRotation(T_base_camera.linear());
-    std::ostringstream truth;
-    truth.precision(10);
-    truth << "# ground truth: pose of the cloud's optical frame in " << model->baseFrame() << " (m, rad)\n"
-          << "parent_frame: " << model->baseFrame() << "\nchild_frame: camera_optical\n"
-          << "translation: [" << t.x() << ", " << t.y() << ", " << t.z() << "]\n"
-          << "rotation_xyzw: [" << q.x() << ", " << q.y() << ", " << q.z() << ", " << q.w() << "]\n"
-          << "rpy: [" << rpy.x() << ", " << rpy.y() << ", " << rpy.z() << "]\n"
-          << "xyz_rpy: \"" << t.x() << " " << t.y() << " " << t.z() << " " << rpy.x() << " " << rpy.y() << " " << rpy.z()
-          << "\"\nseed: " << seed << "\nnoise: " << (noise ? "true" : "false") << "\n";
-    vsc::tools::writeText(out_dir + "/" + name + "_truth.yaml", truth.str());
+    vsc::writeFixtureText(out_dir + "/" + name + "_truth.yaml",
+                          vsc::fixtureTruthYaml(model->baseFrame(), T_base_camera, seed, noise));
   }
   catch (const std::exception& e)
   {

@@ -1,7 +1,7 @@
 // Small helpers shared by the command-line tools: argument parsing, JSON text and pose printing.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <cmath>
 #include <cstdio>

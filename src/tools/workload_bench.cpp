@@ -2,8 +2,8 @@
 
 #include "bench_common.h"
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 
 #include <map>

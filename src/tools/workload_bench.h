@@ -7,7 +7,7 @@
 
 #include "tool_common.h"
 
-#include "virtual_sensor_calibration/settings.h"
+#include "virtual_sensor_calibration/core/settings.h"
 
 #include <cstdio>
 #include <string>

@@ -5,10 +5,11 @@
 // value is out of range or of the wrong type, so a nodelet can refuse to start with that message.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/settings.h"
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/settings.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <geometry_msgs/Pose.h>
 #include <geometry_msgs/Transform.h>
@@ -31,6 +32,10 @@ namespace virtual_sensor_calibration
 /// so an organized cloud stays organized. Throws InputError when the fields are missing or of another
 /// type, or the data is shorter than the header says.
 pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg);
+
+/// cloudFromMsg(), then screenCloud() (frame_io.h): infinite and huge coordinates become NaN. Throws InputError
+/// when the message cannot be read or holds fewer than `min_points` usable points.
+ScreenedCloud screenedCloudFromMsg(const sensor_msgs::PointCloud2& msg, std::size_t min_points);
 
 /// Serialises a pcl cloud into a message with the given header.
 template <typename PointT>

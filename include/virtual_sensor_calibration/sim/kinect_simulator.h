@@ -5,7 +5,7 @@
 // frame (z forward, x right, y down), metres, organized width x height, NaN where there is no return.
 #pragma once
 
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

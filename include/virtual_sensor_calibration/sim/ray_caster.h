@@ -7,8 +7,8 @@
 // in the base frame. Camera images are in the optical frame (z forward, x right, y down), metres.
 #pragma once
 
-#include "virtual_sensor_calibration/mesh.h"
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/mesh.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <Eigen/Geometry>
 

@@ -20,7 +20,7 @@
 
 #include "virtual_sensor_calibration/sim/ray_caster.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

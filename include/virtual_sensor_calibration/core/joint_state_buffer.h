@@ -6,7 +6,7 @@
 // on its own. It is not thread-safe: the owner serialises access.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <deque>
 #include <map>

@@ -6,9 +6,9 @@
 // moved by the estimate), the virtual scan its target (base frame).
 #pragma once
 
-#include "virtual_sensor_calibration/robot_model.h"
-#include "virtual_sensor_calibration/settings.h"
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
+#include "virtual_sensor_calibration/core/settings.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

@@ -9,9 +9,9 @@
 // thread-safe: the owner serialises access.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/joint_state_buffer.h"
-#include "virtual_sensor_calibration/tracker.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/joint_state_buffer.h"
+#include "virtual_sensor_calibration/core/tracker.h"
 
 #include <memory>
 #include <string>

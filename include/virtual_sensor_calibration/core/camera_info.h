@@ -5,7 +5,7 @@
 // u = fx x / z + cx, v = fy y / z + cy, with pixel centres at integer u, v (as in sensor_msgs/CameraInfo).
 #pragma once
 
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

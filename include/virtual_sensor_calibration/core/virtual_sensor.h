@@ -4,8 +4,8 @@
 // normals of a VirtualScan are in the base frame.
 #pragma once
 
-#include "virtual_sensor_calibration/mesh.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/mesh.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

@@ -2,7 +2,7 @@
 // both the offline tools (--params YAML) and the nodelet (private ROS parameters) set them.
 #pragma once
 
-#include "virtual_sensor_calibration/virtual_sensor.h"
+#include "virtual_sensor_calibration/core/virtual_sensor.h"
 
 #include <string>
 #include <vector>

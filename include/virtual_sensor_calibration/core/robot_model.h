@@ -5,8 +5,8 @@
 // forwardKinematics() returns T_base_link for every link.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
-#include "virtual_sensor_calibration/mesh.h"
+#include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/mesh.h"
 
 #include <functional>
 #include <map>

@@ -2,8 +2,8 @@
 // publish_result node, and a URDF <joint> snippet for the camera mount.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
-#include "virtual_sensor_calibration/robot_model.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
+#include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <string>
 #include <vector>
@@ -38,6 +38,9 @@ ResultRecord makeRecord(const CalibrationResult& result, const std::string& pare
 /// correctedJointsUrdf). Each write goes to a temporary file, then is renamed; an existing file is kept as
 /// `<file>.bak`. Throws InputError on I/O errors.
 void writeResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model = nullptr);
+/// writeResultFiles(), saying what it did in `message` ("saved PARENT -> CHILD to PATH", or "could not save: " and
+/// why). False when the files could not be written.
+bool saveResultFiles(const ResultRecord& record, const std::string& path, const RobotModel* model, std::string& message);
 /// Reads a result YAML. Throws InputError naming the file and what is wrong: a missing key, frames that are
 /// empty or equal, a translation that is not finite, a rotation that is not a unit quaternion.
 ResultRecord readResultYaml(const std::string& path);

@@ -2,7 +2,7 @@
 // screening that every cloud passes before any search.
 #pragma once
 
-#include "virtual_sensor_calibration/common.h"
+#include "virtual_sensor_calibration/core/common.h"
 
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

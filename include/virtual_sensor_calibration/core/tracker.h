@@ -1,7 +1,7 @@
 // Continuous tracking: warm-started updates with smoothing, and re-calibration after a knock.
 #pragma once
 
-#include "virtual_sensor_calibration/calibrator.h"
+#include "virtual_sensor_calibration/core/calibrator.h"
 
 #include <string>
 
