@@ -362,7 +362,8 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     // Re-scans whose steps at the robot (the RMS motion of the real points), already within the last stage's
     // correspondence distance, no longer shrink do not converge: frames that disagree (the model's error differs
     // from view to view) pull the correspondences back and forth. The last refinement, which weighs every pixel
-    // robustly, takes the pose on from there. (A longer step is still on its way.)
+    // robustly, takes the pose on from there. (A longer step is still on its way.) Several frames stop at the
+    // first such step: their ICP sees every k-th real point, and the refinement every pixel of every frame.
     if (refinement_follows && pass >= 1)
     {
       double moved_sq = 0.0;
@@ -372,7 +373,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
         moved_sq += (sol.T * p - T_before * p).squaredNorm();
       }
       const double moved_m = std::sqrt(moved_sq / static_cast<double>(icp_source->size()));
-      if (moved_m >= last_moved_m && moved_m < fine.front())
+      if (moved_m < fine.front() && (moved_m >= last_moved_m || frames.size() > 1))
         break;
       last_moved_m = moved_m;
     }
