@@ -102,7 +102,6 @@ inline Eigen::Isometry3d T_body_optical() { return poseFromXyzRpy({0, 0, 0}, {-M
 }  // namespace tools
 }  // namespace virtual_sensor_calibration
 
-#include <fstream>
 #include <string>
 
 namespace virtual_sensor_calibration
@@ -128,12 +127,5 @@ inline double parseNumber(const std::string& text, const std::string& what, doub
   return value;
 }
 
-inline void writeText(const std::string& path, const std::string& content)
-{
-  std::ofstream out(path, std::ios::trunc);
-  out << content;
-  if (!out)
-    throw InputError("cannot write '" + path + "'");
-}
 }  // namespace tools
 }  // namespace virtual_sensor_calibration
