@@ -8,6 +8,11 @@
 
 namespace virtual_sensor_calibration
 {
+namespace
+{
+std::string fmt(const char* format, ...) __attribute__((format(printf, 1, 2)));
+
+// printf-style formatting into a std::string.
 std::string fmt(const char* format, ...)
 {
   char buf[512];
@@ -17,6 +22,8 @@ std::string fmt(const char* format, ...)
   va_end(args);
   return buf;
 }
+
+}  // namespace
 
 std::string describeCalibration(const CalibrationResult& result, bool accepted)
 {

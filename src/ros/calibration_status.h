@@ -64,7 +64,4 @@ void reportCalibrationStatus(const CalibrationStatus& status, const StatusContex
 /// The ~calibrate service's answer for a full calibration.
 std::string describeCalibration(const CalibrationResult& result, bool accepted);
 
-/// printf-style formatting into a std::string.
-std::string fmt(const char* format, ...) __attribute__((format(printf, 1, 2)));
-
 }  // namespace virtual_sensor_calibration

@@ -27,16 +27,18 @@ bool CameraFrameTracker::ready(const std::string& cloud_frame, bool& resolved_no
 {
   resolved_now = false;
   std::string known;
+  bool resolved;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    known = frames_.child_frame.empty() ? request_.cloud_frame : frames_.cloud_frame;
+    resolved = !frames_.child_frame.empty();
+    known = resolved ? frames_.cloud_frame : request_.cloud_frame;
   }
   if (!known.empty() && cloud_frame != known)
   {
     problem = "cloud in frame '" + cloud_frame + "', expected '" + known + "'";
     return false;
   }
-  if (!frames().child_frame.empty())
+  if (resolved)
     return true;
   resolved_now = resolve(cloud_frame, problem);
   return resolved_now;
