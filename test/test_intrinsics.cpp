@@ -1,6 +1,7 @@
 // Camera intrinsics for any camera (camera_info.h): the camera_info YAML reader, the pinhole fit from an
-// organized cloud, the size checks, the resolver's order, and the calibration of the SIA5 cell seen by a
-// Kinect V2 (SD, QHD, HD), a RealSense and a ZED, with fitted intrinsics and with a camera_info file.
+// organized cloud, the size and projection checks, the units of a cloud, the resolver's order, and the calibration
+// of the SIA5 cell seen by a Kinect V2 (SD, QHD, HD), a RealSense and a ZED, with fitted intrinsics and with a
+// camera_info file.
 #include "fixtures.h"
 #include "test_util.h"
 
@@ -392,12 +393,13 @@ TEST(IntrinsicsResolver, CameraInfoThenParametersThenFitThenDefaults)
   EXPECT_TRUE(contains(r.summary(), "z.pcd")) << r.summary();
   EXPECT_EQ(vsc::intrinsicsSourceName(r.source), "fitted");
 
+  // Nominal values a little off the unit's own (0.2 %) are taken as given.
   CameraIntrinsics nominal = zed;
-  nominal.fx = 540.0;
+  nominal.fx = 535.7;
   resolver.setNominal(nominal, "parameters");
   r = resolver.resolve(*cloud, "cloud 'z.pcd'");
   EXPECT_EQ(r.source, vsc::IntrinsicsSource::Parameters);
-  EXPECT_EQ(r.intrinsics.fx, 540.0);
+  EXPECT_EQ(r.intrinsics.fx, 535.7);
 
   resolver.setCameraInfo(zed, "camera_info 'zed.yaml'");
   r = resolver.resolve(*cloud, "cloud 'z.pcd'");
@@ -417,6 +419,106 @@ TEST(IntrinsicsResolver, CameraInfoThenParametersThenFitThenDefaults)
     for (const char* part : {"960x540", "512x424", "kinect.yaml", "z.pcd"})
       EXPECT_TRUE(contains(e.what(), part)) << e.what();
   }
+}
+
+// Given intrinsics of the cloud's size that do not project its points to their own pixels: a camera_info of
+// another stream of that size (a RealSense's colour camera for its depth cloud), nominal values far off, or a cloud
+// that is not in the optical frame. Each is an error that prints both intrinsics, never a silently wrong result.
+TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
+{
+  const CameraIntrinsics depth = intrinsics(1280, 720, 641.9, 641.9, 637.6, 357.3);
+  const CameraIntrinsics colour = cameras()[3].K;  // 1280x720, fx 910.4
+  const auto cloud = render(depth, true);
+  EXPECT_NEAR(vsc::medianReprojectionPx(depth, *cloud), 0.0, 0.5);
+  EXPECT_GT(vsc::medianReprojectionPx(colour, *cloud), 50.0);
+  EXPECT_LT(vsc::medianReprojectionPx(colour, *unorganized(*cloud)), 0.0);  // no pixels to compare
+  {
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(colour, "camera_info 'color.yaml'");
+    try
+    {
+      resolver.resolve(*cloud, "cloud 'depth.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"color.yaml", "depth.pcd", "fx 910.40", "fx 641.90", "another stream"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+  }
+  {
+    // Nominal values 5 % off: the error says to leave them out; without them the fit is taken.
+    CameraIntrinsics nominal = depth;
+    nominal.fx = nominal.fy = 1.05 * depth.fx;
+    vsc::IntrinsicsResolver resolver;
+    resolver.setNominal(nominal, "the ~fx ... parameters");
+    try
+    {
+      resolver.resolve(*cloud, "cloud 'depth.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"~fx", "depth.pcd", "Leave them out"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+    EXPECT_EQ(vsc::IntrinsicsResolver().resolve(*cloud, "cloud").source, vsc::IntrinsicsSource::FittedFromCloud);
+  }
+  {
+    // The same cloud in a body frame (x forward, z up): its own pixels give no pinhole camera either.
+    pcl::PointCloud<pcl::PointXYZ> body = *cloud;
+    for (auto& p : body)
+      p = pcl::PointXYZ(p.z, -p.x, -p.y);
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(depth, "camera_info 'depth.yaml'");
+    try
+    {
+      resolver.resolve(body, "cloud 'body.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"depth.yaml", "body.pcd", "no pinhole camera", "optical frame"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+  }
+}
+
+// A cloud in millimetres, organized or not: the calibration names the frame and the unit, whatever its intrinsics.
+TEST(CloudUnits, ACloudInMillimetresIsAnInputError)
+{
+  const auto cloud = render(CameraIntrinsics(), true);
+  const double metres = vsc::medianRangeM(*cloud);
+  EXPECT_GT(metres, 1.0);
+  EXPECT_LT(metres, 6.0);
+  EXPECT_NO_THROW(vsc::checkMetricUnits(*cloud, "frame 0"));
+  vsc::Calibrator calibrator(vsc_test::sia5(), vsc::CalibrationSettings(), CameraIntrinsics());
+  for (const bool organized : {true, false})
+  {
+    SCOPED_TRACE(organized ? "organized" : "unorganized");
+    pcl::PointCloud<pcl::PointXYZ>::Ptr mm(
+        new pcl::PointCloud<pcl::PointXYZ>(organized ? *cloud : *unorganized(*cloud)));
+    for (auto& p : *mm)
+      p.getVector3fMap() *= 1000.0f;
+    EXPECT_NEAR(vsc::medianRangeM(*mm), 1000.0 * metres, 50.0 * metres);
+    const vsc::CalibrationFrame good{cloud, cellJoints()}, bad{mm, cellJoints()};
+    try
+    {
+      calibrator.calibrate({good, bad}, cellCamera());
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"frame 1", "millimetres", "metres"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+  }
+  // A cloud with hardly any point: the median of those there.
+  pcl::PointCloud<pcl::PointXYZ> sparse(512, 424);
+  for (auto& p : sparse)
+    p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  sparse[1000] = pcl::PointXYZ(0.0f, 0.0f, 2.0f);
+  EXPECT_FLOAT_EQ(vsc::medianRangeM(sparse), 2.0f);
 }
 
 TEST(IntrinsicsResolver, KeepsTheFitWhileTheSizeStays)

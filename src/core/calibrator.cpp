@@ -75,7 +75,7 @@ PoseUncertainty uncertaintyAt(const ProjectiveOutcome& refined, const Eigen::Iso
 }
 
 // The frames with screened clouds (frame_io.h): what no search can take is NaN. A frame without a usable
-// point is an input error; left-out points are a warning of the result.
+// point, or with a cloud in other units than metres, is an input error; left-out points are a warning of the result.
 std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& frames,
                                            std::vector<std::string>& warnings, int threads)
 {
@@ -90,6 +90,7 @@ std::vector<CalibrationFrame> screenFrames(const std::vector<CalibrationFrame>& 
       throw InputError(name + ": the cloud has no usable point (every point is " + unusablePointsText() + ")");
     if (s.replaced > 0)
       warnings.push_back(name + ": " + replacedPointsText(s.replaced) + " were left out");
+    checkMetricUnits(*s.cloud, name);
     screened[f].cloud = s.cloud;
   }
   return screened;

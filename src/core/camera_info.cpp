@@ -336,6 +336,43 @@ void checkIntrinsicsMatchCloud(const CameraIntrinsics& K, const pcl::PointCloud<
                      " px but the organized cloud is " + cloudSizeText(cloud));
 }
 
+double medianReprojectionPx(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  if (!isImageOf(cloud, K))
+    return -1.0;
+  const std::size_t W = cloud.width;
+  std::vector<double> off;
+  for (const std::size_t i : sampleUsablePoints(cloud))
+  {
+    const auto& p = cloud[i];
+    if (validPoint(p))
+      off.push_back(std::hypot(K.fx * p.x / p.z + K.cx - static_cast<double>(i % W),
+                               K.fy * p.y / p.z + K.cy - static_cast<double>(i / W)));
+  }
+  if (off.size() < 100)
+    return -1.0;
+  const auto mid = off.begin() + static_cast<std::ptrdiff_t>(off.size() / 2);
+  std::nth_element(off.begin(), mid, off.end());
+  return *mid;
+}
+
+void checkIntrinsicsProjectCloud(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                                 const std::string& what, const std::string& advice)
+{
+  const double off_px = medianReprojectionPx(K, cloud);
+  if (!(off_px > kMaxReprojectionPx))
+    return;
+  char buf[96];
+  std::snprintf(buf, sizeof(buf), "%.1f px from their own pixels (median; at most %.1f px)", off_px,
+                kMaxReprojectionPx);
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(cloud);
+  throw InputError(what + " disagree: with the intrinsics (" + describeIntrinsics(K) + ") the cloud's points project " +
+                   buf + "; " +
+                   (fit.ok ? "the cloud's own pixels give " + describeIntrinsics(fit.intrinsics)
+                           : "the cloud's own pixels give no pinhole camera (" + fit.reason + ")") +
+                   ". " + advice);
+}
+
 void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std::string& first_name,
                          const pcl::PointCloud<pcl::PointXYZ>& other, const std::string& other_name)
 {
@@ -386,8 +423,11 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
   for (const auto* given : {&camera_info_, &nominal_})
     if (*given)
     {
-      checkIntrinsicsMatchCloud((*given)->intrinsics, cloud,
-                                "the intrinsics of " + (*given)->origin + " and " + cloud_name);
+      const std::string what = "the intrinsics of " + (*given)->origin + " and " + cloud_name;
+      checkIntrinsicsMatchCloud((*given)->intrinsics, cloud, what);
+      checkIntrinsicsProjectCloud((*given)->intrinsics, cloud, what,
+                                  given == &nominal_ ? "Leave them out to have them fitted from the organized cloud."
+                                                     : kOtherStreamAdvice);
       return **given;
     }
   if (cloud.height > 1)

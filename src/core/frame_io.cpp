@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <set>
@@ -71,6 +72,46 @@ ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud,
   copy->is_dense = dense;
   out.cloud = copy;
   return out;
+}
+
+std::vector<std::size_t> sampleUsablePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  constexpr std::size_t kSample = 4000, kMinSample = 100;
+  std::vector<std::size_t> sample;
+  for (std::size_t step = std::max<std::size_t>(1, cloud.size() / kSample);; step = 1)
+  {
+    sample.clear();
+    for (std::size_t i = 0; i < cloud.size(); i += step)
+      if (usablePoint(cloud[i]))
+        sample.push_back(i);
+    if (sample.size() >= kMinSample || step == 1)
+      return sample;
+  }
+}
+
+double medianRangeM(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  std::vector<float> range;
+  for (const std::size_t i : sampleUsablePoints(cloud))
+    range.push_back(cloud[i].getVector3fMap().norm());
+  if (range.empty())
+    return 0.0;
+  const auto mid = range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2);
+  std::nth_element(range.begin(), mid, range.end());
+  return *mid;
+}
+
+void checkMetricUnits(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& what)
+{
+  const double range_m = medianRangeM(cloud);
+  if (range_m > kMaxMedianRangeM)
+  {
+    char buf[64];
+    std::snprintf(buf, sizeof(buf), "%.0f m", range_m);
+    throw InputError(what + ": the cloud's points are " + buf + " from the sensor (median), farther than " +
+                     std::to_string(static_cast<int>(kMaxMedianRangeM)) +
+                     " m: are its units millimetres? Clouds must be in metres (REP 103)");
+  }
 }
 
 pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)

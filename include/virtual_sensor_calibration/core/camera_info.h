@@ -67,6 +67,27 @@ bool isImageOf(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsi
 void checkIntrinsicsMatchCloud(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                const std::string& what);
 
+/// The median distance (px) between the pixels of an organized cloud and where `intrinsics` project their points,
+/// over a sample of the valid pixels (sampleUsablePoints); a negative value when the cloud is not an image of
+/// `intrinsics` or has fewer than 100 valid pixels.
+double medianReprojectionPx(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// From this median reprojection distance (px) on, intrinsics are not those of the organized cloud they were given
+/// for (a unit's own calibration differs from its nominal values by about a pixel).
+constexpr double kMaxReprojectionPx = 3.0;
+
+/// What an organized cloud that its camera_info does not project usually means.
+constexpr const char* kOtherStreamAdvice =
+    "Is it the camera_info of another stream (the colour camera's, another resolution's), or is the cloud not in the "
+    "camera's optical frame?";
+
+/// Throws InputError naming `what`, printing the intrinsics and those fitted from the cloud, and ending with
+/// `advice`, when an organized cloud of the intrinsics' size does not project to its own pixels with them
+/// (medianReprojectionPx above kMaxReprojectionPx): the camera_info of another stream, or a cloud in another frame
+/// than the camera's optical frame. Unorganized clouds and clouds of too few valid pixels pass.
+void checkIntrinsicsProjectCloud(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                                 const std::string& what, const std::string& advice = kOtherStreamAdvice);
+
 /// Throws InputError printing both sizes when two views of one camera differ in size: both organized of
 /// the same width and height, or both unorganized (any number of points).
 void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std::string& first_name,
@@ -98,7 +119,8 @@ struct ResolvedIntrinsics
 ///   2. nominal intrinsics given by hand (parameters), once given;
 ///   3. fitted from the organized cloud (kept, and not fitted again, while clouds of that size come);
 ///   4. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
-/// Given intrinsics that disagree with an organized cloud's size are an error, never replaced by a fit.
+/// Given intrinsics that disagree with an organized cloud's size, or that do not project its points to their own
+/// pixels, are an error, never replaced by a fit.
 class IntrinsicsResolver
 {
 public:
@@ -110,7 +132,8 @@ public:
   bool hasCameraInfo() const { return camera_info_.has_value(); }
 
   /// The intrinsics for `cloud` (named `cloud_name` in messages, e.g. "cloud 'a.pcd'"). Throws InputError
-  /// naming both inputs and printing both sizes on a size mismatch; naming the cloud when a fit fails or
+  /// naming both inputs and printing both sizes on a size mismatch, or both intrinsics when the given ones do not
+  /// project the organized cloud to its pixels (checkIntrinsicsProjectCloud); naming the cloud when a fit fails or
   /// an unorganized cloud reaches outside the default field of view (more than 1 % of its points).
   ResolvedIntrinsics resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& cloud_name);
 

@@ -42,6 +42,21 @@ struct ScreenedCloud
 /// on up to `threads` threads.
 ScreenedCloud screenCloud(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int threads = 1);
 
+/// The indices of an even sample of about 4 000 of the cloud's usable points, in order: every k-th index that is
+/// usable, or every usable one when that leaves fewer than 100. For figures of a whole cloud (its median range,
+/// how its pixels reproject) at a cost that does not grow with the resolution.
+std::vector<std::size_t> sampleUsablePoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// The median distance from the sensor of the cloud's usable points (sampleUsablePoints); 0 without one.
+double medianRangeM(const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// From this median range (m) on, a cloud is not a depth camera's in metres: a robot cell's camera sees a few
+/// metres, a cloud in millimetres (or centimetres) thousands (hundreds).
+constexpr double kMaxMedianRangeM = 50.0;
+
+/// Throws InputError naming `what` (e.g. "frame 0") when the cloud's median range is beyond kMaxMedianRangeM.
+void checkMetricUnits(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& what);
+
 /// Loads a PCD with float x y z fields (ascii, binary or binary_compressed; organized or not).
 /// Throws InputError naming the file when it cannot be read, has no x y z, or has no finite point.
 pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path);
