@@ -19,6 +19,7 @@
 #include <sensor_msgs/CameraInfo.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <cstring>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -143,6 +144,59 @@ std::string xyzRpy(const Eigen::Isometry3d& T)
 }
 }  // namespace
 
+// A PointCloud2 of float64 x y z with another field between them and padded rows: the same points; an integer
+// field is refused, naming it.
+TEST(CloudFromMsg, Float64FieldsOtherFieldsAndPaddedRows)
+{
+  sensor_msgs::PointCloud2 msg;
+  msg.width = 3;
+  msg.height = 2;
+  auto field = [](const char* name, std::uint32_t offset, std::uint8_t type) {
+    sensor_msgs::PointField f;
+    f.name = name;
+    f.offset = offset;
+    f.datatype = type;
+    f.count = 1;
+    return f;
+  };
+  msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT64), field("y", 8, sensor_msgs::PointField::FLOAT64),
+                field("rgb", 16, sensor_msgs::PointField::FLOAT32), field("z", 20, sensor_msgs::PointField::FLOAT64)};
+  msg.point_step = 28;
+  msg.row_step = msg.point_step * msg.width + 4;
+  msg.data.assign(static_cast<std::size_t>(msg.row_step) * msg.height, 0xff);
+  for (std::uint32_t r = 0; r < msg.height; ++r)
+    for (std::uint32_t c = 0; c < msg.width; ++c)
+    {
+      const double xyz[3] = {0.1 * c, -0.2 * r, 1.5 + 0.01 * (r * msg.width + c)};
+      std::uint8_t* p = msg.data.data() + r * msg.row_step + c * msg.point_step;
+      std::memcpy(p, &xyz[0], 8);
+      std::memcpy(p + 8, &xyz[1], 8);
+      std::memcpy(p + 20, &xyz[2], 8);
+    }
+  const auto cloud = vsc::cloudFromMsg(msg);
+  ASSERT_EQ(cloud->width, 3u);
+  ASSERT_EQ(cloud->height, 2u);
+  for (std::uint32_t r = 0; r < msg.height; ++r)
+    for (std::uint32_t c = 0; c < msg.width; ++c)
+    {
+      const auto& q = (*cloud)[r * msg.width + c];
+      EXPECT_FLOAT_EQ(q.x, static_cast<float>(0.1 * c));
+      EXPECT_FLOAT_EQ(q.y, static_cast<float>(-0.2 * r));
+      EXPECT_FLOAT_EQ(q.z, static_cast<float>(1.5 + 0.01 * (r * msg.width + c)));
+    }
+  msg.fields[3].datatype = sensor_msgs::PointField::INT32;
+  try
+  {
+    vsc::cloudFromMsg(msg);
+    ADD_FAILURE() << "accepted";
+  }
+  catch (const vsc::InputError& e)
+  {
+    EXPECT_NE(std::string(e.what()).find("'z'"), std::string::npos) << e.what();
+  }
+  msg.fields[3] = field("z", 24, sensor_msgs::PointField::FLOAT64);  // 24 + 8 > point_step
+  EXPECT_THROW(vsc::cloudFromMsg(msg), vsc::InputError);
+}
 TEST(CalibrateBag, ABagOfTheSimulatedCellCalibratesAsWellAsItsPcdFiles)
 {
   ros::NodeHandle nh;

@@ -493,13 +493,18 @@ TEST(CloudUnits, ACloudInMillimetresIsAnInputError)
   EXPECT_LT(metres, 6.0);
   EXPECT_NO_THROW(vsc::checkMetricUnits(*cloud, "frame 0"));
   vsc::Calibrator calibrator(vsc_test::sia5(), vsc::CalibrationSettings(), CameraIntrinsics());
-  for (const bool organized : {true, false})
+  // Organized, unorganized, and organized with the pixels without a return at the origin (as some drivers put them).
+  for (const char* kind : {"organized", "unorganized", "origin"})
   {
-    SCOPED_TRACE(organized ? "organized" : "unorganized");
+    SCOPED_TRACE(kind);
+    const bool organized = std::string(kind) != "unorganized";
     pcl::PointCloud<pcl::PointXYZ>::Ptr mm(
         new pcl::PointCloud<pcl::PointXYZ>(organized ? *cloud : *unorganized(*cloud)));
     for (auto& p : *mm)
-      p.getVector3fMap() *= 1000.0f;
+      if (std::isfinite(p.z))
+        p.getVector3fMap() *= 1000.0f;
+      else if (std::string(kind) == "origin")
+        p.x = p.y = p.z = 0.0f;
     EXPECT_NEAR(vsc::medianRangeM(*mm), 1000.0 * metres, 50.0 * metres);
     const vsc::CalibrationFrame good{cloud, cellJoints()}, bad{mm, cellJoints()};
     try

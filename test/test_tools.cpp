@@ -18,6 +18,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -758,8 +759,8 @@ TEST(CalibrateBadInput, MalformedClouds)
       {"cut_fixture.pcd", fixture.substr(0, 2000)},
       {"sizes.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\nPOINTS 5\n"
                     "DATA ascii\n1 2 3\n"},
-      {"doubles.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n"
-                      "DATA ascii\n1 2 3\n"},
+      {"integers.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE I I I\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n"
+                       "DATA ascii\n1 2 3\n"},
   };
   for (const auto& f : files)
   {
@@ -767,6 +768,56 @@ TEST(CalibrateBadInput, MalformedClouds)
     writeFile(dir.file(f.first), f.second);
     expectBadInput(calibrateCloud(dir.file(f.first)), {f.first});
   }
+}
+
+// x y z of double precision (SIZE 8, as Open3D's tensor API and PDAL write them), another field between them: the
+// same cloud, so the same result as the fixture's float copy.
+TEST(Calibrate, DoublePrecisionPcdCalibratesLikeItsFloatCopy)
+{
+  TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_EQ(pcl::io::loadPCDFile(data("multi_0.pcd"), cloud), 0);
+  pcl::PCLPointCloud2 blob;
+  blob.width = cloud.width;
+  blob.height = cloud.height;
+  auto field = [](const char* name, std::uint32_t offset, std::uint8_t type) {
+    pcl::PCLPointField f;
+    f.name = name;
+    f.offset = offset;
+    f.datatype = type;
+    f.count = 1;
+    return f;
+  };
+  blob.fields = {field("x", 0, pcl::PCLPointField::FLOAT64), field("y", 8, pcl::PCLPointField::FLOAT64),
+                 field("intensity", 16, pcl::PCLPointField::FLOAT32), field("z", 20, pcl::PCLPointField::FLOAT64)};
+  blob.point_step = 28;
+  blob.row_step = blob.point_step * blob.width;
+  blob.data.resize(static_cast<std::size_t>(blob.row_step) * blob.height);
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+  {
+    const double x = cloud[i].x, y = cloud[i].y, z = cloud[i].z;
+    const float intensity = 1.0f;
+    std::uint8_t* p = blob.data.data() + i * blob.point_step;
+    std::memcpy(p, &x, 8);
+    std::memcpy(p + 8, &y, 8);
+    std::memcpy(p + 16, &intensity, 4);
+    std::memcpy(p + 20, &z, 8);
+  }
+  ASSERT_EQ(pcl::io::savePCDFile(dir.file("doubles.pcd"), blob, Eigen::Vector4f::Zero(),
+                                 Eigen::Quaternionf::Identity(), true),
+            0);
+  ASSERT_TRUE(contains(readText(dir.file("doubles.pcd")), "SIZE 8 8 4 8"));
+  const RunResult with_doubles = calibrateCloud(dir.file("doubles.pcd"));
+  const RunResult with_floats = calibrateCloud(data("multi_0.pcd"));
+  expectGoodRun(with_doubles, 1, multiTruth(), 3.0, 0.2);
+  Json a, b;
+  ASSERT_TRUE(parseJsonObject(with_doubles.out, a));
+  ASSERT_TRUE(parseJsonObject(with_floats.out, b));
+  Eigen::Isometry3d pose_a, pose_b;
+  ASSERT_TRUE(checkContract(a, pose_a));
+  ASSERT_TRUE(checkContract(b, pose_b));
+  EXPECT_LT(errorMm(pose_a, pose_b), 1e-6);
+  EXPECT_LT(errorDeg(pose_a, pose_b), 1e-6);
 }
 
 TEST(CalibrateBadInput, EmptyCloudFile)

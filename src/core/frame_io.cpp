@@ -2,7 +2,6 @@
 #include "virtual_sensor_calibration/core/common.h"
 
 #include <pcl/PCLPointCloud2.h>
-#include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
 #include <yaml-cpp/yaml.h>
 
@@ -93,7 +92,11 @@ double medianRangeM(const pcl::PointCloud<pcl::PointXYZ>& cloud)
 {
   std::vector<float> range;
   for (const std::size_t i : sampleUsablePoints(cloud))
-    range.push_back(cloud[i].getVector3fMap().norm());
+  {
+    const float r = cloud[i].getVector3fMap().norm();
+    if (r > 1e-3f)  // some drivers put a pixel without a return at the origin
+      range.push_back(r);
+  }
   if (range.empty())
     return 0.0;
   const auto mid = range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2);
@@ -146,8 +149,8 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
     const int i = f.name == "x" ? 0 : f.name == "y" ? 1 : f.name == "z" ? 2 : -1;
     if (i >= 0)
     {
-      if (f.datatype != pcl::PCLPointField::FLOAT32)
-        throw InputError("cloud '" + path + "': field " + f.name + " is not float");
+      if (f.datatype != pcl::PCLPointField::FLOAT32 && f.datatype != pcl::PCLPointField::FLOAT64)
+        throw InputError("cloud '" + path + "': field " + f.name + " is not float32 or float64 (TYPE F, SIZE 4 or 8)");
       has[i] = true;
     }
   }
@@ -164,8 +167,15 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
   {
     throw InputError("cloud '" + path + "': not a readable PCD file (more points than memory)");
   }
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-  pcl::fromPCLPointCloud2(blob, *cloud);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
+  try
+  {
+    cloud = xyzCloudFromRecord(blob);
+  }
+  catch (const InputError& e)
+  {
+    throw InputError("cloud '" + path + "': " + e.what());
+  }
   if (cloud->empty())
     throw InputError("cloud '" + path + "': holds no points");
   std::size_t usable = 0;

@@ -21,14 +21,6 @@ namespace
 {
 const char* kCoreLogger = "core";
 
-const sensor_msgs::PointField* findField(const sensor_msgs::PointCloud2& msg, const std::string& name)
-{
-  for (const auto& f : msg.fields)
-    if (f.name == name)
-      return &f;
-  return nullptr;
-}
-
 std::string number(double v)
 {
   std::ostringstream out;
@@ -81,45 +73,7 @@ std::string typeName(const XmlRpc::XmlRpcValue& v)
 
 pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg)
 {
-  const sensor_msgs::PointField* fx = findField(msg, "x");
-  const sensor_msgs::PointField* fy = findField(msg, "y");
-  const sensor_msgs::PointField* fz = findField(msg, "z");
-  if (!fx || !fy || !fz)
-    throw InputError("cloud has no x, y and z fields");
-  for (const auto* f : {fx, fy, fz})
-  {
-    if (f->datatype != sensor_msgs::PointField::FLOAT32)
-      throw InputError("cloud field '" + f->name + "' is not float32");
-    if (f->offset + 4 > msg.point_step)
-      throw InputError("cloud field '" + f->name + "' lies outside point_step");
-  }
-  if (msg.is_bigendian)
-    throw InputError("big-endian clouds are not supported");
-  const std::size_t points = static_cast<std::size_t>(msg.width) * msg.height;
-  if (points > 0 && (msg.point_step == 0 || msg.row_step < static_cast<std::size_t>(msg.width) * msg.point_step ||
-                     msg.data.size() < static_cast<std::size_t>(msg.row_step) * msg.height))
-    throw InputError("cloud data (" + std::to_string(msg.data.size()) + " bytes) does not match width " +
-                     std::to_string(msg.width) + ", height " + std::to_string(msg.height) + ", point_step " +
-                     std::to_string(msg.point_step) + ", row_step " + std::to_string(msg.row_step));
-
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-  cloud->width = msg.width;
-  cloud->height = msg.height;
-  cloud->is_dense = false;
-  cloud->points.resize(points);
-  for (std::uint32_t r = 0; r < msg.height; ++r)
-  {
-    const std::uint8_t* row = msg.data.data() + static_cast<std::size_t>(r) * msg.row_step;
-    for (std::uint32_t c = 0; c < msg.width; ++c)
-    {
-      const std::uint8_t* p = row + static_cast<std::size_t>(c) * msg.point_step;
-      pcl::PointXYZ& q = cloud->points[static_cast<std::size_t>(r) * msg.width + c];
-      std::memcpy(&q.x, p + fx->offset, 4);
-      std::memcpy(&q.y, p + fy->offset, 4);
-      std::memcpy(&q.z, p + fz->offset, 4);
-    }
-  }
-  return cloud;
+  return xyzCloudFromRecord(msg);
 }
 
 ScreenedCloud screenedCloudFromMsg(const sensor_msgs::PointCloud2& msg, std::size_t min_points)

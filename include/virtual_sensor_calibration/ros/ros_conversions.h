@@ -28,9 +28,9 @@ namespace virtual_sensor_calibration
 {
 // ---- Clouds --------------------------------------------------------------------------------------------
 
-/// Copies x, y, z of a PointCloud2 (float32 fields, any other fields ignored), keeping width and height
-/// so an organized cloud stays organized. Throws InputError when the fields are missing or of another
-/// type, or the data is shorter than the header says.
+/// Copies x, y, z of a PointCloud2 (float32 or float64 fields, any other fields ignored; xyzCloudFromRecord in
+/// frame_io.h), keeping width and height so an organized cloud stays organized. Throws InputError when the fields
+/// are missing or of another type, or the data is shorter than the header says.
 pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg);
 
 /// cloudFromMsg(), then screenCloud() (frame_io.h): infinite and huge coordinates become NaN. Throws InputError
