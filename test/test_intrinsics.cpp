@@ -478,8 +478,33 @@ TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
     }
     catch (const vsc::InputError& e)
     {
-      for (const char* part : {"depth.yaml", "body.pcd", "no pinhole camera", "optical frame"})
+      for (const char* part : {"depth.yaml", "body.pcd", "no pinhole camera", "body frame (x forward"})
         EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+    // Without intrinsics the fit fails, and says the same.
+    try
+    {
+      vsc::IntrinsicsResolver().resolve(body, "cloud 'body.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"body.pcd", "body frame (x forward", "give the cloud in the camera's optical frame"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+    // A cloud that is no camera's in either frame gets no such hint.
+    pcl::PointCloud<pcl::PointXYZ> scrambled = *cloud;
+    for (std::size_t i = 0; i < scrambled.size(); ++i)
+      std::swap(scrambled[i], scrambled[(i * 7919) % scrambled.size()]);
+    try
+    {
+      vsc::IntrinsicsResolver().resolve(scrambled, "cloud 'scrambled.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      EXPECT_FALSE(contains(e.what(), "body frame")) << e.what();
+      EXPECT_TRUE(contains(e.what(), "give the camera's camera_info")) << e.what();
     }
   }
 }

@@ -307,6 +307,21 @@ TEST(CalibrationNodelet, CameraInfoIsUsedAndAMismatchIsReported)
   Eigen::Isometry3d T;
   EXPECT_TRUE(lookup(*g_tf, "base_link", "ci_link", T)) << "the estimate in force is still published";
 
+  // A camera_info of the clouds' size but of another stream (focal lengths 30 % longer): reported with both
+  // intrinsics, clouds not used.
+  vsc::CameraIntrinsics other;
+  other.fx *= 1.3;
+  other.fy *= 1.3;
+  info_pub.publish(vsc::cameraInfoFromIntrinsics(other, "ci_ir", ros::Time::now()));
+  ASSERT_TRUE(g_diag->waitForMessage(node, "own pixels", 10.0, last)) << last;
+  EXPECT_NE(last.find("/caminfo/camera_info"), std::string::npos) << last;
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_EQ(status.level, diagnostic_msgs::DiagnosticStatus::ERROR) << status.message;
+  ros::WallDuration(2.0).sleep();
+  ASSERT_TRUE(g_diag->latest(node, status));
+  EXPECT_EQ(DiagnosticsWatcher::value(status, "clouds used"), used)
+      << "a cloud was used with another stream's intrinsics";
+
   // The right camera_info again: the clouds are used again.
   info_pub.publish(vsc::cameraInfoFromIntrinsics(vsc::CameraIntrinsics(), "ci_ir", ros::Time::now()));
   EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "512x424", 10.0, last)) << last;

@@ -1162,6 +1162,31 @@ TEST(CalibrateBadInput, CameraInfoSizeDisagreesWithTheCloud)
   expectBadInput(calibrate(goodArgs({"--camera-info", info})), {"960x540", "512x424", info, data("multi_0.pcd")});
 }
 
+// The Kinect's size, but intrinsics that put its points 20 % off their pixels (another stream's camera_info).
+TEST(CalibrateBadInput, CameraInfoThatDoesNotProjectTheCloud)
+{
+  TempDir dir;
+  const std::string info = dir.file("other_stream.yaml");
+  vsc::CameraIntrinsics other;
+  other.fx *= 1.2;
+  other.fy *= 1.2;
+  writeFile(info, cameraInfoText(other));
+  expectBadInput(calibrate(goodArgs({"--camera-info", info})),
+                 {info, data("multi_0.pcd"), "own pixels", "fx 438.60", "fx 365.50"});
+}
+
+// The fixture's cloud in millimetres.
+TEST(CalibrateBadInput, CloudInMillimetres)
+{
+  TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_EQ(pcl::io::loadPCDFile(data("multi_0.pcd"), cloud), 0);
+  for (auto& p : cloud)
+    p.getVector3fMap() *= 1000.0f;
+  ASSERT_EQ(pcl::io::savePCDFileBinary(dir.file("mm.pcd"), cloud), 0);
+  expectBadInput(calibrateCloud(dir.file("mm.pcd")), {"frame 0", "millimetres"});
+}
+
 TEST(CalibrateBadInput, BadCameraInfoFiles)
 {
   TempDir dir;

@@ -27,6 +27,21 @@ bool validPoint(const pcl::PointXYZ& p)
 {
   return usablePoint(p) && p.z > 1e-3f;
 }
+
+// Whether an organized cloud follows a pinhole camera once turned from a body frame (REP 103: x forward, y left,
+// z up) into an optical frame (x right, y down, z forward), as the clouds of drivers that publish in the camera's
+// body frame do.
+bool pinholeInBodyFrame(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  if (cloud.height <= 1 || cloud.size() != static_cast<std::size_t>(cloud.width) * cloud.height)
+    return false;
+  pcl::PointCloud<pcl::PointXYZ> optical(cloud.width, cloud.height);
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    optical[i] = pcl::PointXYZ(-cloud[i].y, -cloud[i].z, cloud[i].x);
+  return fitIntrinsicsFromCloud(optical).ok;
+}
+const char* kBodyFrameText = "its points do follow a pinhole camera once turned from a body frame (x forward, y left, "
+                             "z up) into an optical frame (x right, y down, z forward)";
 }  // namespace
 
 std::string intrinsicsSourceName(IntrinsicsSource source)
@@ -370,7 +385,11 @@ void checkIntrinsicsProjectCloud(const CameraIntrinsics& K, const pcl::PointClou
                    buf + "; " +
                    (fit.ok ? "the cloud's own pixels give " + describeIntrinsics(fit.intrinsics)
                            : "the cloud's own pixels give no pinhole camera (" + fit.reason + ")") +
-                   ". " + advice);
+                   ". " + advice +
+                   (!fit.ok && pinholeInBodyFrame(cloud) ? std::string(" The cloud is a body frame's: ") +
+                                                                kBodyFrameText +
+                                                                "; give it in the camera's optical frame."
+                                                          : std::string()));
 }
 
 void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std::string& first_name,
@@ -438,7 +457,9 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
     const IntrinsicsFit fit = fitIntrinsicsFromCloud(cloud, max_fit_rms_px_);
     if (!fit.ok)
       throw InputError("cannot fit the camera's intrinsics from the organized " + cloud_name + ": " + fit.reason +
-                       "; give the camera's camera_info");
+                       (pinholeInBodyFrame(cloud)
+                            ? std::string("; ") + kBodyFrameText + ": give the cloud in the camera's optical frame"
+                            : std::string("; give the camera's camera_info")));
     fitted_ = ResolvedIntrinsics{fit.intrinsics, IntrinsicsSource::FittedFromCloud, cloud_name, fit};
     return *fitted_;
   }

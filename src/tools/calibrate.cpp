@@ -346,9 +346,12 @@ int main(int argc, char** argv)
       }
       catch (const vsc::InputError& e)
       {
-        if (!args.camera_info.empty())
+        // Where the message asks for the camera's camera_info, say how to give it.
+        const std::string message = e.what(), ask = "camera_info";
+        if (!args.camera_info.empty() || message.size() < ask.size() ||
+            message.compare(message.size() - ask.size(), ask.size(), ask) != 0)
           throw;
-        throw vsc::InputError(std::string(e.what()) + " (--camera-info CAMERA.yaml)");
+        throw vsc::InputError(message + " (--camera-info CAMERA.yaml)");
       }
       if (f == 0)
         intrinsics = r;
