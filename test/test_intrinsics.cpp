@@ -447,6 +447,23 @@ TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
     }
   }
   {
+    // Unorganized, the same cloud reaches outside the colour camera's narrower view.
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(colour, "camera_info 'color.yaml'");
+    try
+    {
+      resolver.resolve(*unorganized(*cloud), "cloud 'loose.pcd'");
+      ADD_FAILURE() << "accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      for (const char* part : {"color.yaml", "loose.pcd", "field of view", "fx 910.40"})
+        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
+    }
+    resolver.setCameraInfo(depth, "camera_info 'depth.yaml'");
+    EXPECT_EQ(resolver.resolve(*unorganized(*cloud), "cloud 'loose.pcd'").source, vsc::IntrinsicsSource::CameraInfo);
+  }
+  {
     // Nominal values 5 % off: the error says to leave them out; without them the fit is taken.
     CameraIntrinsics nominal = depth;
     nominal.fx = nominal.fy = 1.05 * depth.fx;

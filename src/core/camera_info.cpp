@@ -374,6 +374,19 @@ double medianReprojectionPx(const CameraIntrinsics& K, const pcl::PointCloud<pcl
 void checkIntrinsicsProjectCloud(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                  const std::string& what, const std::string& advice)
 {
+  if (cloud.height <= 1)
+  {
+    // No pixels to compare: the points must at least lie within the camera's view.
+    const double outside = fractionOutsideView(K, cloud);
+    if (outside > kMaxOutsideViewFraction)
+    {
+      char buf[64];
+      std::snprintf(buf, sizeof(buf), "%.1f %%", outside * 100.0);
+      throw InputError(what + " disagree: " + buf + " of the unorganized cloud's points lie outside the field of view " +
+                       "of the intrinsics (" + describeIntrinsics(K) + "). " + advice);
+    }
+    return;
+  }
   const double off_px = medianReprojectionPx(K, cloud);
   if (!(off_px > kMaxReprojectionPx))
     return;
@@ -465,7 +478,7 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
   }
   ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}};
   const double outside = fractionOutsideView(kinect.intrinsics, cloud);
-  if (outside > 0.01)
+  if (outside > kMaxOutsideViewFraction)
   {
     char buf[96];
     std::snprintf(buf, sizeof(buf), "%.1f %%", outside * 100.0);

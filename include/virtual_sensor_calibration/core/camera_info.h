@@ -81,10 +81,14 @@ constexpr const char* kOtherStreamAdvice =
     "Is it the camera_info of another stream (the colour camera's, another resolution's), or is the cloud not in the "
     "camera's optical frame?";
 
+/// More than this fraction of an unorganized cloud's points outside the view of its intrinsics: not its camera's.
+constexpr double kMaxOutsideViewFraction = 0.01;
+
 /// Throws InputError naming `what`, printing the intrinsics and those fitted from the cloud, and ending with
 /// `advice`, when an organized cloud of the intrinsics' size does not project to its own pixels with them
 /// (medianReprojectionPx above kMaxReprojectionPx): the camera_info of another stream, or a cloud in another frame
-/// than the camera's optical frame. Unorganized clouds and clouds of too few valid pixels pass.
+/// than the camera's optical frame. An unorganized cloud fails when more than kMaxOutsideViewFraction of its points
+/// lie outside the intrinsics' view (fractionOutsideView); an organized cloud of too few valid pixels passes.
 void checkIntrinsicsProjectCloud(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                  const std::string& what, const std::string& advice = kOtherStreamAdvice);
 
