@@ -837,6 +837,38 @@ TEST(MeshUris, PackageThroughResolverAndPrecedence)
   }
 }
 
+// A description used outside a ROS workspace (downloaded, copied, not built): package:// meshes are found beside
+// the URDF file, in an ancestor named as the package or declaring it, or in a directory of its name next to one.
+TEST(MeshUris, PackageBesideTheUrdfFileOutsideAWorkspace)
+{
+  TempDir dir;
+  ScopedRosPackagePath env(dir.file("empty_path"));
+  // The URDF inside the package's own directory, without a package.xml.
+  writeFile(dir.file("downloads/vsc_beside_pkg/urdf/robot.urdf"),
+            oneMeshRobot("package://vsc_beside_pkg/meshes/tet.stl"));
+  writeFile(dir.file("downloads/vsc_beside_pkg/meshes/tet.stl"), tetStl(1.0f));
+  // A checkout named otherwise whose package.xml declares the package.
+  writeFile(dir.file("checkout-main/package.xml"), "<package><name>vsc_declared_pkg</name></package>");
+  writeFile(dir.file("checkout-main/urdf/robot.urdf"), oneMeshRobot("package://vsc_declared_pkg/meshes/tet.stl"));
+  writeFile(dir.file("checkout-main/meshes/tet.stl"), tetStl(2.0f));
+  // A URDF of one package naming the meshes of a sibling package of the same source tree.
+  writeFile(dir.file("ws/src/vsc_moveit/config/robot.urdf"),
+            oneMeshRobot("package://vsc_support_pkg/meshes/tet.stl"));
+  writeFile(dir.file("ws/src/vsc_support_pkg/meshes/tet.stl"), tetStl(3.0f));
+  // The package is there but not the mesh: not resolved, and the message says where it was looked for.
+  writeFile(dir.file("ws/src/vsc_moveit/config/missing.urdf"),
+            oneMeshRobot("package://vsc_support_pkg/meshes/no.stl"));
+
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("downloads/vsc_beside_pkg/urdf/robot.urdf")), 1.0);
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("checkout-main/urdf/robot.urdf")), 2.0);
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("ws/src/vsc_moveit/config/robot.urdf")), 3.0);
+  EXPECT_INPUT_ERROR(RobotModel::fromUrdfFile(dir.file("ws/src/vsc_moveit/config/missing.urdf")),
+                     "package://vsc_support_pkg/meshes/no.stl", "beside the URDF file");
+  // A URDF given as a string (robot_description) has no file to look beside.
+  EXPECT_INPUT_ERROR(RobotModel::fromUrdfString(oneMeshRobot("package://vsc_beside_pkg/meshes/tet.stl")),
+                     "package://vsc_beside_pkg/meshes/tet.stl", "'part'");
+}
+
 TEST(MeshUris, FileUriAbsoluteAndRelativePaths)
 {
   TempDir dir;

@@ -113,6 +113,32 @@ std::string findOnRosPackagePath(const std::string& package)
   return "";
 }
 
+// A package beside a URDF file, for a description used outside a ROS workspace (copied, or not built): the
+// URDF's directory or one of its ancestors that declares the package in its package.xml or carries its name, or a
+// directory of that name within one of them (a sibling of the URDF's package), up to kLevels levels up. A match
+// counts only where the mesh is there too (the caller checks).
+std::string findBesideUrdf(const std::string& package, const std::string& urdf_dir)
+{
+  constexpr int kLevels = 4;
+  char* real = realpath(urdf_dir.c_str(), nullptr);
+  if (!real)
+    return "";
+  std::string dir = real;
+  std::free(real);
+  for (int level = 0; level <= kLevels; ++level)
+  {
+    const std::string base = dir.substr(dir.find_last_of('/') + 1);
+    if (declaredPackageName(dir) == package || base == package)
+      return dir;
+    if (isDir(dir + "/" + package))
+      return dir + "/" + package;
+    if (dir == "/" || dir.empty())
+      break;
+    dir = dirName(dir);
+  }
+  return "";
+}
+
 Eigen::Isometry3d toIsometry(const urdf::Pose& p)
 {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -141,9 +167,15 @@ std::string RobotModel::resolveUri(const std::string& uri, const std::string& ur
       dir = options.package_resolver(package);
     if (dir.empty())
       dir = findOnRosPackagePath(package);
-    if (dir.empty())
-      return "";
-    return isFile(dir + relative) ? dir + relative : "";
+    if (!dir.empty() && isFile(dir + relative))
+      return dir + relative;
+    if (!urdf_dir.empty())
+    {
+      const std::string beside = findBesideUrdf(package, urdf_dir);
+      if (!beside.empty() && isFile(beside + relative))
+        return beside + relative;
+    }
+    return "";
   }
   if (uri.compare(0, file_prefix.size(), file_prefix) == 0)
   {
@@ -345,7 +377,10 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
           try
           {
             if (path.empty())
-              throw InputError("cannot resolve mesh URI '" + m.filename + "'");
+              throw InputError("cannot resolve mesh URI '" + m.filename + "'" +
+                               (m.filename.compare(0, 10, "package://") == 0
+                                    ? " (not found through rospack, ROS_PACKAGE_PATH, or beside the URDF file)"
+                                    : ""));
             part = loadMeshFile(path);
           }
           catch (const InputError& e)

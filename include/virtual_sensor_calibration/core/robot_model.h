@@ -122,7 +122,10 @@ public:
   /// A joint's URDF limits. False when it has none (continuous); throws InputError for an unknown joint.
   bool jointLimits(const std::string& joint, double& lower, double& upper) const;
 
-  /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found.
+  /// Resolves a mesh URI (package://, file://, absolute, relative to the URDF). Empty if not found. A package is
+  /// looked up in options.package_dirs, then options.package_resolver, then on ROS_PACKAGE_PATH, and last, for a
+  /// URDF file (`urdf_dir` not empty), beside it: the URDF's directory or an ancestor (up to 4 levels) that
+  /// declares the package or carries its name, or a directory of its name within one of them.
   static std::string resolveUri(const std::string& uri, const std::string& urdf_dir, const RobotModelOptions& options);
 
 private:
