@@ -450,6 +450,15 @@ TEST(CalibrationNodelet, CorruptCloudsAreReportedOneByOneAndTheManagerLives)
   player.start(still, [&](double) { return &long_step; });
   EXPECT_TRUE(g_diag->waitForMessage(node, "does not match", 10.0, last)) << last;
 
+  // The fixture's cloud in millimetres: refused before it can join the session's frames.
+  pcl::PointCloud<pcl::PointXYZ> mm = *vsc::loadCloudPcd(dataDir() + "multi_0.pcd");
+  for (auto& p : mm.points)
+    p.getVector3fMap() *= 1000.0f;
+  const sensor_msgs::PointCloud2 mm_msg = toMsg(mm, "bad_ir");
+  player.start(still, [&](double) { return &mm_msg; });
+  EXPECT_TRUE(g_diag->waitForMessage(node, "cloud ignored: the cloud's points are", 10.0, last)) << last;
+  EXPECT_NE(last.find("millimetres"), std::string::npos) << last;
+
   // A good frame of a still robot with some coordinates infinite or far beyond any camera's range (these
   // aborted the whole manager in PCL's kd-tree, from the start hypotheses): used without them, and said so.
   pcl::PointCloud<pcl::PointXYZ> corrupt = *vsc::loadCloudPcd(dataDir() + "multi_0.pcd");

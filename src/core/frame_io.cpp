@@ -111,7 +111,8 @@ void checkMetricUnits(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::st
   {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.0f m", range_m);
-    throw InputError(what + ": the cloud's points are " + buf + " from the sensor (median), farther than " +
+    throw InputError((what.empty() ? std::string() : what + ": ") + "the cloud's points are " + buf +
+                     " from the sensor (median), farther than " +
                      std::to_string(static_cast<int>(kMaxMedianRangeM)) +
                      " m: are its units millimetres? Clouds must be in metres (REP 103)");
   }

@@ -82,6 +82,7 @@ ScreenedCloud screenedCloudFromMsg(const sensor_msgs::PointCloud2& msg, std::siz
   if (screened.usable < min_points)
     throw InputError("only " + std::to_string(screened.usable) + " valid points (the others are " +
                      unusablePointsText() + ", or it is empty)");
+  checkMetricUnits(*screened.cloud, "");  // before the cloud can join a session's frames
   return screened;
 }
 

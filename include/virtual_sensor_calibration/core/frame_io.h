@@ -58,7 +58,8 @@ double medianRangeM(const pcl::PointCloud<pcl::PointXYZ>& cloud);
 /// metres, a cloud in millimetres (or centimetres) thousands (hundreds).
 constexpr double kMaxMedianRangeM = 50.0;
 
-/// Throws InputError naming `what` (e.g. "frame 0") when the cloud's median range is beyond kMaxMedianRangeM.
+/// Throws InputError naming `what` (e.g. "frame 0"; nothing when empty) when the cloud's median range is beyond
+/// kMaxMedianRangeM.
 void checkMetricUnits(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& what);
 
 /// The x, y and z of a PointCloud2-like record (sensor_msgs::PointCloud2, pcl::PCLPointCloud2: the same members

@@ -34,7 +34,8 @@ namespace virtual_sensor_calibration
 pcl::PointCloud<pcl::PointXYZ>::Ptr cloudFromMsg(const sensor_msgs::PointCloud2& msg);
 
 /// cloudFromMsg(), then screenCloud() (frame_io.h): infinite and huge coordinates become NaN. Throws InputError
-/// when the message cannot be read or holds fewer than `min_points` usable points.
+/// when the message cannot be read, holds fewer than `min_points` usable points, or is not in metres
+/// (checkMetricUnits).
 ScreenedCloud screenedCloudFromMsg(const sensor_msgs::PointCloud2& msg, std::size_t min_points);
 
 /// Serialises a pcl cloud into a message with the given header.
