@@ -397,8 +397,7 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
     std::vector<double> moved_m;
     for (const auto& q : refined.robot_points_base)
       moved_m.push_back((step * q - q).norm());
-    std::nth_element(moved_m.begin(), moved_m.begin() + static_cast<std::ptrdiff_t>(moved_m.size() / 2), moved_m.end());
-    if (refined.ok && !moved_m.empty() && moved_m[moved_m.size() / 2] < r.projective_gate_m)
+    if (refined.ok && !moved_m.empty() && upperMedian(std::move(moved_m)) < r.projective_gate_m)
     {
       sol.T = refined.T_base_camera;
       sol.iterations += refined.iterations;

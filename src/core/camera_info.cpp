@@ -296,9 +296,7 @@ IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud
     std::vector<double> residuals(pixels.size());
     for (std::size_t i = 0; i < pixels.size(); ++i)
       residuals[i] = residualPx(K, pixels[i]);
-    std::vector<double> sorted = residuals;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-    const double limit = std::max(5.0, 10.0 * sorted[sorted.size() / 2]);
+    const double limit = std::max(5.0, 10.0 * upperMedian(residuals));
     for (std::size_t i = 0; i < pixels.size(); ++i)
       keep[i] = residuals[i] <= limit;
   }
@@ -364,11 +362,7 @@ double medianReprojectionPx(const CameraIntrinsics& K, const pcl::PointCloud<pcl
       off.push_back(std::hypot(K.fx * p.x / p.z + K.cx - static_cast<double>(i % W),
                                K.fy * p.y / p.z + K.cy - static_cast<double>(i / W)));
   }
-  if (off.size() < 100)
-    return -1.0;
-  const auto mid = off.begin() + static_cast<std::ptrdiff_t>(off.size() / 2);
-  std::nth_element(off.begin(), mid, off.end());
-  return *mid;
+  return off.size() < 100 ? -1.0 : upperMedian(std::move(off));
 }
 
 void checkIntrinsicsProjectCloud(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud,

@@ -97,11 +97,7 @@ double medianRangeM(const pcl::PointCloud<pcl::PointXYZ>& cloud)
     if (r > 1e-3f)  // some drivers put a pixel without a return at the origin
       range.push_back(r);
   }
-  if (range.empty())
-    return 0.0;
-  const auto mid = range.begin() + static_cast<std::ptrdiff_t>(range.size() / 2);
-  std::nth_element(range.begin(), mid, range.end());
-  return *mid;
+  return range.empty() ? 0.0 : upperMedian(std::move(range));
 }
 
 void checkMetricUnits(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& what)

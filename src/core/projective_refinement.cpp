@@ -212,9 +212,7 @@ double robustScale(std::vector<double> residuals, double floor)
     return floor;
   for (double& r : residuals)
     r = std::abs(r);
-  const auto mid = residuals.begin() + static_cast<std::ptrdiff_t>(residuals.size() / 2);
-  std::nth_element(residuals.begin(), mid, residuals.end());
-  return std::max(floor, kMadToSigma * *mid);
+  return std::max(floor, kMadToSigma * upperMedian(std::move(residuals)));
 }
 
 double tukeyWeight(double residual, double scale)

@@ -7,6 +7,9 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
+#include <cstddef>
+
 #include <exception>
 #include <functional>
 #include <future>
@@ -16,6 +19,7 @@
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
@@ -160,6 +164,16 @@ double rotationAngleRad(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b);
 std::string describePose(const Eigen::Isometry3d& T);
 /// "12.3 mm, 0.45 deg" style summary of the difference of two poses.
 std::string describePoseError(const Eigen::Isometry3d& T_est, const Eigen::Isometry3d& T_true);
+
+/// The element a sort would put at index size / 2 (the upper median); `values` is taken, and reordered. Undefined
+/// for an empty vector.
+template <class T>
+T upperMedian(std::vector<T> values)
+{
+  const auto mid = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), mid, values.end());
+  return *mid;
+}
 
 constexpr double kRadToDeg = 57.29577951308232;
 constexpr double kDegToRad = 0.017453292519943295;
