@@ -185,15 +185,7 @@ TEST(CloudFromMsg, Float64FieldsOtherFieldsAndPaddedRows)
       EXPECT_FLOAT_EQ(q.z, static_cast<float>(1.5 + 0.01 * (r * msg.width + c)));
     }
   msg.fields[3].datatype = sensor_msgs::PointField::INT32;
-  try
-  {
-    vsc::cloudFromMsg(msg);
-    ADD_FAILURE() << "accepted";
-  }
-  catch (const vsc::InputError& e)
-  {
-    EXPECT_NE(std::string(e.what()).find("'z'"), std::string::npos) << e.what();
-  }
+  EXPECT_INPUT_ERROR(vsc::cloudFromMsg(msg), "'z'");
   msg.fields[3] = field("z", 24, sensor_msgs::PointField::FLOAT64);  // 24 + 8 > point_step
   EXPECT_THROW(vsc::cloudFromMsg(msg), vsc::InputError);
 }

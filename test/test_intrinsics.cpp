@@ -435,31 +435,15 @@ TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
   {
     vsc::IntrinsicsResolver resolver;
     resolver.setCameraInfo(colour, "camera_info 'color.yaml'");
-    try
-    {
-      resolver.resolve(*cloud, "cloud 'depth.pcd'");
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"color.yaml", "depth.pcd", "fx 910.40", "fx 641.90", "another stream"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(resolver.resolve(*cloud, "cloud 'depth.pcd'"), "color.yaml", "depth.pcd", "fx 910.40",
+                       "fx 641.90", "another stream");
   }
   {
     // Unorganized, the same cloud reaches outside the colour camera's narrower view.
     vsc::IntrinsicsResolver resolver;
     resolver.setCameraInfo(colour, "camera_info 'color.yaml'");
-    try
-    {
-      resolver.resolve(*unorganized(*cloud), "cloud 'loose.pcd'");
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"color.yaml", "loose.pcd", "field of view", "fx 910.40"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(resolver.resolve(*unorganized(*cloud), "cloud 'loose.pcd'"), "color.yaml", "loose.pcd",
+                       "field of view", "fx 910.40");
     resolver.setCameraInfo(depth, "camera_info 'depth.yaml'");
     EXPECT_EQ(resolver.resolve(*unorganized(*cloud), "cloud 'loose.pcd'").source, vsc::IntrinsicsSource::CameraInfo);
   }
@@ -469,16 +453,7 @@ TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
     nominal.fx = nominal.fy = 1.05 * depth.fx;
     vsc::IntrinsicsResolver resolver;
     resolver.setNominal(nominal, "the ~fx ... parameters");
-    try
-    {
-      resolver.resolve(*cloud, "cloud 'depth.pcd'");
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"~fx", "depth.pcd", "Leave them out"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(resolver.resolve(*cloud, "cloud 'depth.pcd'"), "~fx", "depth.pcd", "Leave them out");
     EXPECT_EQ(vsc::IntrinsicsResolver().resolve(*cloud, "cloud").source, vsc::IntrinsicsSource::FittedFromCloud);
   }
   {
@@ -488,27 +463,11 @@ TEST(IntrinsicsResolver, GivenIntrinsicsThatDoNotProjectTheCloudAreAnInputError)
       p = pcl::PointXYZ(p.z, -p.x, -p.y);
     vsc::IntrinsicsResolver resolver;
     resolver.setCameraInfo(depth, "camera_info 'depth.yaml'");
-    try
-    {
-      resolver.resolve(body, "cloud 'body.pcd'");
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"depth.yaml", "body.pcd", "no pinhole camera", "body frame (x forward"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(resolver.resolve(body, "cloud 'body.pcd'"), "depth.yaml", "body.pcd", "no pinhole camera",
+                       "body frame (x forward");
     // Without intrinsics the fit fails, and says the same.
-    try
-    {
-      vsc::IntrinsicsResolver().resolve(body, "cloud 'body.pcd'");
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"body.pcd", "body frame (x forward", "give the cloud in the camera's optical frame"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(vsc::IntrinsicsResolver().resolve(body, "cloud 'body.pcd'"), "body.pcd",
+                       "body frame (x forward", "give the cloud in the camera's optical frame");
     // A cloud that is no camera's in either frame gets no such hint.
     pcl::PointCloud<pcl::PointXYZ> scrambled = *cloud;
     for (std::size_t i = 0; i < scrambled.size(); ++i)
@@ -549,16 +508,7 @@ TEST(CloudUnits, ACloudInMillimetresIsAnInputError)
         p.x = p.y = p.z = 0.0f;
     EXPECT_NEAR(vsc::medianRangeM(*mm), 1000.0 * metres, 50.0 * metres);
     const vsc::CalibrationFrame good{cloud, cellJoints()}, bad{mm, cellJoints()};
-    try
-    {
-      calibrator.calibrate({good, bad}, cellCamera());
-      ADD_FAILURE() << "accepted";
-    }
-    catch (const vsc::InputError& e)
-    {
-      for (const char* part : {"frame 1", "millimetres", "metres"})
-        EXPECT_TRUE(contains(e.what(), part)) << part << ": " << e.what();
-    }
+    EXPECT_INPUT_ERROR(calibrator.calibrate({good, bad}, cellCamera()), "frame 1", "millimetres", "metres");
   }
   // A cloud with hardly any point: the median of those there.
   pcl::PointCloud<pcl::PointXYZ> sparse(512, 424);
