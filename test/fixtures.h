@@ -6,6 +6,7 @@
 #include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -47,6 +48,19 @@ inline vsc::CalibrationFrame frame(const std::string& stem)
 
 /// The ground-truth T_base_camera of a fixture set, from `set`_truth.yaml.
 inline Eigen::Isometry3d truth(const std::string& set) { return readTruth(dataDir() + set + "_truth.yaml"); }
+
+/// An organized cloud as a driver makes it from a depth image: each pixel's point moved onto the ray through the
+/// pixel's centre, its depth (z) kept. The simulated sensor's rays pass through jittered points of their pixels.
+inline void putPointsOnTheirRays(pcl::PointCloud<pcl::PointXYZ>& cloud, const vsc::CameraIntrinsics& K)
+{
+  for (int v = 0; v < static_cast<int>(cloud.height); ++v)
+    for (int u = 0; u < static_cast<int>(cloud.width); ++u)
+    {
+      auto& p = cloud.at(u, v);
+      if (std::isfinite(p.z))
+        p = pcl::PointXYZ(static_cast<float>((u - K.cx) / K.fx * p.z), static_cast<float>((v - K.cy) / K.fy * p.z), p.z);
+    }
+}
 
 inline double errorMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b)
 {

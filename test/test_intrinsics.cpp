@@ -533,21 +533,200 @@ TEST(IntrinsicsResolver, KeepsTheFitWhileTheSizeStays)
 
 TEST(IntrinsicsResolver, UnorganizedCloudsGetTheKinectDefaultsOnlyWhenTheyFit)
 {
+  // The simulated sensor's rays pass through jittered points of their pixels, so they lie on no pixel grid.
   vsc::IntrinsicsResolver resolver;
   const vsc::ResolvedIntrinsics r = resolver.resolve(*unorganized(*render(CameraIntrinsics(), true)), "cloud 'k.pcd'");
   EXPECT_EQ(r.source, vsc::IntrinsicsSource::Default);
   EXPECT_TRUE(vsc::sameIntrinsics(r.intrinsics, CameraIntrinsics()));
   EXPECT_TRUE(contains(r.summary(), "unorganized")) << r.summary();
+  ASSERT_TRUE(r.image);  // its points fill the Kinect V2's pixels
+  EXPECT_EQ(r.image->width, 512u);
+  EXPECT_TRUE(contains(r.summary(), "placed on their pixels")) << r.summary();
   // A wider camera's unorganized cloud reaches outside the Kinect V2's field of view.
   try
   {
-    resolver.resolve(*unorganized(*render(cameras()[4].K, false)), "cloud 'z.pcd'");
+    resolver.resolve(*unorganized(*render(cameras()[4].K, true)), "cloud 'z.pcd'");
     ADD_FAILURE() << "accepted";
   }
   catch (const vsc::InputError& e)
   {
     EXPECT_TRUE(contains(e.what(), "z.pcd")) << e.what();
     EXPECT_TRUE(contains(e.what(), "field of view")) << e.what();
+  }
+}
+
+// ---- unorganized clouds as images ---------------------------------------------------------------------------
+
+// A depth image's cloud: each pixel's point on its own ray, with the sensor's depth noise along the ray.
+pcl::PointCloud<pcl::PointXYZ>::Ptr depthImageCloud(const CameraIntrinsics& K, unsigned seed = 3)
+{
+  auto cloud = render(K, true, seed);
+  vsc_test::putPointsOnTheirRays(*cloud, K);
+  return cloud;
+}
+
+// Whether `image` is `organized` seen through a window starting at its pixel (u0, v0): the same points, NaN alike.
+void expectWindowOf(const pcl::PointCloud<pcl::PointXYZ>& image, const pcl::PointCloud<pcl::PointXYZ>& organized,
+                    int u0, int v0)
+{
+  std::size_t differ = 0, points = 0;
+  for (int v = 0; v < static_cast<int>(organized.height); ++v)
+    for (int u = 0; u < static_cast<int>(organized.width); ++u)
+    {
+      const auto& p = organized.at(u, v);
+      const int iu = u - u0, iv = v - v0;
+      const bool inside = iu >= 0 && iv >= 0 && iu < static_cast<int>(image.width) && iv < static_cast<int>(image.height);
+      if (!std::isfinite(p.z))
+      {
+        differ += inside && std::isfinite(image.at(iu, iv).z);
+        continue;
+      }
+      ++points;
+      differ += !inside || image.at(iu, iv).getVector3fMap() != p.getVector3fMap();
+    }
+  EXPECT_GT(points, 1000u);
+  EXPECT_EQ(differ, 0u) << "of " << points << " points";
+}
+
+TEST(RayGrid, AnUnorganizedDepthImageGivesItsPixelGridAndItsImageBack)
+{
+  for (const auto& camera : cameras())
+  {
+    SCOPED_TRACE(camera.name);
+    const CameraIntrinsics& K = camera.K;
+    const auto organized = depthImageCloud(K);
+    const auto loose = unorganized(*organized);
+    const vsc::IntrinsicsFit fit = vsc::intrinsicsFromRayGrid(*loose);
+    ASSERT_TRUE(fit.ok) << fit.reason;
+    EXPECT_NEAR(fit.intrinsics.fx, K.fx, 1e-4 * K.fx);
+    EXPECT_NEAR(fit.intrinsics.fy, K.fy, 1e-4 * K.fy);
+    EXPECT_LT(fit.rms_px, 0.01);
+    // The principal point up to whole pixels: where the image of the points starts.
+    const double u0 = K.cx - fit.intrinsics.cx, v0 = K.cy - fit.intrinsics.cy;
+    EXPECT_NEAR(u0, std::round(u0), 0.01);
+    EXPECT_NEAR(v0, std::round(v0), 0.01);
+    EXPECT_GE(std::round(u0), 0.0);
+    EXPECT_LE(fit.intrinsics.width + std::round(u0), K.width);
+    const vsc::PointsAsImage placement = vsc::imageOfPoints(fit.intrinsics, *loose);
+    EXPECT_EQ(placement.placed, loose->size());
+    EXPECT_EQ(placement.collided + placement.outside, 0u);
+    std::string why;
+    EXPECT_TRUE(vsc::usableAsImage(placement, why)) << why;
+    expectWindowOf(*placement.image, *organized, static_cast<int>(std::round(u0)), static_cast<int>(std::round(v0)));
+  }
+}
+
+TEST(RayGrid, RaysThatLieOnNoGridAreNotTakenForOne)
+{
+  const CameraIntrinsics K = cameras()[4].K;
+  // Lateral noise: the simulated sensor's rays pass through jittered points of their pixels.
+  vsc::IntrinsicsFit fit = vsc::intrinsicsFromRayGrid(*unorganized(*render(K, true)));
+  EXPECT_FALSE(fit.ok);
+  EXPECT_TRUE(contains(fit.reason, "pixel grid")) << fit.reason;
+  // The depth image's cloud turned by 2 deg about the camera's y axis (not the camera's optical frame).
+  auto turned = unorganized(*depthImageCloud(K));
+  const Eigen::Matrix3f R = Eigen::AngleAxisf(2.0f * static_cast<float>(M_PI) / 180.0f, Eigen::Vector3f::UnitY()).matrix();
+  for (auto& p : *turned)
+    p.getVector3fMap() = R * p.getVector3fMap();
+  fit = vsc::intrinsicsFromRayGrid(*turned);
+  EXPECT_FALSE(fit.ok);
+  EXPECT_TRUE(contains(fit.reason, "pixel grid")) << fit.reason;
+  // An organized cloud has its pixels already; a handful of points is no grid.
+  EXPECT_FALSE(vsc::intrinsicsFromRayGrid(*depthImageCloud(K)).ok);
+  pcl::PointCloud<pcl::PointXYZ> few;
+  for (int i = 0; i < 50; ++i)
+    few.push_back(pcl::PointXYZ(0.01f * i, 0.0f, 1.0f));
+  EXPECT_FALSE(vsc::intrinsicsFromRayGrid(few).ok);
+}
+
+// The columns of a depth image's cloud from `first` to `last`, unorganized.
+pcl::PointCloud<pcl::PointXYZ>::Ptr columns(const pcl::PointCloud<pcl::PointXYZ>& organized, int first, int last)
+{
+  pcl::PointCloud<pcl::PointXYZ> window(static_cast<std::uint32_t>(last - first + 1), organized.height);
+  for (int v = 0; v < static_cast<int>(organized.height); ++v)
+    for (int u = first; u <= last; ++u)
+      window.at(u - first, v) = organized.at(u, v);
+  return unorganized(window);
+}
+
+TEST(RayGrid, ThePixelGridGrowsToHoldEveryCloudOfTheCamera)
+{
+  const CameraIntrinsics K = cameras()[4].K;
+  const auto organized = depthImageCloud(K);
+  const auto left = columns(*organized, 100, 600), right = columns(*organized, 350, 900);
+  const vsc::IntrinsicsFit a = vsc::intrinsicsFromRayGrid(*left), b = vsc::intrinsicsFromRayGrid(*right);
+  ASSERT_TRUE(a.ok && b.ok) << a.reason << b.reason;
+  const std::optional<CameraIntrinsics> both = vsc::unionOfRayGrids(a.intrinsics, b.intrinsics);
+  ASSERT_TRUE(both);
+  EXPECT_NEAR(both->cx, K.cx - 100.0, 0.01);
+  EXPECT_EQ(both->width, 801);
+  expectIntrinsicsNear(*vsc::unionOfRayGrids(b.intrinsics, a.intrinsics), *both, 0.01);
+  CameraIntrinsics other = b.intrinsics;
+  other.fx *= 1.01;
+  EXPECT_FALSE(vsc::unionOfRayGrids(a.intrinsics, other));
+  other = b.intrinsics;
+  other.cx += 0.5;
+  EXPECT_FALSE(vsc::unionOfRayGrids(a.intrinsics, other));
+
+  // The resolver: the first cloud's grid, grown for the second; the first then comes back on the grown one.
+  vsc::IntrinsicsResolver resolver;
+  const vsc::ResolvedIntrinsics first = resolver.resolve(*left, "cloud 'left.pcd'");
+  EXPECT_EQ(first.source, vsc::IntrinsicsSource::FittedFromCloud);
+  EXPECT_EQ(first.intrinsics.width, 501);
+  ASSERT_TRUE(first.image);
+  EXPECT_TRUE(contains(first.summary(), "pixel grid")) << first.summary();
+  const vsc::ResolvedIntrinsics second = resolver.resolve(*right, "cloud 'right.pcd'");
+  EXPECT_TRUE(vsc::sameIntrinsics(second.intrinsics, *both));
+  EXPECT_EQ(second.origin, "cloud 'left.pcd'");
+  const vsc::ResolvedIntrinsics again = resolver.resolve(*left, "cloud 'left.pcd'");
+  EXPECT_TRUE(vsc::sameIntrinsics(again.intrinsics, *both));
+  ASSERT_TRUE(again.image && second.image);
+  pcl::PointCloud<pcl::PointXYZ> left_only = *organized;
+  for (int v = 0; v < K.height; ++v)
+    for (int u = 0; u < K.width; ++u)
+      if (u < 100 || u > 600)
+        left_only.at(u, v).z = std::numeric_limits<float>::quiet_NaN();
+  expectWindowOf(*again.image, left_only, 100, 0);
+}
+
+TEST(IntrinsicsResolver, UnorganizedCloudsComeBackAsImagesOfTheirIntrinsics)
+{
+  const CameraIntrinsics K = cameras()[3].K;  // RealSense 1280x720
+  const auto organized = depthImageCloud(K);
+  {
+    // With its camera_info: the image itself.
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(K, "camera_info 'rs.yaml'");
+    const vsc::ResolvedIntrinsics r = resolver.resolve(*unorganized(*organized), "cloud 'rs.pcd'");
+    EXPECT_EQ(r.source, vsc::IntrinsicsSource::CameraInfo);
+    ASSERT_TRUE(r.image);
+    expectWindowOf(*r.image, *organized, 0, 0);
+    EXPECT_TRUE(contains(r.summary(), "placed on its pixels")) << r.summary();
+    // Lateral noise moves some points to a neighbouring pixel: still an image, with a few pixels lost.
+    const auto jittered = unorganized(*render(K, true));
+    const vsc::PointsAsImage placement = vsc::imageOfPoints(K, *jittered);
+    EXPECT_GT(placement.collided, 0u);
+    EXPECT_LT(placement.collided, vsc::kMaxCollidedFraction * jittered->size());
+    EXPECT_TRUE(resolver.resolve(*jittered, "cloud 'jittered.pcd'").image);
+  }
+  {
+    // A thinned cloud (every third pixel in each direction) would be mostly holes: used as it is.
+    pcl::PointCloud<pcl::PointXYZ> thinned;
+    for (int v = 0; v < K.height; v += 3)
+      for (int u = 0; u < K.width; u += 3)
+        if (std::isfinite(organized->at(u, v).z))
+          thinned.push_back(organized->at(u, v));
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(K, "camera_info 'rs.yaml'");
+    EXPECT_FALSE(resolver.resolve(thinned, "cloud 'thin.pcd'").image);
+    std::string why;
+    EXPECT_FALSE(vsc::usableAsImage(vsc::imageOfPoints(K, thinned), why));
+    EXPECT_TRUE(contains(why, "neighbour")) << why;
+    // Two views merged into one cloud share pixels: used as it is.
+    pcl::PointCloud<pcl::PointXYZ> merged = *unorganized(*organized);
+    merged += *unorganized(*depthImageCloud(K, 9));
+    EXPECT_FALSE(vsc::usableAsImage(vsc::imageOfPoints(K, merged), why));
+    EXPECT_TRUE(contains(why, "share a pixel")) << why;
   }
 }
 

@@ -1144,6 +1144,42 @@ TEST(CalibrateIntrinsics, UnorganizedKinectCloudUsesTheKinectDefaults)
   EXPECT_EQ(intrinsicsOf(j).get("source")->text, "default");
   EXPECT_TRUE(contains(r.err, "unorganized")) << r;
   EXPECT_TRUE(contains(r.err, "Kinect V2")) << r;
+  // Its points fill the defaults' pixels, so it is solved as an image: with the predicted uncertainty.
+  ASSERT_TRUE(intrinsicsOf(j).has("placed_on_pixels")) << r;
+  EXPECT_TRUE(intrinsicsOf(j).get("placed_on_pixels")->b);
+  EXPECT_TRUE(j.has("uncertainty")) << r;
+}
+
+// A cloud made from a depth image, saved without its invalid pixels (as PCD writers and many drivers do): its rays
+// give the pixel grid back, and it calibrates exactly as the organized cloud does.
+TEST(CalibrateIntrinsics, UnorganizedDepthImageCalibratesAsTheImage)
+{
+  TempDir dir;
+  const std::string organized = dir.file("zed_rays.pcd");
+  {
+    auto cloud = vsc::loadCloudPcd(writeZedCloud(dir));
+    vsc_test::putPointsOnTheirRays(*cloud, zedIntrinsics());
+    ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(organized, *cloud), 0);
+  }
+  const std::string loose = writeUnorganized(organized, dir.file("zed_rays_loose.pcd"));
+  const RunResult a = calibrateCloud(organized), b = calibrateCloud(loose);
+  expectGoodRun(a, 1, multiTruth(), 3.0, 0.2);
+  expectGoodRun(b, 1, multiTruth(), 3.0, 0.2);
+  Json ja, jb;
+  ASSERT_TRUE(parseJsonObject(a.out, ja));
+  ASSERT_TRUE(parseJsonObject(b.out, jb));
+  Eigen::Isometry3d pose_a, pose_b;
+  ASSERT_TRUE(checkContract(ja, pose_a));
+  ASSERT_TRUE(checkContract(jb, pose_b));
+  EXPECT_LT(errorMm(pose_a, pose_b), 1e-6);
+  EXPECT_LT(errorDeg(pose_a, pose_b), 1e-6);
+  const Json& k = intrinsicsOf(jb);
+  ASSERT_TRUE(k.has("source")) << b;
+  EXPECT_EQ(k.get("source")->text, "fitted");
+  EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.01);
+  ASSERT_TRUE(k.has("placed_on_pixels")) << b;
+  EXPECT_TRUE(jb.has("uncertainty")) << b;
+  EXPECT_TRUE(contains(b.err, "pixel grid")) << b;
 }
 
 TEST(CalibrateBadInput, UnorganizedCloudOfAWiderCamera)

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <sys/stat.h>
 #include <vector>
 
@@ -79,17 +80,20 @@ std::string ResolvedIntrinsics::summary() const
   switch (source)
   {
     case IntrinsicsSource::CameraInfo:
-      return s + ", from " + origin;
     case IntrinsicsSource::Parameters:
-      return s + ", from " + origin;
+      return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
     case IntrinsicsSource::FittedFromCloud:
     {
+      if (image)
+        return s + ", the pixel grid that the rays of the unorganized " + origin +
+               " lie on (its points placed on their pixels)";
       char buf[120];
       std::snprintf(buf, sizeof(buf), " (%.2f px RMS over %d pixels)", fit.rms_px, fit.points);
       return s + ", fitted from the organized " + origin + buf;
     }
     case IntrinsicsSource::Default:
-      return s + ", the Kinect V2 depth camera's defaults (" + origin + " is unorganized, so they cannot be fitted)";
+      return s + ", the Kinect V2 depth camera's defaults (" + origin + " is unorganized, so they cannot be fitted)" +
+             (image ? "; its points placed on their pixels" : "");
   }
   return s;
 }
@@ -431,17 +435,264 @@ double fractionOutsideView(const CameraIntrinsics& K, const pcl::PointCloud<pcl:
   return finite ? static_cast<double>(outside) / static_cast<double>(finite) : 0.0;
 }
 
+PointsAsImage imageOfPoints(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  PointsAsImage out;
+  pcl::PointXYZ nan;
+  nan.x = nan.y = nan.z = std::numeric_limits<float>::quiet_NaN();
+  out.image.reset(new pcl::PointCloud<pcl::PointXYZ>(static_cast<std::uint32_t>(K.width),
+                                                     static_cast<std::uint32_t>(K.height), nan));
+  out.image->is_dense = false;
+  out.image->header = cloud.header;
+  out.image->sensor_origin_ = cloud.sensor_origin_;
+  out.image->sensor_orientation_ = cloud.sensor_orientation_;
+  auto& image = *out.image;
+  std::vector<float> range_sq(image.size(), std::numeric_limits<float>::infinity());
+  for (const auto& p : cloud)
+  {
+    if (!validPoint(p))
+      continue;
+    int u = 0, v = 0;
+    if (!K.pixelOf<double>(p.x, p.y, p.z, u, v))
+    {
+      ++out.outside;
+      continue;
+    }
+    const std::size_t i = static_cast<std::size_t>(v) * static_cast<std::size_t>(K.width) + static_cast<std::size_t>(u);
+    const float r2 = p.getVector3fMap().squaredNorm();
+    if (std::isinf(range_sq[i]))
+      ++out.placed;
+    else
+      ++out.collided;
+    if (r2 < range_sq[i])
+    {
+      range_sq[i] = r2;
+      image[i] = p;
+    }
+  }
+  const int W = K.width, H = K.height;
+  auto taken = [&](int u, int v) {
+    return u >= 0 && v >= 0 && u < W && v < H && !std::isinf(range_sq[static_cast<std::size_t>(v) * W + u]);
+  };
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u)
+      if (taken(u, v) && !taken(u - 1, v) && !taken(u + 1, v) && !taken(u, v - 1) && !taken(u, v + 1))
+        ++out.alone;
+  return out;
+}
+
+bool usableAsImage(const PointsAsImage& placement, std::string& why)
+{
+  const double points = static_cast<double>(placement.placed + placement.collided);
+  char buf[200];
+  if (placement.placed < 100)
+    std::snprintf(buf, sizeof(buf), "only %zu points fall on its pixels (need 100)", placement.placed);
+  else if (placement.collided > kMaxCollidedFraction * points)
+    std::snprintf(buf, sizeof(buf), "%.0f %% of the points share a pixel with a nearer one (at most %.0f %%)",
+                  100.0 * placement.collided / points, 100.0 * kMaxCollidedFraction);
+  else if (placement.alone > kMaxAloneFraction * placement.placed)
+    std::snprintf(buf, sizeof(buf), "%.0f %% of the points have no neighbour on the pixels around theirs (at most %.0f %%)",
+                  100.0 * placement.alone / placement.placed, 100.0 * kMaxAloneFraction);
+  else
+    return true;
+  why = buf;
+  return false;
+}
+
+namespace
+{
+// One axis of a pixel grid: values (x/z or y/z of the points) that take only (k - centre) / focal for whole k.
+struct GridAxis
+{
+  bool ok = false;
+  double focal = 0.0, centre = 0.0, rms_px = 0.0;
+  int size = 0;
+  std::string reason;
+};
+
+GridAxis gridOfValues(std::vector<double> values, const char* lines)
+{
+  GridAxis axis;
+  std::sort(values.begin(), values.end());
+  // Runs of equal values up to the points' float precision: one per column (row) of the grid.
+  constexpr double kSameValue = 1e-6;
+  constexpr std::size_t kMaxLines = 20000;
+  std::vector<double> line_value;
+  std::vector<std::size_t> line_points;
+  for (std::size_t i = 0; i < values.size();)
+  {
+    std::size_t j = i + 1;
+    double sum = values[i];
+    while (j < values.size() && values[j] - values[j - 1] < kSameValue)
+      sum += values[j++];
+    line_value.push_back(sum / static_cast<double>(j - i));
+    line_points.push_back(j - i);
+    if (line_value.size() > kMaxLines)
+    {
+      axis.reason = "the rays do not lie on a pixel grid (lateral noise, centroids, or not the camera's optical frame)";
+      return axis;
+    }
+    i = j;
+  }
+  if (line_value.size() < 20)
+  {
+    axis.reason = std::string("its points lie on only ") + std::to_string(line_value.size()) + " " + lines +
+                  " (need 20)";
+    return axis;
+  }
+  // The step of the grid is the usual gap between neighbouring lines; every gap must be a whole number of steps.
+  std::vector<double> gaps(line_value.size() - 1);
+  for (std::size_t j = 0; j + 1 < line_value.size(); ++j)
+    gaps[j] = line_value[j + 1] - line_value[j];
+  const double step0 = upperMedian(gaps);
+  std::vector<double> index(line_value.size(), 0.0);
+  for (std::size_t j = 0; j + 1 < line_value.size(); ++j)
+  {
+    const double steps = gaps[j] / step0;
+    if (std::abs(steps - std::round(steps)) > 0.1 || index[j] + std::round(steps) > kMaxLines)
+    {
+      axis.reason = "the rays do not lie on a pixel grid (lateral noise, centroids, or not the camera's optical frame)";
+      return axis;
+    }
+    index[j + 1] = index[j] + std::round(steps);
+  }
+  // value = offset + step * index, by least squares over the lines.
+  double n = 0, si = 0, sii = 0, sv = 0, siv = 0;
+  for (std::size_t j = 0; j < line_value.size(); ++j)
+    n += 1, si += index[j], sii += index[j] * index[j], sv += line_value[j], siv += index[j] * line_value[j];
+  const double step = (n * siv - si * sv) / (n * sii - si * si), offset = (sv - step * si) / n;
+  if (!(step > 0.0))
+  {
+    axis.reason = "the rays do not lie on a pixel grid";
+    return axis;
+  }
+  // Every point within 0.05 px of its line.
+  double sq = 0.0;
+  for (std::size_t j = 0; j < line_value.size(); ++j)
+  {
+    const double off_px = (line_value[j] - offset - step * index[j]) / step;
+    if (std::abs(off_px) > 0.05)
+    {
+      axis.reason = "the rays do not lie on a pixel grid (a line " + std::to_string(std::abs(off_px)) + " px off)";
+      return axis;
+    }
+    sq += off_px * off_px * static_cast<double>(line_points[j]);
+  }
+  axis.focal = 1.0 / step;
+  axis.centre = -offset / step;
+  axis.size = static_cast<int>(index.back()) + 1;
+  axis.rms_px = std::sqrt(sq / static_cast<double>(values.size()));
+  axis.ok = true;
+  return axis;
+}
+}  // namespace
+
+IntrinsicsFit intrinsicsFromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  IntrinsicsFit fit;
+  if (cloud.height > 1)
+  {
+    fit.reason = "the cloud is organized: its pixels are known";
+    return fit;
+  }
+  std::vector<double> a, b;
+  a.reserve(cloud.size());
+  b.reserve(cloud.size());
+  for (const auto& p : cloud)
+    if (validPoint(p))
+    {
+      a.push_back(static_cast<double>(p.x) / p.z);
+      b.push_back(static_cast<double>(p.y) / p.z);
+    }
+  fit.points = static_cast<int>(a.size());
+  if (fit.points < 100)
+  {
+    fit.reason = "only " + std::to_string(fit.points) + " valid points (need 100)";
+    return fit;
+  }
+  const GridAxis columns = gridOfValues(std::move(a), "columns");
+  const GridAxis rows = columns.ok ? gridOfValues(std::move(b), "rows") : GridAxis();
+  if (!columns.ok || !rows.ok)
+  {
+    fit.reason = columns.ok ? rows.reason : columns.reason;
+    return fit;
+  }
+  fit.intrinsics.width = columns.size;
+  fit.intrinsics.height = rows.size;
+  fit.intrinsics.fx = columns.focal;
+  fit.intrinsics.cx = columns.centre;
+  fit.intrinsics.fy = rows.focal;
+  fit.intrinsics.cy = rows.centre;
+  fit.rms_px = std::hypot(columns.rms_px, rows.rms_px);
+  try
+  {
+    checkIntrinsics(fit.intrinsics, "the pixel grid");
+  }
+  catch (const InputError& e)
+  {
+    fit.reason = e.what();
+    return fit;
+  }
+  fit.ok = true;
+  return fit;
+}
+
+std::optional<CameraIntrinsics> unionOfRayGrids(const CameraIntrinsics& a, const CameraIntrinsics& b)
+{
+  auto same = [](double p, double q) { return std::abs(p - q) <= 1e-4 * std::max(std::abs(p), std::abs(q)); };
+  const double shift_u = b.cx - a.cx, shift_v = b.cy - a.cy;
+  if (!same(a.fx, b.fx) || !same(a.fy, b.fy) || std::abs(shift_u - std::round(shift_u)) > 0.05 ||
+      std::abs(shift_v - std::round(shift_v)) > 0.05)
+    return std::nullopt;
+  // In a's pixels, b starts at column -round(shift_u); the union starts at the earlier and ends at the later.
+  const int du = static_cast<int>(std::round(shift_u)), dv = static_cast<int>(std::round(shift_v));
+  CameraIntrinsics out = a;
+  const int u0 = std::min(0, -du), v0 = std::min(0, -dv);
+  out.cx = a.cx - u0;
+  out.cy = a.cy - v0;
+  out.width = std::max(a.width, b.width - du) - u0;
+  out.height = std::max(a.height, b.height - dv) - v0;
+  return out;
+}
+
 void IntrinsicsResolver::setCameraInfo(const CameraIntrinsics& intrinsics, const std::string& origin)
 {
   checkIntrinsics(intrinsics, origin);
-  camera_info_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::CameraInfo, origin, {}};
+  camera_info_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::CameraInfo, origin, {}, nullptr};
 }
 
 void IntrinsicsResolver::setNominal(const CameraIntrinsics& intrinsics, const std::string& origin)
 {
   checkIntrinsics(intrinsics, origin);
-  nominal_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::Parameters, origin, {}};
+  nominal_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::Parameters, origin, {}, nullptr};
 }
+
+namespace
+{
+// The unorganized cloud as an image of K where it may stand for the cloud (usableAsImage); else null.
+pcl::PointCloud<pcl::PointXYZ>::Ptr imageIfUsable(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  PointsAsImage placement = imageOfPoints(K, cloud);
+  std::string why;
+  return usableAsImage(placement, why) ? placement.image : nullptr;
+}
+
+// Whether (nearly) all of a sample of the cloud's rays pass within 0.05 px of the pixel centres of `K`.
+bool onRayGrid(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  std::size_t valid = 0, on = 0;
+  auto whole = [](double px) { return std::abs(px - std::round(px)) <= 0.05; };
+  for (const std::size_t i : sampleUsablePoints(cloud))
+  {
+    const auto& p = cloud[i];
+    if (!validPoint(p))
+      continue;
+    ++valid;
+    on += whole(K.fx * p.x / p.z + K.cx) && whole(K.fy * p.y / p.z + K.cy);
+  }
+  return valid >= 100 && on >= 0.99 * static_cast<double>(valid);
+}
+}  // namespace
 
 ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                                const std::string& cloud_name)
@@ -454,7 +705,10 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       checkIntrinsicsProjectCloud((*given)->intrinsics, cloud, what,
                                   given == &nominal_ ? "Leave them out to have them fitted from the organized cloud."
                                                      : kOtherStreamAdvice);
-      return **given;
+      ResolvedIntrinsics out = **given;
+      if (cloud.height <= 1)
+        out.image = imageIfUsable(out.intrinsics, cloud);
+      return out;
     }
   if (cloud.height > 1)
   {
@@ -467,10 +721,12 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
                        (pinholeInBodyFrame(cloud)
                             ? std::string("; ") + kBodyFrameText + ": give the cloud in the camera's optical frame"
                             : std::string("; give the camera's camera_info")));
-    fitted_ = ResolvedIntrinsics{fit.intrinsics, IntrinsicsSource::FittedFromCloud, cloud_name, fit};
+    fitted_ = ResolvedIntrinsics{fit.intrinsics, IntrinsicsSource::FittedFromCloud, cloud_name, fit, nullptr};
     return *fitted_;
   }
-  ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}};
+  if (std::optional<ResolvedIntrinsics> grid = fromRayGrid(cloud, cloud_name))
+    return *grid;
+  ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}, nullptr};
   const double outside = fractionOutsideView(kinect.intrinsics, cloud);
   if (outside > kMaxOutsideViewFraction)
   {
@@ -480,7 +736,44 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
                      " of its points lie outside the field of view of the default (Kinect V2 depth camera, " +
                      describeIntrinsics(kinect.intrinsics) + "): it is from another camera; give its camera_info");
   }
+  kinect.image = imageIfUsable(kinect.intrinsics, cloud);
   return kinect;
+}
+
+std::optional<ResolvedIntrinsics> IntrinsicsResolver::fromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                                                                   const std::string& cloud_name)
+{
+  std::string why;
+  if (ray_grid_ && onRayGrid(ray_grid_->intrinsics, cloud))
+  {
+    // A later cloud of the same camera: on the grid found before, unless it reaches beyond that grid's image.
+    PointsAsImage placement = imageOfPoints(ray_grid_->intrinsics, cloud);
+    const double points = static_cast<double>(placement.placed + placement.collided + placement.outside);
+    if (placement.outside <= kMaxOutsideViewFraction * points && usableAsImage(placement, why))
+    {
+      ResolvedIntrinsics out = *ray_grid_;
+      out.image = placement.image;
+      return out;
+    }
+  }
+  const IntrinsicsFit fit = intrinsicsFromRayGrid(cloud);
+  if (!fit.ok)
+    return std::nullopt;
+  CameraIntrinsics K = fit.intrinsics;
+  std::string origin = cloud_name;
+  if (ray_grid_)
+    if (const std::optional<CameraIntrinsics> both = unionOfRayGrids(ray_grid_->intrinsics, K))
+    {
+      K = *both;
+      origin = ray_grid_->origin;
+    }
+  pcl::PointCloud<pcl::PointXYZ>::Ptr image = imageIfUsable(K, cloud);
+  if (!image)
+    return std::nullopt;
+  ray_grid_ = ResolvedIntrinsics{K, IntrinsicsSource::FittedFromCloud, origin, fit, nullptr};
+  ResolvedIntrinsics out = *ray_grid_;
+  out.image = image;
+  return out;
 }
 
 }  // namespace virtual_sensor_calibration

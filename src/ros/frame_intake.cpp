@@ -98,7 +98,7 @@ FrameIntake::Outcome FrameIntake::frameOf(const sensor_msgs::PointCloud2& msg, d
   out.intrinsics_changed = summary != last_summary_;
   last_summary_ = summary;
   out.replaced = screened.replaced;
-  frame.cloud = screened.cloud;
+  frame.cloud = out.intrinsics.image ? out.intrinsics.image : screened.cloud;
   return out;
 }
 

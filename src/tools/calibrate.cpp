@@ -157,6 +157,8 @@ vsc::tools::Json intrinsicsJson(const vsc::ResolvedIntrinsics& r)
       .add("cy", r.intrinsics.cy);
   if (r.source == vsc::IntrinsicsSource::FittedFromCloud)
     j.add("fit_rms_px", r.fit.rms_px).add("fit_pixels", r.fit.points);
+  if (r.image)
+    j.add("placed_on_pixels", true);
   return j;
 }
 
@@ -335,26 +337,40 @@ int main(int argc, char** argv)
       resolver.setCameraInfo(vsc::loadCameraInfoYaml(args.camera_info), "camera_info '" + args.camera_info + "'");
     else if (bag.camera_info)
       resolver.setCameraInfo(*bag.camera_info, bag.camera_info_origin);
-    for (std::size_t f = 0; f < frames.size(); ++f)
+    // Unorganized clouds come back as images of the intrinsics. A pixel grid found from the clouds' rays grows to
+    // hold each later cloud's points, so a second pass then places every cloud on the grown one.
+    std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given_clouds;
+    for (const auto& frame : frames)
+      given_clouds.push_back(frame.cloud);
+    for (int pass = 0; pass < 2; ++pass)
     {
-      const std::string& name = frame_names[f];
-      vsc::checkSameCameraSize(*frames[0].cloud, frame_names[0], *frames[f].cloud, name);
-      vsc::ResolvedIntrinsics r;
-      try
+      bool one_camera = true;
+      for (std::size_t f = 0; f < frames.size(); ++f)
       {
-        r = resolver.resolve(*frames[f].cloud, name);
+        const std::string& name = frame_names[f];
+        vsc::checkSameCameraSize(*given_clouds[0], frame_names[0], *given_clouds[f], name);
+        vsc::ResolvedIntrinsics r;
+        try
+        {
+          r = resolver.resolve(*given_clouds[f], name);
+        }
+        catch (const vsc::InputError& e)
+        {
+          // Where the message asks for the camera's camera_info, say how to give it.
+          const std::string message = e.what(), ask = "camera_info";
+          if (!args.camera_info.empty() || message.size() < ask.size() ||
+              message.compare(message.size() - ask.size(), ask.size(), ask) != 0)
+            throw;
+          throw vsc::InputError(message + " (--camera-info CAMERA.yaml)");
+        }
+        if (r.image)
+          frames[f].cloud = r.image;
+        if (f == 0)
+          intrinsics = r;
+        one_camera = one_camera && vsc::sameIntrinsics(r.intrinsics, intrinsics.intrinsics);
       }
-      catch (const vsc::InputError& e)
-      {
-        // Where the message asks for the camera's camera_info, say how to give it.
-        const std::string message = e.what(), ask = "camera_info";
-        if (!args.camera_info.empty() || message.size() < ask.size() ||
-            message.compare(message.size() - ask.size(), ask.size(), ask) != 0)
-          throw;
-        throw vsc::InputError(message + " (--camera-info CAMERA.yaml)");
-      }
-      if (f == 0)
-        intrinsics = r;
+      if (one_camera)
+        break;
     }
     std::cerr << "calibrate: intrinsics " << intrinsics.summary() << "\n";
     if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud)

@@ -100,6 +100,42 @@ void checkSameCameraSize(const pcl::PointCloud<pcl::PointXYZ>& first, const std:
 /// Fraction of the cloud's finite points that lie outside the image of `intrinsics` (or behind the camera).
 double fractionOutsideView(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud);
 
+/// An unorganized cloud's points placed on the pixels of a camera (imageOfPoints).
+struct PointsAsImage
+{
+  pcl::PointCloud<pcl::PointXYZ>::Ptr image;  ///< organized, of the intrinsics' size; NaN where no point fell
+  std::size_t placed = 0;    ///< points now on a pixel of their own
+  std::size_t collided = 0;  ///< points whose pixel a nearer point took
+  std::size_t outside = 0;   ///< points behind the camera or outside its image
+  std::size_t alone = 0;     ///< placed points without a placed 4-neighbour (a sparse or thinned cloud)
+};
+
+/// Places each usable point of `cloud` on the pixel it projects to with `intrinsics` (rounded); of two on one pixel
+/// the nearer is kept. For an unorganized cloud that was a depth image (its invalid pixels dropped, as PCD writers
+/// and many drivers do), this gives the image back.
+PointsAsImage imageOfPoints(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// From these fractions of its points on, an unorganized cloud is not used as an image: more collided points than
+/// the camera has pixels for (a merged or a finer cloud; rays jittered by a third of a pixel lose about 15 %), or more
+/// placed points without a neighbour (a thinned cloud, whose image would be mostly holes).
+constexpr double kMaxCollidedFraction = 0.3;
+constexpr double kMaxAloneFraction = 0.2;
+
+/// Whether `placement` may stand for its cloud: at most kMaxCollidedFraction collided and kMaxAloneFraction alone,
+/// at least 100 placed. Otherwise false with `why` saying which.
+bool usableAsImage(const PointsAsImage& placement, std::string& why);
+
+/// The pixel grid that the rays of an unorganized cloud made from a depth image lie on: such a cloud's x/z takes
+/// only the values (u - cx) / fx of its columns u, and y/z those of its rows, whatever the depth noise. fx and fy
+/// come out exact, cx and cy up to whole pixels; the image is the smallest that holds the points. Not ok for an
+/// organized cloud, for points whose rays were disturbed (lateral noise, a voxel grid's centroids, another frame
+/// than the camera's optical frame), or for fewer than 100 points or 20 columns or rows.
+IntrinsicsFit intrinsicsFromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
+/// The smallest image of one camera's pixel grid that holds both `a` and `b`, two images of the same grid that may
+/// differ in where they start and end (their fx, fy and cx, cy up to whole pixels agree); nullopt when they do not.
+std::optional<CameraIntrinsics> unionOfRayGrids(const CameraIntrinsics& a, const CameraIntrinsics& b);
+
 /// "960x540, fx 534.63 fy 534.63 cx 478.08 cy 260.99 px"
 std::string describeIntrinsics(const CameraIntrinsics& intrinsics);
 
@@ -113,6 +149,9 @@ struct ResolvedIntrinsics
   IntrinsicsSource source = IntrinsicsSource::Default;
   std::string origin;  ///< "camera_info 'c.yaml'", "cloud 'a.pcd'", "~fx ... parameters"
   IntrinsicsFit fit;   ///< when fitted: its points and residual
+  /// An unorganized cloud placed on the pixels of `intrinsics` (imageOfPoints), to be used in its place so that every
+  /// stage that works on the image applies; null when the cloud is used as it is.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr image;
 
   /// "960x540, fx 534.63 ... px, fitted from cloud 'a.pcd' (0.41 px RMS over 123456 pixels)"
   std::string summary() const;
@@ -122,9 +161,12 @@ struct ResolvedIntrinsics
 ///   1. the camera's camera_info, once given;
 ///   2. nominal intrinsics given by hand (parameters), once given;
 ///   3. fitted from the organized cloud (kept, and not fitted again, while clouds of that size come);
-///   4. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
-/// Given intrinsics that disagree with an organized cloud's size, or that do not project its points to their own
-/// pixels, are an error, never replaced by a fit.
+///   4. for an unorganized cloud, the pixel grid its rays lie on (intrinsicsFromRayGrid; kept, and grown to hold the
+///      points of a later cloud of the same grid);
+///   5. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
+/// An unorganized cloud comes back as an image (ResolvedIntrinsics::image) with the intrinsics of 1, 2 or 4, where
+/// its points fill one (usableAsImage). Given intrinsics that disagree with an organized cloud's size, or that do not
+/// project its points to their own pixels, are an error, never replaced by a fit.
 class IntrinsicsResolver
 {
 public:
@@ -142,8 +184,11 @@ public:
   ResolvedIntrinsics resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& cloud_name);
 
 private:
+  std::optional<ResolvedIntrinsics> fromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                                                const std::string& cloud_name);
+
   double max_fit_rms_px_;
-  std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_;
+  std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_, ray_grid_;
 };
 
 }  // namespace virtual_sensor_calibration
