@@ -332,6 +332,36 @@ TEST(CalibrationNodelet, CameraInfoIsUsedAndAMismatchIsReported)
     used_again = g_diag->latest(node, status) && DiagnosticsWatcher::value(status, "clouds used") != used;
   }
   EXPECT_TRUE(used_again) << status.message;
+
+  // The same cloud unorganized (its finite points only, as some drivers publish): placed on the camera_info's
+  // pixels, and used as an image.
+  pcl::PointCloud<pcl::PointXYZ> loose;
+  for (const auto& p : *vsc::loadCloudPcd(dataDir() + "multi_0.pcd"))
+    if (std::isfinite(p.z))
+      loose.push_back(p);
+  const sensor_msgs::PointCloud2 loose_msg = toMsg(loose, "ci_ir");
+  ASSERT_EQ(loose_msg.height, 1u);
+  player.start([&](double) { return jointMsg(set.joints[0]); }, [&](double) { return &loose_msg; });
+  EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "unorganized cloud's points placed on its pixels", 10.0, last))
+      << last;
+  // Calibrated anew from it (the first cloud after the reset, then tracked), with the uncertainty that only an
+  // image gives.
+  ASSERT_TRUE(g_diag->latest(node, status));
+  const int used_before = std::stoi(DiagnosticsWatcher::value(status, "clouds used"));
+  std_srvs::Trigger reset;
+  ASSERT_TRUE(ros::service::call("/caminfo/calibration/reset", reset));
+  int used_now = used_before;
+  for (int i = 0; i < 100 && used_now < used_before + 2; ++i)
+  {
+    ros::WallDuration(0.2).sleep();
+    if (g_diag->latest(node, status))
+      used_now = std::stoi(DiagnosticsWatcher::value(status, "clouds used"));
+  }
+  ASSERT_GE(used_now, used_before + 2);
+  EXPECT_NE(DiagnosticsWatcher::value(status, "last predicted 1-sigma").find("mm at the camera centre"),
+            std::string::npos)
+      << DiagnosticsWatcher::value(status, "last predicted 1-sigma");
+  EXPECT_NE(status.level, diagnostic_msgs::DiagnosticStatus::ERROR) << status.message;
   player.stop();
 }
 
