@@ -772,6 +772,77 @@ TEST(AnyCamera, CalibratesWithFittedIntrinsicsAndWithCameraInfo)
   }
 }
 
+// A depth image's cloud that still carries radial lens distortion (as the Azure Kinect's and the Orbbec Femto's
+// drivers publish them, the points unprojected through the lens model): the pixel (u, v) holds the point whose ray
+// the lens bends onto it, u = fx a (1 + k1 r^2) + cx for a = x / z. Of two points on one pixel the nearer is kept.
+pcl::PointCloud<pcl::PointXYZ>::Ptr withLensDistortion(const pcl::PointCloud<pcl::PointXYZ>& rays,
+                                                       const CameraIntrinsics& K, double k1)
+{
+  pcl::PointXYZ nan;
+  nan.x = nan.y = nan.z = std::numeric_limits<float>::quiet_NaN();
+  pcl::PointCloud<pcl::PointXYZ>::Ptr out(new pcl::PointCloud<pcl::PointXYZ>(rays.width, rays.height, nan));
+  out->is_dense = false;
+  for (const auto& p : rays)
+  {
+    if (!std::isfinite(p.z))
+      continue;
+    const double a = p.x / p.z, b = p.y / p.z, k = 1.0 + k1 * (a * a + b * b);
+    const int u = static_cast<int>(std::lround(K.fx * a * k + K.cx)), v = static_cast<int>(std::lround(K.fy * b * k + K.cy));
+    if (u < 0 || v < 0 || u >= K.width || v >= K.height)
+      continue;
+    auto& q = out->at(u, v);
+    if (!std::isfinite(q.z) || p.z < q.z)
+      q = p;
+  }
+  return out;
+}
+
+TEST(AnyCamera, AnOrganizedCloudWithLensDistortionIsPlacedOnItsCameraInfosPixels)
+{
+  const CameraIntrinsics K = cameras()[4].K;  // ZED 960x540
+  const auto rays = depthImageCloud(K, 5);
+  const auto distorted = withLensDistortion(*rays, K, -0.12);
+  ASSERT_GT(vsc::medianReprojectionPx(K, *distorted), vsc::kMaxReprojectionPx);
+  ASSERT_FALSE(vsc::fitIntrinsicsFromCloud(*distorted).ok);
+  // Without its camera_info: its pixels give no pinhole camera, and the error says what to give.
+  EXPECT_INPUT_ERROR(vsc::IntrinsicsResolver().resolve(*distorted, "cloud 'azure.pcd'"), "azure.pcd", "pinhole",
+                     "give the camera's camera_info");
+  // With it: each point back on the pixel of its own ray.
+  vsc::IntrinsicsResolver resolver;
+  resolver.setCameraInfo(K, "camera_info 'azure.yaml'");
+  const vsc::ResolvedIntrinsics r = resolver.resolve(*distorted, "cloud 'azure.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::CameraInfo);
+  ASSERT_TRUE(r.image);
+  EXPECT_TRUE(r.image_undistorts);
+  EXPECT_TRUE(contains(r.summary(), "lens distortion")) << r.summary();
+  std::size_t placed = 0, moved = 0;
+  for (std::size_t i = 0; i < r.image->size(); ++i)
+    if (std::isfinite((*r.image)[i].z))
+    {
+      ++placed;
+      moved += (*r.image)[i].getVector3fMap() != (*rays)[i].getVector3fMap();
+    }
+  EXPECT_GT(placed, 100000u);
+  EXPECT_EQ(moved, 0u);
+  // And calibrated as the undistorted cloud is, from the cell's 3 cm / 3 deg guess.
+  const Eigen::Isometry3d truth = cellCamera();
+  Eigen::Isometry3d guess = truth;
+  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
+  guess.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  vsc::CalibrationSettings settings;
+  settings.quality.max_predicted_translation_m = 0.003;
+  vsc::Calibrator calibrator(vsc_test::sia5(), settings, K);
+  const vsc::CalibrationResult result = calibrator.calibrate({{r.image, cellJoints()}}, guess);
+  EXPECT_TRUE(result.converged) << result.reason;
+  EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
+  EXPECT_LT(vsc_test::errorDeg(result.T_base_camera, truth), 0.2);
+  // The camera_info of another stream still is an error: the cloud's own pixels give a pinhole camera.
+  CameraIntrinsics other = K;
+  other.fx = other.fy = 1.3 * K.fx;
+  resolver.setCameraInfo(other, "camera_info 'other.yaml'");
+  EXPECT_INPUT_ERROR(resolver.resolve(*rays, "cloud 'rays.pcd'"), "other.yaml", "another stream");
+}
+
 TEST(AnyCamera, AnIntrinsicsSizeThatDisagreesWithTheCloudIsAnInputError)
 {
   // The Calibrator itself refuses, so no caller can get a silently wrong result.

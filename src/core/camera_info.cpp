@@ -81,6 +81,9 @@ std::string ResolvedIntrinsics::summary() const
   {
     case IntrinsicsSource::CameraInfo:
     case IntrinsicsSource::Parameters:
+      if (image_undistorts)
+        return s + ", from " + origin +
+               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion)";
       return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
     case IntrinsicsSource::FittedFromCloud:
     {
@@ -659,12 +662,14 @@ void IntrinsicsResolver::setCameraInfo(const CameraIntrinsics& intrinsics, const
 {
   checkIntrinsics(intrinsics, origin);
   camera_info_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::CameraInfo, origin, {}, nullptr};
+  lens_distortion_ = false;
 }
 
 void IntrinsicsResolver::setNominal(const CameraIntrinsics& intrinsics, const std::string& origin)
 {
   checkIntrinsics(intrinsics, origin);
   nominal_ = ResolvedIntrinsics{intrinsics, IntrinsicsSource::Parameters, origin, {}, nullptr};
+  lens_distortion_ = false;
 }
 
 namespace
@@ -702,10 +707,21 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
     {
       const std::string what = "the intrinsics of " + (*given)->origin + " and " + cloud_name;
       checkIntrinsicsMatchCloud((*given)->intrinsics, cloud, what);
-      checkIntrinsicsProjectCloud((*given)->intrinsics, cloud, what,
-                                  given == &nominal_ ? "Leave them out to have them fitted from the organized cloud."
-                                                     : kOtherStreamAdvice);
       ResolvedIntrinsics out = **given;
+      if (cloud.height > 1 && medianReprojectionPx(out.intrinsics, cloud) > kMaxReprojectionPx &&
+          (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
+          fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideViewFraction)
+      {
+        // Its pixels are no pinhole camera's, and its points lie within the view: lens distortion. Found once for
+        // the given intrinsics, as the later clouds are the same camera's.
+        out.image = imageIfUsable(out.intrinsics, cloud);
+        out.image_undistorts = out.image != nullptr;
+        lens_distortion_ = lens_distortion_ || out.image_undistorts;
+      }
+      if (!out.image)
+        checkIntrinsicsProjectCloud(out.intrinsics, cloud, what,
+                                    given == &nominal_ ? "Leave them out to have them fitted from the organized cloud."
+                                                       : kOtherStreamAdvice);
       if (cloud.height <= 1)
         out.image = imageIfUsable(out.intrinsics, cloud);
       return out;

@@ -149,9 +149,11 @@ struct ResolvedIntrinsics
   IntrinsicsSource source = IntrinsicsSource::Default;
   std::string origin;  ///< "camera_info 'c.yaml'", "cloud 'a.pcd'", "~fx ... parameters"
   IntrinsicsFit fit;   ///< when fitted: its points and residual
-  /// An unorganized cloud placed on the pixels of `intrinsics` (imageOfPoints), to be used in its place so that every
-  /// stage that works on the image applies; null when the cloud is used as it is.
+  /// The cloud placed on the pixels of `intrinsics` (imageOfPoints), to be used in its place so that every stage that
+  /// works on the image applies: an unorganized cloud, or an organized one whose pixels are no pinhole camera's (lens
+  /// distortion). Null when the cloud is used as it is.
   pcl::PointCloud<pcl::PointXYZ>::Ptr image;
+  bool image_undistorts = false;  ///< `image` is an organized cloud's, whose pixels carried lens distortion
 
   /// "960x540, fx 534.63 ... px, fitted from cloud 'a.pcd' (0.41 px RMS over 123456 pixels)"
   std::string summary() const;
@@ -164,9 +166,11 @@ struct ResolvedIntrinsics
 ///   4. for an unorganized cloud, the pixel grid its rays lie on (intrinsicsFromRayGrid; kept, and grown to hold the
 ///      points of a later cloud of the same grid);
 ///   5. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
-/// An unorganized cloud comes back as an image (ResolvedIntrinsics::image) with the intrinsics of 1, 2 or 4, where
-/// its points fill one (usableAsImage). Given intrinsics that disagree with an organized cloud's size, or that do not
-/// project its points to their own pixels, are an error, never replaced by a fit.
+/// An unorganized cloud comes back as an image (ResolvedIntrinsics::image) with the intrinsics of 1, 2, 4 or 5, where
+/// its points fill one (usableAsImage). Given intrinsics that disagree with an organized cloud's size are an error.
+/// So are given intrinsics that do not project its points to their own pixels, unless its own pixels give no pinhole
+/// camera either (lens distortion left in the cloud, not another stream's intrinsics): its points are then placed on
+/// the pixels of the given intrinsics as an unorganized cloud's are. Given intrinsics are never replaced by a fit.
 class IntrinsicsResolver
 {
 public:
@@ -189,6 +193,7 @@ private:
 
   double max_fit_rms_px_;
   std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_, ray_grid_;
+  bool lens_distortion_ = false;  ///< an organized cloud of the given intrinsics was found to carry lens distortion
 };
 
 }  // namespace virtual_sensor_calibration
