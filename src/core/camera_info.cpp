@@ -504,6 +504,8 @@ bool usableAsImage(const PointsAsImage& placement, std::string& why)
 
 namespace
 {
+const char* kNoRayGrid = "the rays do not lie on a pixel grid (lateral noise, centroids, or not the camera's optical frame)";
+
 // One axis of a pixel grid: values (x/z or y/z of the points) that take only (k - centre) / focal for whole k.
 struct GridAxis
 {
@@ -520,7 +522,7 @@ GridAxis gridOfValues(std::vector<double> values, const char* lines)
   // Runs of equal values up to the points' float precision: one per column (row) of the grid.
   constexpr double kSameValue = 1e-6;
   constexpr std::size_t kMaxLines = 20000;
-  std::vector<double> line_value;
+  std::vector<double> line_value, line_spread;
   std::vector<std::size_t> line_points;
   for (std::size_t i = 0; i < values.size();)
   {
@@ -529,10 +531,11 @@ GridAxis gridOfValues(std::vector<double> values, const char* lines)
     while (j < values.size() && values[j] - values[j - 1] < kSameValue)
       sum += values[j++];
     line_value.push_back(sum / static_cast<double>(j - i));
+    line_spread.push_back(values[j - 1] - values[i]);
     line_points.push_back(j - i);
     if (line_value.size() > kMaxLines)
     {
-      axis.reason = "the rays do not lie on a pixel grid (lateral noise, centroids, or not the camera's optical frame)";
+      axis.reason = kNoRayGrid;
       return axis;
     }
     i = j;
@@ -554,7 +557,7 @@ GridAxis gridOfValues(std::vector<double> values, const char* lines)
     const double steps = gaps[j] / step0;
     if (std::abs(steps - std::round(steps)) > 0.1 || index[j] + std::round(steps) > kMaxLines)
     {
-      axis.reason = "the rays do not lie on a pixel grid (lateral noise, centroids, or not the camera's optical frame)";
+      axis.reason = kNoRayGrid;
       return axis;
     }
     index[j + 1] = index[j] + std::round(steps);
@@ -566,7 +569,7 @@ GridAxis gridOfValues(std::vector<double> values, const char* lines)
   const double step = (n * siv - si * sv) / (n * sii - si * si), offset = (sv - step * si) / n;
   if (!(step > 0.0))
   {
-    axis.reason = "the rays do not lie on a pixel grid";
+    axis.reason = kNoRayGrid;
     return axis;
   }
   // Every point within 0.05 px of its line.
@@ -574,7 +577,7 @@ GridAxis gridOfValues(std::vector<double> values, const char* lines)
   for (std::size_t j = 0; j < line_value.size(); ++j)
   {
     const double off_px = (line_value[j] - offset - step * index[j]) / step;
-    if (std::abs(off_px) > 0.05)
+    if (std::abs(off_px) > 0.05 || line_spread[j] > 0.05 * step)
     {
       axis.reason = "the rays do not lie on a pixel grid (a line " + std::to_string(std::abs(off_px)) + " px off)";
       return axis;
@@ -596,6 +599,21 @@ IntrinsicsFit intrinsicsFromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud)
   if (cloud.height > 1)
   {
     fit.reason = "the cloud is organized: its pixels are known";
+    return fit;
+  }
+  // First a sample: the rays of a grid fall on few columns, so many of about 4 000 sampled points share one exactly,
+  // where jittered rays share none. The whole cloud is sorted only when they do.
+  std::vector<double> sample;
+  for (const std::size_t i : sampleUsablePoints(cloud))
+    if (validPoint(cloud[i]))
+      sample.push_back(static_cast<double>(cloud[i].x) / cloud[i].z);
+  std::sort(sample.begin(), sample.end());
+  std::size_t shared = 0;
+  for (std::size_t i = 1; i < sample.size(); ++i)
+    shared += sample[i] - sample[i - 1] < 1e-6;
+  if (sample.size() >= 100 && shared < 0.05 * static_cast<double>(sample.size()))
+  {
+    fit.reason = kNoRayGrid;
     return fit;
   }
   std::vector<double> a, b;

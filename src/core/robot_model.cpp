@@ -209,9 +209,38 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfFile(const std::string& path, co
   }
 }
 
+namespace
+{
+// A xacro file given where a URDF belongs would parse: urdfdom skips the xacro elements, and the robot comes out with
+// some links or none. Outside comments, a `<xacro:` element or a `${...}` or `$(...)` substitution is xacro's.
+void checkNotXacro(const std::string& xml)
+{
+  std::string text;
+  for (std::size_t i = 0; i < xml.size();)
+  {
+    const std::size_t open = xml.find("<!--", i);
+    text.append(xml, i, open == std::string::npos ? std::string::npos : open - i);
+    if (open == std::string::npos)
+      break;
+    const std::size_t close = xml.find("-->", open + 4);
+    i = close == std::string::npos ? xml.size() : close + 3;
+  }
+  for (const char* mark : {"<xacro:", "${", "$("})
+  {
+    const std::size_t at = text.find(mark);
+    if (at == std::string::npos)
+      continue;
+    const std::string excerpt = text.substr(at, std::min<std::size_t>(40, text.find_first_of("\n>", at) - at + 1));
+    throw InputError("is a xacro file, not a URDF (it holds '" + excerpt +
+                     "'); expand it first: rosrun xacro xacro ROBOT.urdf.xacro > ROBOT.urdf");
+  }
+}
+}  // namespace
+
 std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_xml, const RobotModelOptions& options,
                                                        const std::string& urdf_dir)
 {
+  checkNotXacro(urdf_xml);
   const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(urdf_xml);
   if (!urdf)
     throw InputError("invalid URDF (urdfdom could not parse it)");
