@@ -127,6 +127,26 @@ TEST(CameraInfoYaml, ReadsTheCameraCalibrationParsersFormat)
   expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), zed, 1e-9);
 }
 
+// `rostopic echo -n 1 /camera/depth/camera_info > info.yaml`, as a ROS 1 (Noetic) rostopic writes it.
+TEST(CameraInfoYaml, ReadsTheMessageAsRostopicEchoWritesIt)
+{
+  TempDir dir;
+  const std::string path = dir.file("echo.yaml");
+  vsc_test::writeFile(path,
+                      "header: \n  seq: 1042\n  stamp: \n    secs: 1700000000\n    nsecs: 5000000\n"
+                      "  frame_id: \"camera_depth_optical_frame\"\nheight: 720\nwidth: 1280\n"
+                      "distortion_model: \"plumb_bob\"\nD: [0.0, 0.0, 0.0, 0.0, 0.0]\n"
+                      "K: [910.4, 0.0, 643.2, 0.0, 910.1, 366.8, 0.0, 0.0, 1.0]\n"
+                      "R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\n"
+                      "P: [910.4, 0.0, 643.2, 0.0, 0.0, 910.1, 366.8, 0.0, 0.0, 0.0, 1.0, 0.0]\n"
+                      "binning_x: 0\nbinning_y: 0\nroi: \n  x_offset: 0\n  y_offset: 0\n  height: 0\n  width: 0\n"
+                      "  do_rectify: False\n---\n");
+  expectIntrinsicsNear(vsc::loadCameraInfoYaml(path), cameras()[3].K, 1e-9);
+  // Its own key names in its errors.
+  vsc_test::writeFile(path, "height: 720\nwidth: 1280\nK: [910.4, 0.0, 643.2, 0.0, 910.1, 366.8, 0.0, 0.0]\n");
+  EXPECT_INPUT_ERROR(vsc::loadCameraInfoYaml(path), "echo.yaml", "'K' needs a 'data' list of 9");
+}
+
 TEST(CameraInfoYaml, PrefersTheProjectionMatrix)
 {
   // A depth cloud comes from the rectified image, which P describes; K is the raw camera's.

@@ -192,7 +192,7 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
   YAML::Node root;
   try
   {
-    root = YAML::LoadFile(path);
+    root = YAML::LoadFile(path);  // the first document: `rostopic echo -n 1` ends one with "---"
   }
   catch (const YAML::Exception& e)
   {
@@ -200,8 +200,10 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
   }
   if (!root.IsMap())
     throw InputError(what + ": expected a map with image_width, image_height and camera_matrix");
+  // Either camera_calibration_parsers' keys, or a sensor_msgs/CameraInfo message as `rostopic echo` prints it.
+  const bool message = !root["image_width"] && root["width"] && root["height"] && root["K"];
   int size[2] = {0, 0};
-  const char* keys[2] = {"image_width", "image_height"};
+  const char* keys[2] = {message ? "width" : "image_width", message ? "height" : "image_height"};
   for (int i = 0; i < 2; ++i)
   {
     const std::string key = keys[i];
@@ -220,11 +222,12 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
       throw InputError(what + ": '" + key + "' = " + std::to_string(v) + " is not 1 to 20000 px");
     size[i] = static_cast<int>(v);
   }
-  const std::vector<double> camera = readMatrix(root, "camera_matrix", 9, what);
-  const std::vector<double> projection = readMatrix(root, "projection_matrix", 12, what);
+  const char* k_key = message ? "K" : "camera_matrix";
+  const char* p_key = message ? "P" : "projection_matrix";
+  const std::vector<double> camera = readMatrix(root, k_key, 9, what);
+  const std::vector<double> projection = readMatrix(root, p_key, 12, what);
   return intrinsicsFromMatrices(size[0], size[1], camera.empty() ? nullptr : camera.data(),
-                                projection.empty() ? nullptr : projection.data(), what, "camera_matrix",
-                                "projection_matrix");
+                                projection.empty() ? nullptr : projection.data(), what, k_key, p_key);
 }
 
 IntrinsicsFit fitIntrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>& cloud, double max_rms_px)

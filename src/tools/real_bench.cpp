@@ -219,6 +219,8 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
   const Eigen::Isometry3d T_centre = references.at(centre_name);
 
   std::vector<RealFrame> frames;
+  IntrinsicsResolver resolver;
+  resolver.setCameraInfo(K, "camera_info '" + dir + "/camera_info.yaml'");
   for (int k = 0;; ++k)
   {
     const std::string fdir = dir + "/frame_" + std::to_string(k);
@@ -227,8 +229,16 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     RealFrame f;
     f.frame.cloud = loadCloudPcd(fdir + "/cloud.pcd");
     f.frame.joints = loadJointsYaml(fdir + "/joints.yaml");
-    const auto& cloud = *f.frame.cloud;
-    checkIntrinsicsMatchCloud(K, cloud, "camera_info '" + dir + "/camera_info.yaml' and cloud '" + fdir + "/cloud.pcd'");
+    // As calibrate takes it: an unorganized cloud (or one with lens distortion) placed on the camera's pixels. The
+    // mask scores the cloud's pixels as recorded, or the placed image's for a cloud without pixels.
+    const ResolvedIntrinsics resolved = resolver.resolve(*f.frame.cloud, "cloud '" + fdir + "/cloud.pcd'");
+    const auto recorded = f.frame.cloud;
+    if (resolved.image)
+      f.frame.cloud = resolved.image;
+    const auto& cloud = recorded->isOrganized() ? *recorded : *f.frame.cloud;
+    if (!cloud.isOrganized())
+      throw InputError("cloud '" + fdir + "/cloud.pcd': unorganized, and its points do not fill an image of the "
+                       "camera_info, so robot_mask.png cannot score it");
     const auto mask = erode(loadMaskPng(fdir + "/robot_mask.png", K.width, K.height), K.width, K.height,
                             options.mask_erosion_px);
     for (std::size_t i = 0; i < cloud.size(); ++i)

@@ -36,8 +36,8 @@ CameraIntrinsics intrinsicsFromMatrices(int width, int height, const double* K, 
                                         const std::string& p_name = "P");
 
 /// Reads `image_width`, `image_height`, `camera_matrix` and `projection_matrix` (each `data: [...]`) of a
-/// ROS 1 camera_info YAML; P is preferred as in intrinsicsFromMatrices. Throws InputError naming the file
-/// and the key.
+/// ROS 1 camera_info YAML, or `width`, `height`, `K` and `P` of a sensor_msgs/CameraInfo message as `rostopic echo -n 1`
+/// writes it; P is preferred as in intrinsicsFromMatrices. Throws InputError naming the file and the key.
 CameraIntrinsics loadCameraInfoYaml(const std::string& path);
 
 /// The same check for values from any source (a topic): positive size and focal lengths, finite centre.
