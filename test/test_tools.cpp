@@ -772,6 +772,19 @@ TEST(CalibrateBadInput, MalformedClouds)
 
 // x y z of double precision (SIZE 8, as Open3D's tensor API and PDAL write them), another field between them: the
 // same cloud, so the same result as the fixture's float copy.
+// Two runs that must end at the same pose (to 1e-6 mm and 1e-6 deg).
+void expectSamePose(const RunResult& a, const RunResult& b)
+{
+  Json ja, jb;
+  ASSERT_TRUE(parseJsonObject(a.out, ja)) << a;
+  ASSERT_TRUE(parseJsonObject(b.out, jb)) << b;
+  Eigen::Isometry3d pose_a, pose_b;
+  ASSERT_TRUE(checkContract(ja, pose_a)) << a;
+  ASSERT_TRUE(checkContract(jb, pose_b)) << b;
+  EXPECT_LT(errorMm(pose_a, pose_b), 1e-6);
+  EXPECT_LT(errorDeg(pose_a, pose_b), 1e-6);
+}
+
 TEST(Calibrate, DoublePrecisionPcdCalibratesLikeItsFloatCopy)
 {
   TempDir dir;
@@ -810,14 +823,7 @@ TEST(Calibrate, DoublePrecisionPcdCalibratesLikeItsFloatCopy)
   const RunResult with_doubles = calibrateCloud(dir.file("doubles.pcd"));
   const RunResult with_floats = calibrateCloud(data("multi_0.pcd"));
   expectGoodRun(with_doubles, 1, multiTruth(), 3.0, 0.2);
-  Json a, b;
-  ASSERT_TRUE(parseJsonObject(with_doubles.out, a));
-  ASSERT_TRUE(parseJsonObject(with_floats.out, b));
-  Eigen::Isometry3d pose_a, pose_b;
-  ASSERT_TRUE(checkContract(a, pose_a));
-  ASSERT_TRUE(checkContract(b, pose_b));
-  EXPECT_LT(errorMm(pose_a, pose_b), 1e-6);
-  EXPECT_LT(errorDeg(pose_a, pose_b), 1e-6);
+  expectSamePose(with_doubles, with_floats);
 }
 
 TEST(CalibrateBadInput, EmptyCloudFile)
@@ -1165,14 +1171,9 @@ TEST(CalibrateIntrinsics, UnorganizedDepthImageCalibratesAsTheImage)
   const RunResult a = calibrateCloud(organized), b = calibrateCloud(loose);
   expectGoodRun(a, 1, multiTruth(), 3.0, 0.2);
   expectGoodRun(b, 1, multiTruth(), 3.0, 0.2);
-  Json ja, jb;
-  ASSERT_TRUE(parseJsonObject(a.out, ja));
+  expectSamePose(a, b);
+  Json jb;
   ASSERT_TRUE(parseJsonObject(b.out, jb));
-  Eigen::Isometry3d pose_a, pose_b;
-  ASSERT_TRUE(checkContract(ja, pose_a));
-  ASSERT_TRUE(checkContract(jb, pose_b));
-  EXPECT_LT(errorMm(pose_a, pose_b), 1e-6);
-  EXPECT_LT(errorDeg(pose_a, pose_b), 1e-6);
   const Json& k = intrinsicsOf(jb);
   ASSERT_TRUE(k.has("source")) << b;
   EXPECT_EQ(k.get("source")->text, "fitted");
