@@ -265,6 +265,9 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})
   target_link_libraries(test_realistic_world ${PROJECT_NAME}_sim ${PROJECT_NAME}_core)
   add_dependencies(test_tools calibrate simulate bench model_info)
+  # The robot masks of a dataset for bench --real.
+  target_include_directories(test_tools SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(test_tools opencv_core opencv_imgcodecs)
   add_dependencies(test_fuzz calibrate)
   # The same false -Warray-bounds as registration.cpp (PCL's SVD estimation).
   set_source_files_properties(test/test_kd_search.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

@@ -11,6 +11,8 @@
 #include "virtual_sensor_calibration/core/robot_model.h"
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <pcl/io/pcd_io.h>
 #include <yaml-cpp/yaml.h>
 
@@ -1431,6 +1433,73 @@ TEST(Bench, JsonCarriesEveryTrialAndThePlotScriptDrawsIt)
     EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << path;
     EXPECT_GT(bytes.size(), 10000u) << path << " is suspiciously small";
   }
+}
+
+// A dataset in the layout of ../shared/data/real (README there), from the package's simulator: three frames of the
+// multi fixtures' camera, each point on its pixel's ray as a driver makes it from a depth image, and the robot mask.
+// `unorganized` writes each cloud without its NaN pixels.
+void writeRealLayout(const std::string& dir, bool unorganized)
+{
+  fs::create_directories(dir + "/robot");
+  fs::copy_file(kUrdf, dir + "/robot/sia5.urdf");
+  const vsc::CameraIntrinsics K;
+  writeFile(dir + "/camera_info.yaml", cameraInfoText(K));
+  const Eigen::Isometry3d T = multiTruth();
+  const Eigen::Quaterniond q(T.linear());
+  std::ostringstream ref;
+  ref.precision(12);
+  ref << "parent_frame: base_link\nchild_frame: camera_optical\nestimates:\n  hydra_robust:\n    translation: ["
+      << T.translation().x() << ", " << T.translation().y() << ", " << T.translation().z() << "]\n    rotation_xyzw: ["
+      << q.x() << ", " << q.y() << ", " << q.z() << ", " << q.w() << "]\n";
+  writeFile(dir + "/reference_poses.yaml", ref.str());
+  vsc::KinectSimulator sim(*vsc_test::sia5(), vsc::CellSettings(), vsc::KinectNoiseSettings(), K);
+  for (int k = 0; k < 3; ++k)
+  {
+    const std::string frame = dir + "/frame_" + std::to_string(k);
+    fs::create_directories(frame);
+    const vsc::JointPositions joints = vsc::loadJointsYaml(data("multi_" + std::to_string(k) + ".yaml"));
+    fs::copy_file(data("multi_" + std::to_string(k) + ".yaml"), frame + "/joints.yaml");
+    const vsc::SimulatedFrame f = sim.render(joints, T, 40 + k);
+    vsc_test::putPointsOnTheirRays(*f.cloud, K);
+    cv::Mat mask(K.height, K.width, CV_8UC1);
+    for (int i = 0; i < K.width * K.height; ++i)
+      mask.data[i] = f.robot_mask[static_cast<std::size_t>(i)] ? 255 : 0;
+    ASSERT_TRUE(cv::imwrite(frame + "/robot_mask.png", mask));
+    pcl::PointCloud<pcl::PointXYZ> loose;
+    for (const auto& p : *f.cloud)
+      if (std::isfinite(p.z))
+        loose.push_back(p);
+    ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(frame + "/cloud.pcd", unorganized ? loose : *f.cloud), 0);
+  }
+}
+
+// bench --real takes its clouds as calibrate does: an unorganized copy of a dataset scores as the dataset itself.
+// (Before, the robot mask was read against the unorganized cloud's i-th point as if it were the i-th pixel.)
+TEST(Bench, RealModeScoresAnUnorganizedCopyAsTheDataset)
+{
+  TempDir dir;
+  std::map<bool, Json> figures;
+  for (const bool unorganized : {false, true})
+  {
+    SCOPED_TRACE(unorganized ? "unorganized" : "organized");
+    const std::string set = dir.file(unorganized ? "loose" : "organized");
+    ASSERT_NO_FATAL_FAILURE(writeRealLayout(set, unorganized));
+    const RunResult r = run(kBench, {"--real", set, "--levels", "small", "--json"}, 300.0);
+    ASSERT_EQ(r.code, 0) << r;
+    Json j;
+    ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+    const Json* level = j.get("real") ? j.get("real")->get(unorganized ? "loose" : "organized") : nullptr;
+    ASSERT_TRUE(level && level->has("small")) << r.out;
+    figures[unorganized] = *level->get("small");
+  }
+  const Json &a = figures[false], &b = figures[true];
+  // The simulated robot stands at the reference: the residual is the sensor's noise, about a millimetre.
+  EXPECT_LT(a.get("residual_mm")->number, 3.0);
+  EXPECT_LT(a.get("repeatability_mm")->get("median")->number, 1.0);
+  for (const char* key : {"residual_mm", "split_half_mm", "single_residual_mm"})
+    EXPECT_NEAR(b.get(key)->number, a.get(key)->number, 1e-6) << key;
+  EXPECT_NEAR(b.get("repeatability_mm")->get("median")->number, a.get("repeatability_mm")->get("median")->number, 1e-6);
+  EXPECT_EQ(b.get("accepted")->number, a.get("accepted")->number);
 }
 
 // The mismatch trials give DESIGN.md's `mismatch` object, each estimate scored once per group.
