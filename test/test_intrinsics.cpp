@@ -562,17 +562,40 @@ TEST(IntrinsicsResolver, UnorganizedCloudsGetTheKinectDefaultsOnlyWhenTheyFit)
   ASSERT_TRUE(r.image);  // its points fill the Kinect V2's pixels
   EXPECT_EQ(r.image->width, 512u);
   EXPECT_TRUE(contains(r.summary(), "placed on their pixels")) << r.summary();
-  // A wider camera's unorganized cloud reaches outside the Kinect V2's field of view.
-  try
-  {
-    resolver.resolve(*unorganized(*render(cameras()[4].K, true)), "cloud 'z.pcd'");
-    ADD_FAILURE() << "accepted";
-  }
-  catch (const vsc::InputError& e)
-  {
-    EXPECT_TRUE(contains(e.what(), "z.pcd")) << e.what();
-    EXPECT_TRUE(contains(e.what(), "field of view")) << e.what();
-  }
+}
+
+// An unorganized cloud of a wider camera, whose rays lie on no grid (jittered), reaches outside the Kinect V2's view:
+// it gets a camera of its points' own spacing that holds them all, and is placed on its pixels.
+TEST(IntrinsicsResolver, AnUnorganizedCloudOfAnotherCameraGetsACameraOfItsOwnSpacing)
+{
+  const CameraIntrinsics zed = cameras()[4].K;
+  const auto loose = unorganized(*render(zed, true));
+  vsc::IntrinsicsResolver resolver;
+  const vsc::ResolvedIntrinsics r = resolver.resolve(*loose, "cloud 'z.pcd'");
+  EXPECT_EQ(r.source, vsc::IntrinsicsSource::CoveringPoints);
+  EXPECT_EQ(vsc::intrinsicsSourceName(r.source), "covering");
+  EXPECT_TRUE(contains(r.summary(), "spacing")) << r.summary();
+  EXPECT_NEAR(r.intrinsics.fx, zed.fx, 0.1 * zed.fx) << r.summary();
+  EXPECT_EQ(vsc::fractionOutsideView(r.intrinsics, *loose), 0.0);
+  ASSERT_TRUE(r.image) << r.summary();
+  const vsc::PointsAsImage placement = vsc::imageOfPoints(r.intrinsics, *loose);
+  EXPECT_LT(placement.collided, vsc::kMaxCollidedFraction * loose->size());
+  // A later view reaching further grows the camera by whole pixels; the first view's pixels stay where they were.
+  pcl::PointCloud<pcl::PointXYZ> wider = *loose;
+  wider.push_back(pcl::PointXYZ(-3.0f, 0.0f, 2.0f));  // 56 deg left of the axis
+  const vsc::ResolvedIntrinsics grown = resolver.resolve(wider, "cloud 'z2.pcd'");
+  EXPECT_EQ(grown.intrinsics.fx, r.intrinsics.fx);
+  const double shift = grown.intrinsics.cx - r.intrinsics.cx;
+  EXPECT_GT(shift, 100.0);
+  EXPECT_NEAR(shift, std::round(shift), 1e-9);
+  EXPECT_EQ(vsc::fractionOutsideView(grown.intrinsics, wider), 0.0);
+  EXPECT_EQ(grown.origin, "cloud 'z.pcd'");
+  // A cloud with its points behind the camera is not in an optical frame.
+  pcl::PointCloud<pcl::PointXYZ> body = *loose;
+  for (auto& p : body)
+    p = pcl::PointXYZ(p.z, -p.x, -p.y);
+  EXPECT_INPUT_ERROR(vsc::IntrinsicsResolver().resolve(body, "cloud 'body.pcd'"), "body.pcd", "behind the camera",
+                     "optical frame");
 }
 
 // ---- unorganized clouds as images ---------------------------------------------------------------------------
@@ -691,7 +714,8 @@ TEST(RayGrid, ThePixelGridGrowsToHoldEveryCloudOfTheCamera)
   // The resolver: the first cloud's grid, grown for the second; the first then comes back on the grown one.
   vsc::IntrinsicsResolver resolver;
   const vsc::ResolvedIntrinsics first = resolver.resolve(*left, "cloud 'left.pcd'");
-  EXPECT_EQ(first.source, vsc::IntrinsicsSource::FittedFromCloud);
+  EXPECT_EQ(first.source, vsc::IntrinsicsSource::FittedFromRays);
+  EXPECT_EQ(vsc::intrinsicsSourceName(first.source), "fitted");
   EXPECT_EQ(first.intrinsics.width, 501);
   ASSERT_TRUE(first.image);
   EXPECT_TRUE(contains(first.summary(), "pixel grid")) << first.summary();

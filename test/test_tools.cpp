@@ -1185,12 +1185,22 @@ TEST(CalibrateIntrinsics, UnorganizedDepthImageCalibratesAsTheImage)
   EXPECT_TRUE(contains(b.err, "pixel grid")) << b;
 }
 
-TEST(CalibrateBadInput, UnorganizedCloudOfAWiderCamera)
+TEST(CalibrateIntrinsics, UnorganizedCloudOfAWiderCameraGetsACameraOfItsOwnSpacing)
 {
-  // The Kinect V2 defaults do not cover it: an input error, not a calibration with a cropped view.
+  // The Kinect V2 defaults do not cover it, and its rays lie on no grid: a camera of its points' spacing does.
   TempDir dir;
   const std::string pcd = writeUnorganized(writeZedCloud(dir), dir.file("zed_loose.pcd"));
-  expectBadInput(calibrateCloud(pcd), {"zed_loose.pcd", "unorganized", "field of view", "--camera-info"});
+  const RunResult r = calibrateCloud(pcd);
+  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j));
+  const Json& k = intrinsicsOf(j);
+  ASSERT_TRUE(k.has("source")) << r;
+  EXPECT_EQ(k.get("source")->text, "covering") << r;
+  EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.1 * zedIntrinsics().fx) << r;
+  EXPECT_TRUE(k.has("placed_on_pixels")) << r;
+  EXPECT_TRUE(j.has("uncertainty")) << r;
+  EXPECT_TRUE(contains(r.err, "--camera-info")) << "the summary says how to give the intrinsics\n" << r;
 }
 
 TEST(CalibrateBadInput, CameraInfoSizeDisagreesWithTheCloud)

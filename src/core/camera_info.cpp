@@ -54,9 +54,12 @@ std::string intrinsicsSourceName(IntrinsicsSource source)
     case IntrinsicsSource::Parameters:
       return "parameters";
     case IntrinsicsSource::FittedFromCloud:
+    case IntrinsicsSource::FittedFromRays:
       return "fitted";
     case IntrinsicsSource::Default:
       return "default";
+    case IntrinsicsSource::CoveringPoints:
+      return "covering";
   }
   return "unknown";
 }
@@ -85,11 +88,15 @@ std::string ResolvedIntrinsics::summary() const
         return s + ", from " + origin +
                "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion)";
       return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
+    case IntrinsicsSource::FittedFromRays:
+      return s + ", the pixel grid that the rays of the unorganized " + origin +
+             " lie on (its points placed on their pixels)";
+    case IntrinsicsSource::CoveringPoints:
+      return s + ", a camera of the spacing of the points of the unorganized " + origin +
+             " that holds them (their rays lie on no pixel grid, and they reach outside the Kinect V2's view)" +
+             (image ? "; its points placed on their pixels" : "");
     case IntrinsicsSource::FittedFromCloud:
     {
-      if (image)
-        return s + ", the pixel grid that the rays of the unorganized " + origin +
-               " lie on (its points placed on their pixels)";
       char buf[120];
       std::snprintf(buf, sizeof(buf), " (%.2f px RMS over %d pixels)", fit.rms_px, fit.points);
       return s + ", fitted from the organized " + origin + buf;
@@ -693,8 +700,129 @@ void IntrinsicsResolver::setNominal(const CameraIntrinsics& intrinsics, const st
   lens_distortion_ = false;
 }
 
+IntrinsicsFit intrinsicsCoveringPoints(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  IntrinsicsFit fit;
+  std::vector<Eigen::Vector2d> rays;
+  double a0 = std::numeric_limits<double>::infinity(), a1 = -a0, b0 = a0, b1 = -a0;
+  for (const auto& p : cloud)
+    if (validPoint(p))
+    {
+      const Eigen::Vector2d r(static_cast<double>(p.x) / p.z, static_cast<double>(p.y) / p.z);
+      if (std::abs(r.x()) >= 11.5 || std::abs(r.y()) >= 11.5)
+        continue;  // beyond 85 deg off the axis: no pinhole camera's
+      rays.push_back(r);
+      a0 = std::min(a0, r.x()), a1 = std::max(a1, r.x()), b0 = std::min(b0, r.y()), b1 = std::max(b1, r.y());
+    }
+  fit.points = static_cast<int>(rays.size());
+  if (rays.size() < 100 || !(a1 > a0) || !(b1 > b0))
+  {
+    fit.reason = "only " + std::to_string(rays.size()) + " points in front of the camera (need 100)";
+    return fit;
+  }
+  // The rays' density where they fill the view: about 2 000 of them count their neighbours within three times the
+  // usual distance to the nearest one (which jitter shortens, so that it cannot be the pixel itself), found in a hash
+  // of cells of the spacing the points would have if they filled their bounds. A pixel is one over the square root.
+  const double cell = std::sqrt((a1 - a0) * (b1 - b0) / static_cast<double>(rays.size()));
+  const long columns = static_cast<long>((a1 - a0) / cell) + 1;
+  auto key = [&](const Eigen::Vector2d& r) {
+    return static_cast<long>((r.y() - b0) / cell) * columns + static_cast<long>((r.x() - a0) / cell);
+  };
+  std::vector<std::pair<long, std::size_t>> cells(rays.size());
+  for (std::size_t i = 0; i < rays.size(); ++i)
+    cells[i] = {key(rays[i]), i};
+  std::sort(cells.begin(), cells.end());
+  const std::size_t every = std::max<std::size_t>(1, rays.size() / 2000);
+  // Calls `visit(distance)` for every other ray within `radius` of ray i.
+  auto around = [&](std::size_t i, double radius, const auto& visit) {
+    const long k = key(rays[i]), reach = static_cast<long>(std::ceil(radius / cell));
+    for (long dv = -reach; dv <= reach; ++dv)
+      for (long du = -reach; du <= reach; ++du)
+      {
+        const long c = k + dv * columns + du;
+        for (auto it = std::lower_bound(cells.begin(), cells.end(), std::make_pair(c, std::size_t(0)));
+             it != cells.end() && it->first == c; ++it)
+        {
+          const double d = (rays[it->second] - rays[i]).norm();
+          if (it->second != i && d <= radius)
+            visit(d);
+        }
+      }
+  };
+  std::vector<double> nearest;
+  for (std::size_t i = 0; i < rays.size(); i += every)
+  {
+    double best = std::numeric_limits<double>::infinity();
+    around(i, cell, [&](double d) {
+      if (d > 0.0)
+        best = std::min(best, d);
+    });
+    if (std::isfinite(best))
+      nearest.push_back(best);
+  }
+  if (nearest.size() < 50)
+  {
+    fit.reason = "its points are too sparse to tell the camera's pixels";
+    return fit;
+  }
+  const double radius = 3.0 * upperMedian(nearest);
+  std::vector<double> focal;
+  for (std::size_t i = 0; i < rays.size(); i += every)
+  {
+    std::size_t count = 0;
+    around(i, radius, [&](double) { ++count; });
+    focal.push_back(std::sqrt(static_cast<double>(count + 1) / (M_PI * radius * radius)));
+  }
+  CameraIntrinsics K;
+  K.fx = K.fy = upperMedian(focal);
+  K.cx = -a0 * K.fx + 1.0;
+  K.cy = -b0 * K.fy + 1.0;
+  K.width = static_cast<int>(std::ceil((a1 - a0) * K.fx)) + 3;
+  K.height = static_cast<int>(std::ceil((b1 - b0) * K.fy)) + 3;
+  try
+  {
+    checkIntrinsics(K, "the points' camera");
+  }
+  catch (const InputError& e)
+  {
+    fit.reason = e.what();
+    return fit;
+  }
+  fit.intrinsics = K;
+  fit.ok = true;
+  return fit;
+}
+
 namespace
 {
+// The fraction of the usable points at or behind the camera's plane (z <= 0).
+double fractionBehind(const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  std::size_t usable = 0, behind = 0;
+  for (const auto& p : cloud)
+    if (usablePoint(p) && !(p.x == 0.0f && p.y == 0.0f && p.z == 0.0f))
+    {
+      ++usable;
+      behind += !(p.z > 0.0f);
+    }
+  return usable ? static_cast<double>(behind) / static_cast<double>(usable) : 0.0;
+}
+
+// `a` grown by whole pixels on each side to hold the view of `b` (a camera of the same focal lengths).
+CameraIntrinsics coveringBoth(const CameraIntrinsics& a, const CameraIntrinsics& b)
+{
+  CameraIntrinsics out = a;
+  const double left = std::max(0.0, std::ceil(b.cx * a.fx / b.fx - a.cx));
+  const double top = std::max(0.0, std::ceil(b.cy * a.fy / b.fy - a.cy));
+  out.cx += left;
+  out.cy += top;
+  out.width = std::max(a.width + static_cast<int>(left),
+                       static_cast<int>(std::ceil(out.cx + (b.width - b.cx) * a.fx / b.fx)));
+  out.height = std::max(a.height + static_cast<int>(top),
+                        static_cast<int>(std::ceil(out.cy + (b.height - b.cy) * a.fy / b.fy)));
+  return out;
+}
+
 // The unorganized cloud as an image of K where it may stand for the cloud (usableAsImage); else null.
 pcl::PointCloud<pcl::PointXYZ>::Ptr imageIfUsable(const CameraIntrinsics& K, const pcl::PointCloud<pcl::PointXYZ>& cloud)
 {
@@ -763,18 +891,38 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
   }
   if (std::optional<ResolvedIntrinsics> grid = fromRayGrid(cloud, cloud_name))
     return *grid;
-  ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}, nullptr};
-  const double outside = fractionOutsideView(kinect.intrinsics, cloud);
-  if (outside > kMaxOutsideViewFraction)
+  const double behind = fractionBehind(cloud);
+  if (behind > kMaxOutsideViewFraction)
   {
-    char buf[96];
-    std::snprintf(buf, sizeof(buf), "%.1f %%", outside * 100.0);
-    throw InputError(cloud_name + " is unorganized, so its intrinsics cannot be fitted, and " + buf +
-                     " of its points lie outside the field of view of the default (Kinect V2 depth camera, " +
-                     describeIntrinsics(kinect.intrinsics) + "): it is from another camera; give its camera_info");
+    char buf[200];
+    std::snprintf(buf, sizeof(buf),
+                  " is unorganized and %.1f %% of its points lie behind the camera (z <= 0): is it in the camera's "
+                  "optical frame (x right, y down, z forward)?",
+                  behind * 100.0);
+    throw InputError(cloud_name + buf);
   }
-  kinect.image = imageIfUsable(kinect.intrinsics, cloud);
-  return kinect;
+  ResolvedIntrinsics kinect{CameraIntrinsics(), IntrinsicsSource::Default, cloud_name, {}, nullptr};
+  if (fractionOutsideView(kinect.intrinsics, cloud) <= kMaxOutsideViewFraction)
+  {
+    kinect.image = imageIfUsable(kinect.intrinsics, cloud);
+    return kinect;
+  }
+  // Another camera's, whose pixels are not known: a pinhole camera of the points' own spacing that holds them all.
+  if (!covering_ || fractionOutsideView(covering_->intrinsics, cloud) > 0.0)
+  {
+    const IntrinsicsFit fit = intrinsicsCoveringPoints(cloud);
+    if (!fit.ok)
+      throw InputError(cloud_name + " is unorganized, its rays lie on no pixel grid, and it reaches outside the " +
+                       "Kinect V2's view: " + fit.reason + "; give its camera_info");
+    CameraIntrinsics K = fit.intrinsics;
+    if (covering_)
+      K = coveringBoth(covering_->intrinsics, K);
+    covering_ = ResolvedIntrinsics{K, IntrinsicsSource::CoveringPoints, covering_ ? covering_->origin : cloud_name, fit,
+                                   nullptr};
+  }
+  ResolvedIntrinsics out = *covering_;
+  out.image = imageIfUsable(out.intrinsics, cloud);
+  return out;
 }
 
 std::optional<ResolvedIntrinsics> IntrinsicsResolver::fromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud,
@@ -807,7 +955,7 @@ std::optional<ResolvedIntrinsics> IntrinsicsResolver::fromRayGrid(const pcl::Poi
   pcl::PointCloud<pcl::PointXYZ>::Ptr image = imageIfUsable(K, cloud);
   if (!image)
     return std::nullopt;
-  ray_grid_ = ResolvedIntrinsics{K, IntrinsicsSource::FittedFromCloud, origin, fit, nullptr};
+  ray_grid_ = ResolvedIntrinsics{K, IntrinsicsSource::FittedFromRays, origin, fit, nullptr};
   ResolvedIntrinsics out = *ray_grid_;
   out.image = image;
   return out;

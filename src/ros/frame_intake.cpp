@@ -104,7 +104,8 @@ FrameIntake::Outcome FrameIntake::frameOf(const sensor_msgs::PointCloud2& msg, d
 
 std::string FrameIntake::describe(const ResolvedIntrinsics& resolved) const
 {
-  const bool waiting = resolved.source == IntrinsicsSource::FittedFromCloud && !topic_.empty();
+  const bool waiting = resolved.source != IntrinsicsSource::CameraInfo &&
+                       resolved.source != IntrinsicsSource::Parameters && !topic_.empty();
   return resolved.summary() + (waiting ? " (no camera_info on " + topic_ + " yet)" : std::string());
 }
 

@@ -155,7 +155,7 @@ vsc::tools::Json intrinsicsJson(const vsc::ResolvedIntrinsics& r)
       .add("fy", r.intrinsics.fy)
       .add("cx", r.intrinsics.cx)
       .add("cy", r.intrinsics.cy);
-  if (r.source == vsc::IntrinsicsSource::FittedFromCloud)
+  if (r.source == vsc::IntrinsicsSource::FittedFromCloud || r.source == vsc::IntrinsicsSource::FittedFromRays)
     j.add("fit_rms_px", r.fit.rms_px).add("fit_pixels", r.fit.points);
   if (r.image)
     j.add("placed_on_pixels", true);
@@ -373,7 +373,9 @@ int main(int argc, char** argv)
         break;
     }
     std::cerr << "calibrate: intrinsics " << intrinsics.summary() << "\n";
-    if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud)
+    if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud ||
+        intrinsics.source == vsc::IntrinsicsSource::FittedFromRays ||
+        intrinsics.source == vsc::IntrinsicsSource::CoveringPoints)
       std::cerr << "  (give --camera-info CAMERA.yaml to use the camera's own calibration instead)\n";
     if (intrinsics.source == vsc::IntrinsicsSource::Default)
       std::cerr << "  (for another camera, give --camera-info CAMERA.yaml)\n";

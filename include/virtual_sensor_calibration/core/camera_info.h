@@ -21,9 +21,12 @@ enum class IntrinsicsSource
   CameraInfo,       ///< a camera_info file or topic
   Parameters,       ///< nominal values given by hand (node parameters)
   FittedFromCloud,  ///< fitted from the organized cloud itself
-  Default           ///< the Kinect V2 depth camera's defaults (an unorganized cloud and nothing given)
+  FittedFromRays,   ///< the pixel grid that an unorganized cloud's rays lie on (intrinsicsFromRayGrid)
+  Default,          ///< the Kinect V2 depth camera's defaults (an unorganized cloud and nothing given)
+  CoveringPoints    ///< a camera of an unorganized cloud's own spacing, holding its points (intrinsicsCoveringPoints)
 };
-/// "camera_info", "parameters", "fitted" or "default" (the JSON value of the calibrate tool).
+/// "camera_info", "parameters", "fitted" (from an organized cloud or from the rays' grid), "default" or "covering"
+/// (the JSON value of the calibrate tool).
 std::string intrinsicsSourceName(IntrinsicsSource source);
 
 /// The intrinsics of a sensor_msgs/CameraInfo-like record: the projection matrix P (12, row-major) when
@@ -132,6 +135,11 @@ bool usableAsImage(const PointsAsImage& placement, std::string& why);
 /// than the camera's optical frame), or for fewer than 100 points or 20 columns or rows.
 IntrinsicsFit intrinsicsFromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud);
 
+/// For an unorganized cloud of a camera whose pixels are not known (its rays lie on no grid): a pinhole camera whose
+/// pixels are the spacing of the points' neighbouring rays (the median over a sample) and whose image holds every
+/// point. Not ok for fewer than 100 points in front of the camera, or points too sparse to tell a spacing.
+IntrinsicsFit intrinsicsCoveringPoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
+
 /// The smallest image of one camera's pixel grid that holds both `a` and `b`, two images of the same grid that may
 /// differ in where they start and end (their fx, fy and cx, cy up to whole pixels agree); nullopt when they do not.
 std::optional<CameraIntrinsics> unionOfRayGrids(const CameraIntrinsics& a, const CameraIntrinsics& b);
@@ -165,8 +173,10 @@ struct ResolvedIntrinsics
 ///   3. fitted from the organized cloud (kept, and not fitted again, while clouds of that size come);
 ///   4. for an unorganized cloud, the pixel grid its rays lie on (intrinsicsFromRayGrid; kept, and grown to hold the
 ///      points of a later cloud of the same grid);
-///   5. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view.
-/// An unorganized cloud comes back as an image (ResolvedIntrinsics::image) with the intrinsics of 1, 2, 4 or 5, where
+///   5. the Kinect V2 depth camera's defaults, for an unorganized cloud that lies within their field of view;
+///   6. else a pinhole camera of the points' own spacing that holds them (intrinsicsCoveringPoints; kept, and grown
+///      to hold a later cloud). An unorganized cloud with more than 1 % of its points behind the camera is an error.
+/// An unorganized cloud comes back as an image (ResolvedIntrinsics::image) with the intrinsics of 1, 2, 4, 5 or 6, where
 /// its points fill one (usableAsImage). Given intrinsics that disagree with an organized cloud's size are an error.
 /// So are given intrinsics that do not project its points to their own pixels, unless its own pixels give no pinhole
 /// camera either (lens distortion left in the cloud, not another stream's intrinsics): its points are then placed on
@@ -192,7 +202,7 @@ private:
                                                 const std::string& cloud_name);
 
   double max_fit_rms_px_;
-  std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_, ray_grid_;
+  std::optional<ResolvedIntrinsics> camera_info_, nominal_, fitted_, ray_grid_, covering_;
   bool lens_distortion_ = false;  ///< an organized cloud of the given intrinsics was found to carry lens distortion
 };
 
