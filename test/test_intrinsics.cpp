@@ -580,9 +580,17 @@ TEST(IntrinsicsResolver, AnUnorganizedCloudOfAnotherCameraGetsACameraOfItsOwnSpa
   ASSERT_TRUE(r.image) << r.summary();
   const vsc::PointsAsImage placement = vsc::imageOfPoints(r.intrinsics, *loose);
   EXPECT_LT(placement.collided, vsc::kMaxCollidedFraction * loose->size());
-  // A later view reaching further grows the camera by whole pixels; the first view's pixels stay where they were.
-  pcl::PointCloud<pcl::PointXYZ> wider = *loose;
-  wider.push_back(pcl::PointXYZ(-3.0f, 0.0f, 2.0f));  // 56 deg left of the axis
+  // A later view reaching further (2.5 % of its points) grows the camera by whole pixels; the first view's pixels stay
+  // where they were. A few points beyond it are left out instead.
+  pcl::PointCloud<pcl::PointXYZ> few_beyond = *loose, wider = *loose;
+  few_beyond.push_back(pcl::PointXYZ(-3.0f, 0.0f, 2.0f));  // 56 deg left of the axis
+  EXPECT_TRUE(vsc::sameIntrinsics(resolver.resolve(few_beyond, "cloud 'z1.pcd'").intrinsics, r.intrinsics));
+  for (std::size_t i = 0; i < loose->size(); i += 40)
+  {
+    pcl::PointXYZ p = (*loose)[i];
+    p.x = -1.5f * p.z;  // 56 deg left of the axis
+    wider.push_back(p);
+  }
   const vsc::ResolvedIntrinsics grown = resolver.resolve(wider, "cloud 'z2.pcd'");
   EXPECT_EQ(grown.intrinsics.fx, r.intrinsics.fx);
   const double shift = grown.intrinsics.cx - r.intrinsics.cx;

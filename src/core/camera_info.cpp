@@ -907,8 +907,9 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
     kinect.image = imageIfUsable(kinect.intrinsics, cloud);
     return kinect;
   }
-  // Another camera's, whose pixels are not known: a pinhole camera of the points' own spacing that holds them all.
-  if (!covering_ || fractionOutsideView(covering_->intrinsics, cloud) > 0.0)
+  // Another camera's, whose pixels are not known: a pinhole camera of the points' own spacing that holds them all,
+  // grown where a later cloud reaches beyond it (more than 1 % of its points; fewer are left out).
+  if (!covering_ || fractionOutsideView(covering_->intrinsics, cloud) > kMaxOutsideViewFraction)
   {
     const IntrinsicsFit fit = intrinsicsCoveringPoints(cloud);
     if (!fit.ok)
