@@ -723,7 +723,19 @@ IntrinsicsFit intrinsicsCoveringPoints(const pcl::PointCloud<pcl::PointXYZ>& clo
   // The rays' density where they fill the view: about 2 000 of them count their neighbours within three times the
   // usual distance to the nearest one (which jitter shortens, so that it cannot be the pixel itself), found in a hash
   // of cells of the spacing the points would have if they filled their bounds. A pixel is one over the square root.
-  const double cell = std::sqrt((a1 - a0) * (b1 - b0) / static_cast<double>(rays.size()));
+  // The cells from the bounds of the middle 98 % of the rays each way, so that a few stray rays far out do not make
+  // them so wide that each holds most of the cloud.
+  auto middle = [&](int axis) {
+    std::vector<double> v(rays.size());
+    for (std::size_t i = 0; i < rays.size(); ++i)
+      v[i] = rays[i][axis];
+    const std::size_t lo = v.size() / 100, hi = v.size() - 1 - v.size() / 100;
+    std::nth_element(v.begin(), v.begin() + lo, v.end());
+    const double low = v[lo];
+    std::nth_element(v.begin(), v.begin() + hi, v.end());
+    return std::max(v[hi] - low, 1e-9);
+  };
+  const double cell = std::sqrt(middle(0) * middle(1) / (0.98 * 0.98 * static_cast<double>(rays.size())));
   const long columns = static_cast<long>((a1 - a0) / cell) + 1;
   auto key = [&](const Eigen::Vector2d& r) {
     return static_cast<long>((r.y() - b0) / cell) * columns + static_cast<long>((r.x() - a0) / cell);

@@ -119,9 +119,10 @@ struct PointsAsImage
 PointsAsImage imageOfPoints(const CameraIntrinsics& intrinsics, const pcl::PointCloud<pcl::PointXYZ>& cloud);
 
 /// From these fractions of its points on, an unorganized cloud is not used as an image: more collided points than
-/// the camera has pixels for (a merged or a finer cloud; rays jittered by a third of a pixel lose about 15 %), or more
-/// placed points without a neighbour (a thinned cloud, whose image would be mostly holes).
-constexpr double kMaxCollidedFraction = 0.3;
+/// the camera has pixels for (two views merged lose about half, a cloud twice as fine three quarters; rays jittered by a
+/// third of a pixel lose about 15 %, and 25 % on a camera of their own spacing), or more placed points without a
+/// neighbour (a thinned cloud, whose image would be mostly holes).
+constexpr double kMaxCollidedFraction = 0.4;
 constexpr double kMaxAloneFraction = 0.2;
 
 /// Whether `placement` may stand for its cloud: at most kMaxCollidedFraction collided and kMaxAloneFraction alone,
