@@ -342,9 +342,10 @@ int main(int argc, char** argv)
     std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given_clouds;
     for (const auto& frame : frames)
       given_clouds.push_back(frame.cloud);
-    for (int pass = 0; pass < 2; ++pass)
+    bool one_camera = false;
+    for (int pass = 0; pass < 2 && !one_camera; ++pass)
     {
-      bool one_camera = true;
+      one_camera = true;
       for (std::size_t f = 0; f < frames.size(); ++f)
       {
         const std::string& name = frame_names[f];
@@ -369,9 +370,10 @@ int main(int argc, char** argv)
           intrinsics = r;
         one_camera = one_camera && vsc::sameIntrinsics(r.intrinsics, intrinsics.intrinsics);
       }
-      if (one_camera)
-        break;
     }
+    if (!one_camera)
+      throw vsc::InputError("the views do not come out as images of one camera (" + intrinsics.summary() +
+                            " for " + frame_names[0] + "); give the camera's camera_info (--camera-info CAMERA.yaml)");
     std::cerr << "calibrate: intrinsics " << intrinsics.summary() << "\n";
     if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud ||
         intrinsics.source == vsc::IntrinsicsSource::FittedFromRays ||

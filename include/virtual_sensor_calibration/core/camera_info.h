@@ -194,8 +194,8 @@ public:
 
   /// The intrinsics for `cloud` (named `cloud_name` in messages, e.g. "cloud 'a.pcd'"). Throws InputError
   /// naming both inputs and printing both sizes on a size mismatch, or both intrinsics when the given ones do not
-  /// project the organized cloud to its pixels (checkIntrinsicsProjectCloud); naming the cloud when a fit fails or
-  /// an unorganized cloud reaches outside the default field of view (more than 1 % of its points).
+  /// project the organized cloud to its pixels (checkIntrinsicsProjectCloud) and it carries no lens distortion; naming
+  /// the cloud when a fit fails, or when more than 1 % of an unorganized cloud's points lie behind the camera.
   ResolvedIntrinsics resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& cloud_name);
 
 private:
