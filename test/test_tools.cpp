@@ -1512,6 +1512,34 @@ TEST(Bench, RealModeScoresAnUnorganizedCopyAsTheDataset)
   EXPECT_EQ(b.get("accepted")->number, a.get("accepted")->number);
 }
 
+// bench --unorganized gives each simulated cloud unorganized, as calibrate takes one without camera_info. The realistic
+// world's rays lie on its camera's pixel grid, so each trial must come out as with the organized cloud: the same image,
+// with intrinsics that agree with the organized cloud's fit to about 1e-6 (a trial's result moves by 0.02 mm).
+TEST(Bench, UnorganizedRealisticCloudsComeOutAsTheImages)
+{
+  std::map<bool, Json> trials;
+  for (const bool unorganized : {false, true})
+  {
+    std::vector<std::string> args = {"--trials", "2", "--suite", "realistic", "--levels", "small", "--json"};
+    if (unorganized)
+      args.push_back("--unorganized");
+    const RunResult r = run(kBench, args, 300.0);
+    ASSERT_EQ(r.code, 0) << r;
+    Json j;
+    ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+    EXPECT_EQ(j.has("unorganized_clouds"), unorganized) << r.out;
+    const Json* each = j.get("realistic") ? j.get("realistic")->get("pipelines")->get("default")->get("small") : nullptr;
+    ASSERT_TRUE(each && each->has("per_trial")) << r.out;
+    trials[unorganized] = *each->get("per_trial");
+  }
+  const auto& a = trials[false].get("translation_mm")->items;
+  const auto& b = trials[true].get("translation_mm")->items;
+  ASSERT_EQ(a.size(), 2u);
+  ASSERT_EQ(b.size(), a.size());
+  for (std::size_t i = 0; i < a.size(); ++i)
+    EXPECT_NEAR(b[i].number, a[i].number, 0.1) << "trial " << i;
+}
+
 // The mismatch trials give DESIGN.md's `mismatch` object, each estimate scored once per group.
 TEST(Bench, MismatchTrialsGiveTheDesignKeys)
 {

@@ -355,6 +355,8 @@ void usage(std::ostream& out = std::cerr)
          "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
          "             ../shared/data/real, skipped when absent)\n"
          "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
+         "             [--unorganized] (the simulated clouds given unorganized, as calibrate takes them without\n"
+         "             camera_info)\n"
          "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
          "             intrinsics,flying,multipath,depth_offset,noise,dropouts,sensor; noise is\n"
          "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
@@ -371,7 +373,7 @@ int main(int argc, char** argv)
   std::string urdf = std::string(VSC_DEFAULT_URDF);
   int trials = 20, groups = 10;
   unsigned seed = 2026;
-  bool json = false, verbose = false, search_timing = false;
+  bool json = false, verbose = false, search_timing = false, unorganized = false;
   int search_repeats = 7;
   std::string params, mismatch_estimate;
   std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
@@ -409,6 +411,8 @@ int main(int argc, char** argv)
       params = next();
     else if (a == "--verbose")
       verbose = true;
+    else if (a == "--unorganized")
+      unorganized = true;
     else if (a == "--levels")
       level_filter = next();
     else if (a == "--real")
@@ -600,7 +604,14 @@ int main(int argc, char** argv)
     double distance = 0.0;
     const Eigen::Isometry3d T_true = randomCamera(rng, distance);
     const vsc::SimulatedFrame sim_frame = sim.render(joints, T_true, seed + 100 + static_cast<unsigned>(trial));
-    const vsc::CalibrationFrame frame{sim_frame.cloud, joints};
+    vsc::CalibrationFrame frame{sim_frame.cloud, joints};
+    if (unorganized)
+    {
+      vsc::IntrinsicsResolver resolver;
+      const vsc::CameraIntrinsics K = vsc::tools::resolveAsUnorganized(resolver, frame.cloud).intrinsics;
+      for (auto& c : calibrators)
+        c.second->setIntrinsics(K);
+    }
 
     for (const auto& level : levels)
     {
@@ -680,11 +691,13 @@ int main(int argc, char** argv)
     auto t0 = Clock::now();
     const vsc::sim::RealisticFrame rendered = world->render(scene, joints, T_true, seed + 5000 + static_cast<unsigned>(trial));
     render_ms.push_back(msSince(t0));
-    const vsc::CameraIntrinsics K = intrinsicsFromCloud(*rendered.cloud, fit_failures);
+    vsc::CalibrationFrame frame{rendered.cloud, joints};  // the nominal joints, not the world's
+    vsc::IntrinsicsResolver resolver;
+    const vsc::CameraIntrinsics K = unorganized ? vsc::tools::resolveAsUnorganized(resolver, frame.cloud).intrinsics
+                                                : intrinsicsFromCloud(*rendered.cloud, fit_failures);
     std::map<std::string, std::unique_ptr<vsc::Calibrator>> fitted;
     for (const auto& p : pipelines)
       fitted[p.first].reset(new vsc::Calibrator(model, p.second, K));
-    const vsc::CalibrationFrame frame{rendered.cloud, joints};  // the nominal joints, not the world's
     for (const auto& level : levels)
     {
       const Eigen::Isometry3d T_guess = perturb(T_true, level.distance_m, level.angle_rad, rng_real);
@@ -729,7 +742,23 @@ int main(int argc, char** argv)
       render_ms.push_back(msSince(t0));
       frames.push_back({rendered.cloud, joints});
     }
-    const vsc::CameraIntrinsics K = intrinsicsFromCloud(*frames.front().cloud, fit_failures);
+    vsc::CameraIntrinsics K = intrinsicsFromCloud(*frames.front().cloud, fit_failures);
+    if (unorganized)
+    {
+      // One camera: resolved in turn, then placed again on the camera the last one left (as calibrate does).
+      vsc::IntrinsicsResolver resolver;
+      std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given;
+      for (const auto& frame : frames)
+        given.push_back(frame.cloud);
+      for (int pass = 0; pass < 2; ++pass)
+        for (std::size_t f = 0; f < frames.size(); ++f)
+        {
+          frames[f].cloud = given[f];
+          const vsc::CameraIntrinsics Kf = vsc::tools::resolveAsUnorganized(resolver, frames[f].cloud).intrinsics;
+          if (f == 0)
+            K = Kf;
+        }
+    }
     vsc::Calibrator calibrator(model, pipelines.at("default"), K);
     const Eigen::Isometry3d T_guess = perturb(T_true, multi_level.distance_m, multi_level.angle_rad, rng_multi);
     const vsc::CalibrationResult r = calibrator.calibrate(frames, T_guess);
@@ -857,6 +886,8 @@ int main(int argc, char** argv)
         .add("tracking_update_ms", track)
         .add("peak_rss_mb", peakRssMb())
         .add("components_median", components);
+    if (unorganized)
+      out.add("unorganized_clouds", true);
     if (world)
     {
       Json w;

@@ -7,6 +7,7 @@
 #include "virtual_sensor_calibration/core/calibrator.h"
 #include "virtual_sensor_calibration/core/camera_info.h"
 #include "virtual_sensor_calibration/core/common.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <Eigen/Geometry>
 
@@ -129,6 +130,22 @@ inline CameraIntrinsics intrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>
     return fit.intrinsics;
   ++failures;
   return CameraIntrinsics{};
+}
+
+/// A cloud as calibrate takes an unorganized cloud without camera_info (bench --unorganized): its usable points,
+/// unorganized, resolved by `resolver` into intrinsics and, where the points fill one, an image of them (`cloud` is then
+/// that image, else the unorganized cloud).
+inline ResolvedIntrinsics resolveAsUnorganized(IntrinsicsResolver& resolver, pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
+{
+  pcl::PointCloud<pcl::PointXYZ>::Ptr loose(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const auto& p : *cloud)
+    if (usablePoint(p))
+      loose->push_back(p);
+  loose->width = static_cast<std::uint32_t>(loose->size());
+  loose->height = 1;
+  const ResolvedIntrinsics r = resolver.resolve(*loose, "the unorganized cloud");
+  cloud = r.image ? r.image : loose;
+  return r;
 }
 
 /// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet
