@@ -1079,15 +1079,23 @@ const Json& intrinsicsOf(const Json& j)
   return k && k->type == Json::Type::Object ? *k : none;
 }
 
+// A good run of one frame, on the multi fixtures' truth within max_mm and max_deg, whose intrinsics came from `source`;
+// its JSON goes to `j`.
+void expectGoodRunWithIntrinsics(const RunResult& r, const std::string& source, Json& j, double max_mm = 3.0,
+                                 double max_deg = 0.2)
+{
+  expectGoodRun(r, 1, multiTruth(), max_mm, max_deg);
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  ASSERT_TRUE(intrinsicsOf(j).has("source")) << r;
+  EXPECT_EQ(intrinsicsOf(j).get("source")->text, source) << r;
+}
+
 TEST(CalibrateIntrinsics, WithoutCameraInfoTheyAreFittedFromTheOrganizedCloud)
 {
   const RunResult r = calibrate(goodArgs());
-  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
   Json j;
-  ASSERT_TRUE(parseJsonObject(r.out, j));
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(r, "fitted", j));
   const Json& k = intrinsicsOf(j);
-  ASSERT_TRUE(k.has("source")) << r;
-  EXPECT_EQ(k.get("source")->text, "fitted") << r;
   EXPECT_EQ(k.get("width")->number, 512);
   EXPECT_EQ(k.get("height")->number, 424);
   EXPECT_NEAR(k.get("fx")->number, 365.5, 0.5);
@@ -1103,12 +1111,9 @@ TEST(CalibrateIntrinsics, CameraInfoFileIsUsed)
   const std::string info = dir.file("kinect_sd.yaml");
   writeFile(info, cameraInfoText(vsc::CameraIntrinsics()));
   const RunResult r = calibrate(goodArgs({"--camera-info", info}));
-  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
   Json j;
-  ASSERT_TRUE(parseJsonObject(r.out, j));
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(r, "camera_info", j));
   const Json& k = intrinsicsOf(j);
-  ASSERT_TRUE(k.has("source")) << r;
-  EXPECT_EQ(k.get("source")->text, "camera_info") << r;
   EXPECT_TRUE(contains(k.get("origin")->text, info)) << r;
   EXPECT_EQ(k.get("fx")->number, 365.5);
   EXPECT_FALSE(k.has("fit_rms_px"));
@@ -1128,12 +1133,9 @@ TEST(CalibrateIntrinsics, ZedCloudWithFittedIntrinsicsAndWithItsCameraInfo)
     if (given)
       args.insert(args.end(), {"--camera-info", info});
     const RunResult r = calibrate(args);
-    expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
     Json j;
-    ASSERT_TRUE(parseJsonObject(r.out, j));
+    ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(r, given ? "camera_info" : "fitted", j));
     const Json& k = intrinsicsOf(j);
-    ASSERT_TRUE(k.has("source")) << r;
-    EXPECT_EQ(k.get("source")->text, given ? "camera_info" : "fitted");
     EXPECT_EQ(k.get("width")->number, 960);
     EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.2);
     EXPECT_NEAR(k.get("cx")->number, zedIntrinsics().cx, 0.2);
@@ -1145,11 +1147,8 @@ TEST(CalibrateIntrinsics, UnorganizedKinectCloudUsesTheKinectDefaults)
   TempDir dir;
   const std::string pcd = writeUnorganized(data("multi_0.pcd"), dir.file("loose.pcd"));
   const RunResult r = calibrateCloud(pcd);
-  expectGoodRun(r, 1, multiTruth(), 5.0, 0.3);
   Json j;
-  ASSERT_TRUE(parseJsonObject(r.out, j));
-  ASSERT_TRUE(intrinsicsOf(j).has("source")) << r;
-  EXPECT_EQ(intrinsicsOf(j).get("source")->text, "default");
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(r, "default", j, 5.0, 0.3));
   EXPECT_TRUE(contains(r.err, "unorganized")) << r;
   EXPECT_TRUE(contains(r.err, "Kinect V2")) << r;
   // Its points fill the defaults' pixels, so it is solved as an image: with the predicted uncertainty.
@@ -1171,14 +1170,11 @@ TEST(CalibrateIntrinsics, UnorganizedDepthImageCalibratesAsTheImage)
   }
   const std::string loose = writeUnorganized(organized, dir.file("zed_rays_loose.pcd"));
   const RunResult a = calibrateCloud(organized), b = calibrateCloud(loose);
-  expectGoodRun(a, 1, multiTruth(), 3.0, 0.2);
-  expectGoodRun(b, 1, multiTruth(), 3.0, 0.2);
+  Json ja, jb;
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(a, "fitted", ja));
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(b, "fitted", jb));
   expectSamePose(a, b);
-  Json jb;
-  ASSERT_TRUE(parseJsonObject(b.out, jb));
   const Json& k = intrinsicsOf(jb);
-  ASSERT_TRUE(k.has("source")) << b;
-  EXPECT_EQ(k.get("source")->text, "fitted");
   EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.01);
   ASSERT_TRUE(k.has("placed_on_pixels")) << b;
   EXPECT_TRUE(jb.has("uncertainty")) << b;
@@ -1191,12 +1187,9 @@ TEST(CalibrateIntrinsics, UnorganizedCloudOfAWiderCameraGetsACameraOfItsOwnSpaci
   TempDir dir;
   const std::string pcd = writeUnorganized(writeZedCloud(dir), dir.file("zed_loose.pcd"));
   const RunResult r = calibrateCloud(pcd);
-  expectGoodRun(r, 1, multiTruth(), 3.0, 0.2);
   Json j;
-  ASSERT_TRUE(parseJsonObject(r.out, j));
+  ASSERT_NO_FATAL_FAILURE(expectGoodRunWithIntrinsics(r, "covering", j));
   const Json& k = intrinsicsOf(j);
-  ASSERT_TRUE(k.has("source")) << r;
-  EXPECT_EQ(k.get("source")->text, "covering") << r;
   EXPECT_NEAR(k.get("fx")->number, zedIntrinsics().fx, 0.1 * zedIntrinsics().fx) << r;
   EXPECT_TRUE(k.has("placed_on_pixels")) << r;
   EXPECT_TRUE(j.has("uncertainty")) << r;
