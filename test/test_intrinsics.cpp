@@ -575,7 +575,9 @@ TEST(IntrinsicsResolver, AnUnorganizedCloudOfAnotherCameraGetsACameraOfItsOwnSpa
   EXPECT_EQ(r.source, vsc::IntrinsicsSource::CoveringPoints);
   EXPECT_EQ(vsc::intrinsicsSourceName(r.source), "covering");
   EXPECT_TRUE(contains(r.summary(), "spacing")) << r.summary();
-  EXPECT_NEAR(r.intrinsics.fx, zed.fx, 0.1 * zed.fx) << r.summary();
+  // Pixels of the points' spacing, or up to a third larger where jittered rays would leave too many holes.
+  EXPECT_GT(r.intrinsics.fx, 0.65 * zed.fx) << r.summary();
+  EXPECT_LT(r.intrinsics.fx, 1.1 * zed.fx) << r.summary();
   EXPECT_EQ(vsc::fractionOutsideView(r.intrinsics, *loose), 0.0);
   ASSERT_TRUE(r.image) << r.summary();
   const vsc::PointsAsImage placement = vsc::imageOfPoints(r.intrinsics, *loose);
@@ -774,6 +776,18 @@ TEST(IntrinsicsResolver, UnorganizedCloudsComeBackAsImagesOfTheirIntrinsics)
     std::string why;
     EXPECT_FALSE(vsc::usableAsImage(vsc::imageOfPoints(K, thinned), why));
     EXPECT_TRUE(contains(why, "neighbour")) << why;
+    // Every other column (as a voxel grid of about two pixels leaves a cloud): no point alone, but holes between
+    // them, where image normals and depth checks would find too few neighbours. Used as it is.
+    pcl::PointCloud<pcl::PointXYZ> columns_only;
+    for (int v = 0; v < K.height; ++v)
+      for (int u = 0; u < K.width; u += 2)
+        if (std::isfinite(organized->at(u, v).z))
+          columns_only.push_back(organized->at(u, v));
+    const vsc::PointsAsImage striped = vsc::imageOfPoints(K, columns_only);
+    EXPECT_LT(striped.alone, striped.placed / 100);
+    EXPECT_FALSE(vsc::usableAsImage(striped, why));
+    EXPECT_TRUE(contains(why, "holes")) << why;
+    EXPECT_FALSE(resolver.resolve(columns_only, "cloud 'striped.pcd'").image);
     // Two views merged into one cloud share pixels: used as it is.
     pcl::PointCloud<pcl::PointXYZ> merged = *unorganized(*organized);
     merged += *unorganized(*depthImageCloud(K, 9));

@@ -489,8 +489,13 @@ PointsAsImage imageOfPoints(const CameraIntrinsics& K, const pcl::PointCloud<pcl
   };
   for (int v = 0; v < H; ++v)
     for (int u = 0; u < W; ++u)
-      if (taken(u, v) && !taken(u - 1, v) && !taken(u + 1, v) && !taken(u, v - 1) && !taken(u, v + 1))
+    {
+      const bool across = taken(u - 1, v) && taken(u + 1, v), down = taken(u, v - 1) && taken(u, v + 1);
+      if (!taken(u, v))
+        out.holes += across || down;
+      else if (!taken(u - 1, v) && !taken(u + 1, v) && !taken(u, v - 1) && !taken(u, v + 1))
         ++out.alone;
+    }
   return out;
 }
 
@@ -506,6 +511,9 @@ bool usableAsImage(const PointsAsImage& placement, std::string& why)
   else if (placement.alone > kMaxAloneFraction * placement.placed)
     std::snprintf(buf, sizeof(buf), "%.0f %% of the points have no neighbour on the pixels around theirs (at most %.0f %%)",
                   100.0 * placement.alone / placement.placed, 100.0 * kMaxAloneFraction);
+  else if (placement.holes > kMaxHoleFraction * placement.placed)
+    std::snprintf(buf, sizeof(buf), "the image has holes between its points at %.0f %% as many pixels as it has points "
+                  "(at most %.0f %%)", 100.0 * placement.holes / placement.placed, 100.0 * kMaxHoleFraction);
   else
     return true;
   why = buf;
@@ -785,22 +793,33 @@ IntrinsicsFit intrinsicsCoveringPoints(const pcl::PointCloud<pcl::PointXYZ>& clo
     around(i, radius, [&](double) { ++count; });
     focal.push_back(std::sqrt(static_cast<double>(count + 1) / (M_PI * radius * radius)));
   }
-  CameraIntrinsics K;
-  K.fx = K.fy = upperMedian(focal);
-  K.cx = -a0 * K.fx + 1.0;
-  K.cy = -b0 * K.fy + 1.0;
-  K.width = static_cast<int>(std::ceil((a1 - a0) * K.fx)) + 3;
-  K.height = static_cast<int>(std::ceil((b1 - b0) * K.fy)) + 3;
-  try
+  // Pixels of that size, or up to a third larger where jittered rays would leave too many holes (usableAsImage): a
+  // larger pixel takes more of them at once.
+  const double density_focal = upperMedian(focal);
+  for (const double scale : {1.0, 0.9, 0.8, 0.7})
   {
-    checkIntrinsics(K, "the points' camera");
+    CameraIntrinsics K;
+    K.fx = K.fy = scale * density_focal;
+    K.cx = -a0 * K.fx + 1.0;
+    K.cy = -b0 * K.fy + 1.0;
+    K.width = static_cast<int>(std::ceil((a1 - a0) * K.fx)) + 3;
+    K.height = static_cast<int>(std::ceil((b1 - b0) * K.fy)) + 3;
+    try
+    {
+      checkIntrinsics(K, "the points' camera");
+    }
+    catch (const InputError& e)
+    {
+      fit.reason = e.what();
+      return fit;
+    }
+    std::string why;
+    const bool usable = usableAsImage(imageOfPoints(K, cloud), why);
+    if (scale == 1.0 || usable)
+      fit.intrinsics = K;
+    if (usable)
+      break;
   }
-  catch (const InputError& e)
-  {
-    fit.reason = e.what();
-    return fit;
-  }
-  fit.intrinsics = K;
   fit.ok = true;
   return fit;
 }

@@ -111,6 +111,7 @@ struct PointsAsImage
   std::size_t collided = 0;  ///< points whose pixel a nearer point took
   std::size_t outside = 0;   ///< points behind the camera or outside its image
   std::size_t alone = 0;     ///< placed points without a placed 4-neighbour (a sparse or thinned cloud)
+  std::size_t holes = 0;     ///< empty pixels between two placed ones, left and right or above and below
 };
 
 /// Places each usable point of `cloud` on the pixel it projects to with `intrinsics` (rounded); of two on one pixel
@@ -120,13 +121,15 @@ PointsAsImage imageOfPoints(const CameraIntrinsics& intrinsics, const pcl::Point
 
 /// From these fractions of its points on, an unorganized cloud is not used as an image: more collided points than
 /// the camera has pixels for (two views merged lose about half, a cloud twice as fine three quarters; rays jittered by a
-/// third of a pixel lose about 15 %, and 25 % on a camera of their own spacing), or more placed points without a
-/// neighbour (a thinned cloud, whose image would be mostly holes).
+/// third of a pixel lose about 15 %, and 25 % on a camera of their own spacing), more placed points without a neighbour,
+/// or more holes between them than that fraction of the placed points (a thinned or voxel-filtered cloud, whose image
+/// normals and depth checks would find too few neighbours; jittered rays leave about 19 %).
 constexpr double kMaxCollidedFraction = 0.4;
 constexpr double kMaxAloneFraction = 0.2;
+constexpr double kMaxHoleFraction = 0.25;
 
-/// Whether `placement` may stand for its cloud: at most kMaxCollidedFraction collided and kMaxAloneFraction alone,
-/// at least 100 placed. Otherwise false with `why` saying which.
+/// Whether `placement` may stand for its cloud: at most kMaxCollidedFraction collided, kMaxAloneFraction alone and
+/// kMaxHoleFraction holes, at least 100 placed. Otherwise false with `why` saying which.
 bool usableAsImage(const PointsAsImage& placement, std::string& why);
 
 /// The pixel grid that the rays of an unorganized cloud made from a depth image lie on: such a cloud's x/z takes
@@ -137,7 +140,8 @@ bool usableAsImage(const PointsAsImage& placement, std::string& why);
 IntrinsicsFit intrinsicsFromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud);
 
 /// For an unorganized cloud of a camera whose pixels are not known (its rays lie on no grid): a pinhole camera whose
-/// pixels are the spacing of the points' neighbouring rays (the median over a sample) and whose image holds every
+/// pixels are the spacing of the points' neighbouring rays (from their density, the median over a sample), or up to a
+/// third larger where the points would not fill an image of that spacing (usableAsImage), and whose image holds every
 /// point. Not ok for fewer than 100 points in front of the camera, or points too sparse to tell a spacing.
 IntrinsicsFit intrinsicsCoveringPoints(const pcl::PointCloud<pcl::PointXYZ>& cloud);
 
