@@ -888,8 +888,9 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       const std::string what = "the intrinsics of " + (*given)->origin + " and " + cloud_name;
       checkIntrinsicsMatchCloud((*given)->intrinsics, cloud, what);
       ResolvedIntrinsics out = **given;
-      if (cloud.height > 1 && medianReprojectionPx(out.intrinsics, cloud) > kMaxReprojectionPx &&
-          (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
+      const bool organized = cloud.height > 1;
+      const bool off_pixels = organized && medianReprojectionPx(out.intrinsics, cloud) > kMaxReprojectionPx;
+      if (off_pixels && (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
           fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideViewFraction)
       {
         // Its pixels are no pinhole camera's, and its points lie within the view: lens distortion. Found once for
@@ -898,11 +899,13 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
         out.image_undistorts = out.image != nullptr;
         lens_distortion_ = lens_distortion_ || out.image_undistorts;
       }
-      if (!out.image)
+      // An organized cloud on its own pixels passes; the check says why another does not, or looks at an
+      // unorganized cloud's view.
+      if (!out.image && (off_pixels || !organized))
         checkIntrinsicsProjectCloud(out.intrinsics, cloud, what,
                                     given == &nominal_ ? "Leave them out to have them fitted from the organized cloud."
                                                        : kOtherStreamAdvice);
-      if (cloud.height <= 1)
+      if (!organized)
         out.image = imageIfUsable(out.intrinsics, cloud);
       return out;
     }
