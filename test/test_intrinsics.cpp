@@ -741,6 +741,22 @@ TEST(RayGrid, ThePixelGridGrowsToHoldEveryCloudOfTheCamera)
       if (u < 100 || u > 600)
         left_only.at(u, v).z = std::numeric_limits<float>::quiet_NaN();
   expectWindowOf(*again.image, left_only, 100, 0);
+
+  // Both views of one run at once: each placed on the grown grid, whichever comes first.
+  std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> views = {left, right};
+  const vsc::ResolvedIntrinsics both_views =
+      vsc::IntrinsicsResolver().resolveViews(views, {"cloud 'left.pcd'", "cloud 'right.pcd'"});
+  EXPECT_TRUE(vsc::sameIntrinsics(both_views.intrinsics, *both));
+  for (const auto& view : views)
+  {
+    EXPECT_EQ(view->width, 801u);
+    EXPECT_EQ(view->height, static_cast<std::uint32_t>(K.height));
+  }
+  expectWindowOf(*views[0], left_only, 100, 0);
+  // Views of two cameras (a grid, and jittered rays of a camera of their own spacing) are no views of one camera.
+  views = {left, unorganized(*render(K, true))};
+  EXPECT_INPUT_ERROR(vsc::IntrinsicsResolver().resolveViews(views, {"cloud 'left.pcd'", "cloud 'jittered.pcd'"}),
+                     "images of one camera", "left.pcd", "camera_info");
 }
 
 TEST(IntrinsicsResolver, UnorganizedCloudsComeBackAsImagesOfTheirIntrinsics)

@@ -960,6 +960,31 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
   return out;
 }
 
+ResolvedIntrinsics IntrinsicsResolver::resolveViews(std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr>& clouds,
+                                                    const std::vector<std::string>& names)
+{
+  const std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given = clouds;
+  ResolvedIntrinsics first;
+  bool one_camera = false;
+  for (int pass = 0; pass < 2 && !one_camera; ++pass)
+  {
+    one_camera = true;
+    for (std::size_t f = 0; f < given.size(); ++f)
+    {
+      checkSameCameraSize(*given[0], names[0], *given[f], names[f]);
+      const ResolvedIntrinsics r = resolve(*given[f], names[f]);
+      clouds[f] = r.image ? r.image : given[f];
+      if (f == 0)
+        first = r;
+      one_camera = one_camera && sameIntrinsics(r.intrinsics, first.intrinsics);
+    }
+  }
+  if (!one_camera)
+    throw InputError("the views do not come out as images of one camera (" + first.summary() + " for " + names[0] +
+                     "); give the camera's camera_info");
+  return first;
+}
+
 std::optional<ResolvedIntrinsics> IntrinsicsResolver::fromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud,
                                                                    const std::string& cloud_name)
 {

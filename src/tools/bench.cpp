@@ -607,8 +607,9 @@ int main(int argc, char** argv)
     vsc::CalibrationFrame frame{sim_frame.cloud, joints};
     if (unorganized)
     {
-      vsc::IntrinsicsResolver resolver;
-      const vsc::CameraIntrinsics K = vsc::tools::resolveAsUnorganized(resolver, frame.cloud).intrinsics;
+      std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> clouds{frame.cloud};
+      const vsc::CameraIntrinsics K = vsc::tools::resolveAsUnorganized(clouds);
+      frame.cloud = clouds[0];
       for (auto& c : calibrators)
         c.second->setIntrinsics(K);
     }
@@ -691,10 +692,10 @@ int main(int argc, char** argv)
     auto t0 = Clock::now();
     const vsc::sim::RealisticFrame rendered = world->render(scene, joints, T_true, seed + 5000 + static_cast<unsigned>(trial));
     render_ms.push_back(msSince(t0));
-    vsc::CalibrationFrame frame{rendered.cloud, joints};  // the nominal joints, not the world's
-    vsc::IntrinsicsResolver resolver;
-    const vsc::CameraIntrinsics K = unorganized ? vsc::tools::resolveAsUnorganized(resolver, frame.cloud).intrinsics
+    std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> clouds{rendered.cloud};
+    const vsc::CameraIntrinsics K = unorganized ? vsc::tools::resolveAsUnorganized(clouds)
                                                 : intrinsicsFromCloud(*rendered.cloud, fit_failures);
+    const vsc::CalibrationFrame frame{clouds[0], joints};  // the nominal joints, not the world's
     std::map<std::string, std::unique_ptr<vsc::Calibrator>> fitted;
     for (const auto& p : pipelines)
       fitted[p.first].reset(new vsc::Calibrator(model, p.second, K));
@@ -745,19 +746,12 @@ int main(int argc, char** argv)
     vsc::CameraIntrinsics K = intrinsicsFromCloud(*frames.front().cloud, fit_failures);
     if (unorganized)
     {
-      // One camera: resolved in turn, then placed again on the camera the last one left (as calibrate does).
-      vsc::IntrinsicsResolver resolver;
-      std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given;
+      std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> clouds;
       for (const auto& frame : frames)
-        given.push_back(frame.cloud);
-      for (int pass = 0; pass < 2; ++pass)
-        for (std::size_t f = 0; f < frames.size(); ++f)
-        {
-          frames[f].cloud = given[f];
-          const vsc::CameraIntrinsics Kf = vsc::tools::resolveAsUnorganized(resolver, frames[f].cloud).intrinsics;
-          if (f == 0)
-            K = Kf;
-        }
+        clouds.push_back(frame.cloud);
+      K = vsc::tools::resolveAsUnorganized(clouds);
+      for (std::size_t f = 0; f < frames.size(); ++f)
+        frames[f].cloud = clouds[f];
     }
     vsc::Calibrator calibrator(model, pipelines.at("default"), K);
     const Eigen::Isometry3d T_guess = perturb(T_true, multi_level.distance_m, multi_level.angle_rad, rng_multi);

@@ -132,20 +132,25 @@ inline CameraIntrinsics intrinsicsFromCloud(const pcl::PointCloud<pcl::PointXYZ>
   return CameraIntrinsics{};
 }
 
-/// A cloud as calibrate takes an unorganized cloud without camera_info (bench --unorganized): its usable points,
-/// unorganized, resolved by `resolver` into intrinsics and, where the points fill one, an image of them (`cloud` is then
-/// that image, else the unorganized cloud).
-inline ResolvedIntrinsics resolveAsUnorganized(IntrinsicsResolver& resolver, pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud)
+/// The views of one camera as calibrate takes unorganized clouds without camera_info (bench --unorganized): each cloud's
+/// usable points, unorganized, resolved together (IntrinsicsResolver::resolveViews); each of `clouds` becomes its image
+/// where the points fill one, else the unorganized cloud. Returns the intrinsics.
+inline CameraIntrinsics resolveAsUnorganized(std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr>& clouds)
 {
-  pcl::PointCloud<pcl::PointXYZ>::Ptr loose(new pcl::PointCloud<pcl::PointXYZ>);
-  for (const auto& p : *cloud)
-    if (usablePoint(p))
-      loose->push_back(p);
-  loose->width = static_cast<std::uint32_t>(loose->size());
-  loose->height = 1;
-  const ResolvedIntrinsics r = resolver.resolve(*loose, "the unorganized cloud");
-  cloud = r.image ? r.image : loose;
-  return r;
+  std::vector<std::string> names;
+  for (auto& cloud : clouds)
+  {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr loose(new pcl::PointCloud<pcl::PointXYZ>);
+    for (const auto& p : *cloud)
+      if (usablePoint(p))
+        loose->push_back(p);
+    loose->width = static_cast<std::uint32_t>(loose->size());
+    loose->height = 1;
+    cloud = loose;
+    names.push_back("unorganized cloud " + std::to_string(names.size()));
+  }
+  IntrinsicsResolver resolver;
+  return resolver.resolveViews(clouds, names).intrinsics;
 }
 
 /// Results of one pipeline at one level. Accepted: reported converged. Wrongly accepted: converged, yet

@@ -337,43 +337,25 @@ int main(int argc, char** argv)
       resolver.setCameraInfo(vsc::loadCameraInfoYaml(args.camera_info), "camera_info '" + args.camera_info + "'");
     else if (bag.camera_info)
       resolver.setCameraInfo(*bag.camera_info, bag.camera_info_origin);
-    // Unorganized clouds come back as images of the intrinsics. A pixel grid found from the clouds' rays grows to
-    // hold each later cloud's points, so a second pass then places every cloud on the grown one.
-    std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> given_clouds;
+    // Unorganized clouds (and clouds with lens distortion) come back as images of the intrinsics.
+    std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> clouds;
     for (const auto& frame : frames)
-      given_clouds.push_back(frame.cloud);
-    bool one_camera = false;
-    for (int pass = 0; pass < 2 && !one_camera; ++pass)
+      clouds.push_back(frame.cloud);
+    try
     {
-      one_camera = true;
-      for (std::size_t f = 0; f < frames.size(); ++f)
-      {
-        const std::string& name = frame_names[f];
-        vsc::checkSameCameraSize(*given_clouds[0], frame_names[0], *given_clouds[f], name);
-        vsc::ResolvedIntrinsics r;
-        try
-        {
-          r = resolver.resolve(*given_clouds[f], name);
-        }
-        catch (const vsc::InputError& e)
-        {
-          // Where the message asks for the camera's camera_info, say how to give it.
-          const std::string message = e.what(), ask = "camera_info";
-          if (!args.camera_info.empty() || message.size() < ask.size() ||
-              message.compare(message.size() - ask.size(), ask.size(), ask) != 0)
-            throw;
-          throw vsc::InputError(message + " (--camera-info CAMERA.yaml)");
-        }
-        if (r.image)
-          frames[f].cloud = r.image;
-        if (f == 0)
-          intrinsics = r;
-        one_camera = one_camera && vsc::sameIntrinsics(r.intrinsics, intrinsics.intrinsics);
-      }
+      intrinsics = resolver.resolveViews(clouds, frame_names);
     }
-    if (!one_camera)
-      throw vsc::InputError("the views do not come out as images of one camera (" + intrinsics.summary() +
-                            " for " + frame_names[0] + "); give the camera's camera_info (--camera-info CAMERA.yaml)");
+    catch (const vsc::InputError& e)
+    {
+      // Where the message asks for the camera's camera_info, say how to give it.
+      const std::string message = e.what(), ask = "camera_info";
+      if (!args.camera_info.empty() || message.size() < ask.size() ||
+          message.compare(message.size() - ask.size(), ask.size(), ask) != 0)
+        throw;
+      throw vsc::InputError(message + " (--camera-info CAMERA.yaml)");
+    }
+    for (std::size_t f = 0; f < frames.size(); ++f)
+      frames[f].cloud = clouds[f];
     std::cerr << "calibrate: intrinsics " << intrinsics.summary() << "\n";
     if (intrinsics.source == vsc::IntrinsicsSource::FittedFromCloud ||
         intrinsics.source == vsc::IntrinsicsSource::FittedFromRays ||

@@ -12,6 +12,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace virtual_sensor_calibration
 {
@@ -201,6 +202,13 @@ public:
   /// project the organized cloud to its pixels (checkIntrinsicsProjectCloud) and it carries no lens distortion; naming
   /// the cloud when a fit fails, or when more than 1 % of an unorganized cloud's points lie behind the camera.
   ResolvedIntrinsics resolve(const pcl::PointCloud<pcl::PointXYZ>& cloud, const std::string& cloud_name);
+
+  /// The views of one camera: each of `clouds` resolved in turn (and replaced by its image where it comes back as one),
+  /// all the same size (checkSameCameraSize). Where a later view grew the pixel grid or the camera of the points'
+  /// spacing, a second pass places every view on the grown one. Returns the first view's intrinsics; throws InputError
+  /// naming the views (`names`) when they still do not come out as images of one camera.
+  ResolvedIntrinsics resolveViews(std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr>& clouds,
+                                  const std::vector<std::string>& names);
 
 private:
   std::optional<ResolvedIntrinsics> fromRayGrid(const pcl::PointCloud<pcl::PointXYZ>& cloud,
