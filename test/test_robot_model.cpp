@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -867,6 +869,28 @@ TEST(MeshUris, PackageBesideTheUrdfFileOutsideAWorkspace)
   // A URDF given as a string (robot_description) has no file to look beside.
   EXPECT_INPUT_ERROR(RobotModel::fromUrdfString(oneMeshRobot("package://vsc_beside_pkg/meshes/tet.stl")),
                      "package://vsc_beside_pkg/meshes/tet.stl", "'part'");
+}
+
+TEST(MeshUris, ASymbolicLinkToAUrdfFindsTheMeshesBesideItsTarget)
+{
+  TempDir dir;
+  ScopedRosPackagePath env(dir.file("empty_path"));
+  // A description as a simulator ships it: a relative path and a package:// URI whose package is a directory beside
+  // the URDF (pybullet_data's panda.urdf names "package://meshes/...").
+  writeFile(dir.file("descriptions/arm/arm.urdf"), oneMeshRobot("meshes/tet.stl"));
+  writeFile(dir.file("descriptions/arm/beside.urdf"), oneMeshRobot("package://meshes/tet.stl"));
+  writeFile(dir.file("descriptions/arm/meshes/tet.stl"), tetStl(2.0f));
+  writeFile(dir.file("work/keep"), "");
+  ASSERT_EQ(symlink(dir.file("descriptions/arm/arm.urdf").c_str(), dir.file("work/robot.urdf").c_str()), 0);
+  ASSERT_EQ(symlink(dir.file("descriptions/arm/beside.urdf").c_str(), dir.file("work/beside.urdf").c_str()), 0);
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("work/robot.urdf")), 2.0);
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("work/beside.urdf")), 2.0);
+  // Beside the link comes first.
+  writeFile(dir.file("work/meshes/tet.stl"), tetStl(3.0f));
+  expectTetOnPart(*RobotModel::fromUrdfFile(dir.file("work/robot.urdf")), 3.0);
+  // A copy of the file is not a link: only its own directory counts.
+  writeFile(dir.file("copy/robot.urdf"), oneMeshRobot("meshes/tet.stl"));
+  EXPECT_INPUT_ERROR(RobotModel::fromUrdfFile(dir.file("copy/robot.urdf")), "meshes/tet.stl");
 }
 
 TEST(MeshUris, FileUriAbsoluteAndRelativePaths)

@@ -199,9 +199,19 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfFile(const std::string& path, co
   ss << in.rdbuf();
   if (ss.str().empty())
     throw InputError("URDF file '" + path + "': is empty");
+  std::vector<std::string> dirs{dirName(path)};
+  struct stat st;
+  if (lstat(path.c_str(), &st) == 0 && S_ISLNK(st.st_mode))
+    if (char* real = realpath(path.c_str(), nullptr))
+    {
+      const std::string target_dir = dirName(real);
+      std::free(real);
+      if (target_dir != dirs.front())
+        dirs.push_back(target_dir);
+    }
   try
   {
-    return fromUrdfString(ss.str(), options, dirName(path));
+    return fromUrdf(ss.str(), options, dirs);
   }
   catch (const InputError& e)
   {
@@ -239,6 +249,12 @@ void checkNotXacro(const std::string& xml)
 
 std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_xml, const RobotModelOptions& options,
                                                        const std::string& urdf_dir)
+{
+  return fromUrdf(urdf_xml, options, {urdf_dir});
+}
+
+std::shared_ptr<RobotModel> RobotModel::fromUrdf(const std::string& urdf_xml, const RobotModelOptions& options,
+                                                 const std::vector<std::string>& urdf_dirs)
 {
   checkNotXacro(urdf_xml);
   const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(urdf_xml);
@@ -402,7 +418,9 @@ std::shared_ptr<RobotModel> RobotModel::fromUrdfString(const std::string& urdf_x
         case urdf::Geometry::MESH:
         {
           const auto& m = static_cast<const urdf::Mesh&>(g);
-          const std::string path = resolveUri(m.filename, urdf_dir, options);
+          std::string path;
+          for (std::size_t d = 0; d < urdf_dirs.size() && path.empty(); ++d)
+            path = resolveUri(m.filename, urdf_dirs[d], options);
           try
           {
             if (path.empty())

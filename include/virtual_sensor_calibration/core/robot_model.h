@@ -93,6 +93,8 @@ public:
   /// `urdf_dir` anchors relative mesh paths. Throws InputError on invalid URDF or missing meshes.
   static std::shared_ptr<RobotModel> fromUrdfString(const std::string& urdf_xml, const RobotModelOptions& options = {},
                                                     const std::string& urdf_dir = "");
+  /// A URDF file's meshes are looked for beside the path given and, where that is a symbolic link, beside the file
+  /// it links to.
   static std::shared_ptr<RobotModel> fromUrdfFile(const std::string& path, const RobotModelOptions& options = {});
 
   const std::string& name() const { return name_; }
@@ -130,6 +132,9 @@ public:
 
 private:
   RobotModel() = default;
+  /// Each mesh is resolved against the first of `urdf_dirs` that holds it.
+  static std::shared_ptr<RobotModel> fromUrdf(const std::string& urdf_xml, const RobotModelOptions& options,
+                                              const std::vector<std::string>& urdf_dirs);
 
   enum class JointType
   {
