@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <numeric>
+#include <random>
 #include <thread>
 
 namespace vsc = virtual_sensor_calibration;
@@ -110,6 +111,35 @@ TEST(Calibration, PredictsItsUncertaintyAndRejectsAPoseTheViewsDoNotPinDown)
   EXPECT_TRUE(one.consistent);
   EXPECT_NE(rejected.reason.find("predicted uncertainty"), std::string::npos) << rejected.reason;
   EXPECT_LT(errorMm(rejected.T_base_camera, one.T_base_camera), 0.5) << "the gate judges the pose, it does not move it";
+}
+
+TEST(Calibration, ANoisierSensorsDepthsStillAgreeWithTheRobotAtTheRightPose)
+{
+  // The stored frame with the depth noise of a sensor four times noisier than a Kinect V2 (a structured-light or
+  // stereo camera at 1-2 m): 0.8 mm + 1.2 mm z^2, about 4 mm here. The right pose must still be found to agree with
+  // the depth image (0.95 of the robot's pixels). Judged by the nearest return of each block of pixels, a third of
+  // them came out more than 2 cm in front of the model (0.67); farther away, or noisier, more than half, and the gate
+  // then sent the search on to its start hypotheses.
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::CalibrationFrame noisy = frame("multi_0");
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(*noisy.cloud));
+  std::mt19937 rng(11);
+  std::normal_distribution<float> gauss(0.0f, 1.0f);
+  for (auto& p : *cloud)
+    if (std::isfinite(p.z))
+    {
+      const float factor = 1.0f + gauss(rng) * (0.0008f + 0.0012f * p.z * p.z) / p.z;
+      p.x *= factor;
+      p.y *= factor;
+      p.z *= factor;
+    }
+  noisy.cloud = cloud;
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  const Eigen::Isometry3d guess = offset(T_true, {1, -0.5, 0.3}, 0.02, {0.2, 1, -0.3}, 2.0 * vsc::kDegToRad);
+  const vsc::CalibrationResult r = calibrator.calibrate({noisy}, guess);
+  EXPECT_LT(errorMm(r.T_base_camera, T_true), 5.0);
+  EXPECT_GT(r.depth_match_ratio, 0.8) << r.reason;
+  EXPECT_EQ(r.hypotheses, 1) << r.reason;  // the first solve only
 }
 
 TEST(Calibration, PaperPipelineConvergesOnAnEasyCase)

@@ -40,16 +40,29 @@ std::vector<float> realDepthImage(const pcl::PointCloud<pcl::PointXYZ>& cloud, c
   return depth;
 }
 
-// The real cloud as a low-resolution depth image (K_low, a scaled() camera of K), the nearest return per pixel. A
-// cloud that is an image of K is read only where asked: a low pixel is the minimum over the block of the cloud's
-// pixels that it covers (the pixel a point of an image lies on is the one it projects to). Any other cloud is
-// projected whole at once. at() may be called from several threads at once: a pixel that two of them read at the same
-// time is read twice, to the same value.
+// How a low-resolution pixel sums up the real returns it covers.
+enum class BlockDepth
+{
+  Nearest,  ///< the nearest return: what occludes the robot there, for the search
+  Median    ///< the median return: the surface's depth at the block's centre, unmoved by noise and flying pixels
+};
+
+// The real cloud as a low-resolution depth image (K_low, a scaled() camera of K), one depth per pixel. A cloud that
+// is an image of K is read only where asked: a low pixel sums up the block of the cloud's pixels that it covers (the
+// pixel a point of an image lies on is the one it projects to) by `block`. Any other cloud is projected whole at
+// once, the nearest return per pixel. at() may be called from several threads at once: a pixel that two of them read
+// at the same time is read twice, to the same value.
+//
+// The nearest return of a block is its surface's nearest point less about two sigmas of the sensor's noise (the
+// minimum of some 40 draws): on a slanted link 2 m away, seen by a sensor of 5 mm noise there, 2-3 cm in front of the
+// block's centre. The agreement of a result therefore takes the median.
 class RealDepth
 {
 public:
-  RealDepth(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, const CameraIntrinsics& K_low)
+  RealDepth(const pcl::PointCloud<pcl::PointXYZ>& cloud, const CameraIntrinsics& K, const CameraIntrinsics& K_low,
+            BlockDepth block = BlockDepth::Nearest)
     : cloud_(cloud)
+    , block_(block)
     , width_(static_cast<std::size_t>(K_low.width))
     , size_(width_ * static_cast<std::size_t>(K_low.height))
     , depth_(new std::atomic<float>[size_])
@@ -85,13 +98,25 @@ public:
       return d;
     const std::size_t u = k % width_, v = k / width_;
     d = std::numeric_limits<float>::infinity();
+    thread_local std::vector<float> returns;
+    returns.clear();
     for (int y = first_v_[v]; y < first_v_[v + 1]; ++y)
       for (int x = first_u_[u]; x < first_u_[u + 1]; ++x)
       {
         const float z = cloud_[static_cast<std::size_t>(y) * cloud_.width + x].z;
-        if (z > 0.0f && z < d)
+        if (!(z > 0.0f) || !std::isfinite(z))
+          continue;
+        if (block_ == BlockDepth::Median)
+          returns.push_back(z);
+        else if (z < d)
           d = z;
       }
+    if (!returns.empty())
+    {
+      auto mid = returns.begin() + static_cast<std::ptrdiff_t>(returns.size() / 2);
+      std::nth_element(returns.begin(), mid, returns.end());
+      d = *mid;
+    }
     depth_[k].store(d, std::memory_order_relaxed);
     return d;
   }
@@ -99,6 +124,7 @@ public:
 private:
   static constexpr float kNotRead = -1.0f;
   const pcl::PointCloud<pcl::PointXYZ>& cloud_;
+  BlockDepth block_;
   std::size_t width_, size_;
   std::unique_ptr<std::atomic<float>[]> depth_;  ///< kNotRead until read
   std::vector<int> first_u_, first_v_;  ///< per low column / row: its first full one; one more entry, the end
@@ -143,7 +169,8 @@ void addAgreement(const TriangleScene& scene, const RealDepth& real, const Camer
 }
 
 // The depth images and robot scenes of all frames at a reduced resolution (pixels of `pixel_rad`), and how a pose
-// agrees with them.
+// agrees with them. `interior_only` is the check of a result: the model's interior pixels against the real blocks'
+// median depths; the search compares every pixel with the nearest returns.
 class DepthScorer
 {
 public:
@@ -158,7 +185,7 @@ public:
     real_.reserve(frames.size());
     for (std::size_t f = 0; f < frames.size(); ++f)
     {
-      real_.emplace_back(*frames[f].cloud, intrinsics, K_);
+      real_.emplace_back(*frames[f].cloud, intrinsics, K_, interior_only ? BlockDepth::Median : BlockDepth::Nearest);
       scenes_[f].addRobot(model, posed[f], MeshDetail::Coarse);
     }
   }
