@@ -1,0 +1,230 @@
+#!/usr/bin/env python3
+"""Frames of robots this package did not describe, rendered by a renderer this package did not write.
+
+The robots are the URDFs that ship with pybullet (Franka Panda, KUKA LBR iiwa, UFactory xArm6), placed by
+pybullet's own kinematics and rasterized by its TinyRenderer, with a floor and clutter from pybullet_data.
+Each frame is a directory in the layout `calibrate` and `bench --real` read:
+
+    frame_K/cloud.pcd         organized cloud in the camera's optical frame, metres, NaN where nothing was hit
+    frame_K/joints.yaml       name / position of the robot's moving joints
+    frame_K/robot_mask.png    255 where the robot is (for scoring only)
+    frame_K/truth.yaml        the true pose of the optical frame in the robot's root link
+    camera_info.yaml          the camera's intrinsics
+    robot.urdf                the robot description, next to its meshes (a link into pybullet_data)
+
+Run it through scripts/independent_frames.sh, which installs pybullet in a virtual environment first.
+"""
+import argparse
+import math
+import os
+import struct
+import zlib
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+ROBOTS = {
+    # name: (URDF inside pybullet_data, height of the point the camera looks at, m)
+    "panda": ("franka_panda/panda.urdf", 0.45),
+    "iiwa": ("kuka_iiwa/model.urdf", 0.55),
+    "xarm6": ("xarm/xarm6_robot.urdf", 0.35),
+}
+
+CAMERAS = {
+    # name: (width, height, fx, fy, cx, cy) in the ROS convention (the centre of pixel u is at u)
+    "realsense_640": (640, 480, 615.2, 615.6, 322.4, 236.9),
+    "azure_nfov": (640, 576, 504.1, 504.3, 321.7, 330.2),
+    "realsense_1280": (1280, 720, 912.8, 913.1, 644.3, 361.7),
+}
+
+NEAR_M, FAR_M = 0.2, 6.0
+
+
+def projection(W, H, fx, fy, cx, cy):
+    """OpenGL projection of a pinhole camera whose pixel u has its centre at u (column-major, as pybullet wants).
+
+    TinyRenderer samples a pixel at its corner in window coordinates, not at its centre: measured with edges
+    placed at tenths of a pixel, pixel (u, v) of its image sees the ray of (u - 0.5, v + 0.5) under the usual
+    OpenGL projection. The principal point is moved by those halves, so that pixel (u, v) sees the ray of (u, v)."""
+    n, f = NEAR_M, FAR_M
+    cx, cy = cx - 0.5, cy + 0.5
+    P = np.zeros((4, 4))
+    P[0, 0] = 2 * fx / W
+    P[0, 2] = 1 - (2 * cx + 1) / W
+    P[1, 1] = 2 * fy / H
+    P[1, 2] = (2 * cy + 1) / H - 1
+    P[2, 2] = -(f + n) / (f - n)
+    P[2, 3] = -2 * f * n / (f - n)
+    P[3, 2] = -1
+    return P.T.reshape(-1).tolist()
+
+
+def look_at(eye, target):
+    """T_world_optical of a camera at eye looking at target, its image's rows horizontal."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+def view_matrix(T_world_optical):
+    """pybullet's view matrix (world to OpenGL eye: x right, y up, z back), column-major."""
+    T_optical_gl = np.diag([1.0, -1.0, -1.0, 1.0])
+    V = np.linalg.inv(T_world_optical @ T_optical_gl)
+    return V.T.reshape(-1).tolist()
+
+
+def render(W, H, K, T_world_optical):
+    fx, fy, cx, cy = K
+    _, _, _, depth, seg = p.getCameraImage(W, H, view_matrix(T_world_optical), projection(W, H, fx, fy, cx, cy),
+                                           renderer=p.ER_TINY_RENDERER)
+    d = np.asarray(depth, dtype=np.float64).reshape(H, W)
+    seg = np.asarray(seg).reshape(H, W)
+    z = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * d)
+    z[d >= 1.0 - 1e-7] = np.nan
+    return z, seg
+
+
+def cloud_of(z, K):
+    fx, fy, cx, cy = K
+    H, W = z.shape
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    return np.dstack(((u - cx) / fx * z, (v - cy) / fy * z, z)).astype(np.float32)
+
+
+def add_sensor_effects(z, rng):
+    """A time-of-flight-like sensor: depth noise growing with range, 1 mm steps, and flying pixels at depth edges
+    (a pixel next to a step of more than 3 cm takes a depth between the two sides, half of the time)."""
+    z = z.copy()
+    valid = np.isfinite(z)
+    noise = rng.normal(0.0, 1.0, z.shape) * (0.0008 + 0.0012 * np.nan_to_num(z) ** 2)
+    z[valid] += noise[valid]
+    near = np.where(valid, z, np.inf)
+    far = np.where(valid, z, -np.inf)
+    lo = near.copy()
+    hi = far.copy()
+    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        lo = np.minimum(lo, np.roll(np.roll(near, dv, 0), du, 1))
+        hi = np.maximum(hi, np.roll(np.roll(far, dv, 0), du, 1))
+    edge = valid & np.isfinite(lo) & np.isfinite(hi) & (hi - lo > 0.03) & (rng.random(z.shape) < 0.5)
+    t = rng.random(z.shape)
+    z[edge] = lo[edge] + t[edge] * (hi[edge] - lo[edge])
+    return np.round(z * 1000.0) / 1000.0
+
+
+def write_pcd(path, xyz):
+    H, W, _ = xyz.shape
+    data = xyz.reshape(-1, 3).astype("<f4").tobytes()
+    header = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+              f"WIDTH {W}\nHEIGHT {H}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {W * H}\nDATA binary\n")
+    with open(path, "wb") as f:
+        f.write(header.encode())
+        f.write(data)
+
+
+def write_png_gray(path, img):
+    H, W = img.shape
+    raw = b"".join(b"\x00" + img[r].astype(np.uint8).tobytes() for r in range(H))
+
+    def chunk(tag, body):
+        return struct.pack(">I", len(body)) + tag + body + struct.pack(">I", zlib.crc32(tag + body) & 0xFFFFFFFF)
+
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", W, H, 8, 0, 0, 0, 0)) +
+                chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+def quaternion_xyzw(R):
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    return [x, y, z, w]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robot", choices=sorted(ROBOTS), required=True)
+    ap.add_argument("--camera", choices=sorted(CAMERAS), default="realsense_640")
+    ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--fixed-camera", action="store_true", help="one camera for all frames (else one per frame)")
+    ap.add_argument("--clean", action="store_true", help="no sensor effects, the render as it is")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+
+    rng = np.random.default_rng(args.seed)
+    data = pybullet_data.getDataPath()
+    urdf_rel, look_height_m = ROBOTS[args.robot]
+    W, H, fx, fy, cx, cy = CAMERAS[args.camera]
+    K = (fx, fy, cx, cy)
+    os.makedirs(args.out, exist_ok=True)
+    link = os.path.join(args.out, "robot.urdf")
+    if not os.path.lexists(link):
+        os.symlink(os.path.join(data, urdf_rel), link)
+    with open(os.path.join(args.out, "camera_info.yaml"), "w") as f:
+        f.write(f"image_width: {W}\nimage_height: {H}\ncamera_name: {args.camera}\ncamera_matrix:\n  rows: 3\n"
+                f"  cols: 3\n  data: [{fx}, 0, {cx}, 0, {fy}, {cy}, 0, 0, 1]\ndistortion_model: plumb_bob\n"
+                f"distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n")
+
+    p.connect(p.DIRECT)
+    p.setAdditionalSearchPath(data)
+    robot = p.loadURDF(os.path.join(data, urdf_rel), useFixedBase=True)
+    p.loadURDF("plane.urdf")
+    joints = []
+    for j in range(p.getNumJoints(robot)):
+        info = p.getJointInfo(robot, j)
+        if info[2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC):
+            lo, hi = info[8], info[9]
+            if not hi > lo:
+                lo, hi = -math.pi, math.pi
+            joints.append((j, info[1].decode(), lo, hi))
+    clutter = []
+    for name, scale in (("cube_small.urdf", 2.0), ("duck_vhacd.urdf", 1.5), ("teddy_vhacd.urdf", 1.5),
+                        ("sphere_small.urdf", 2.0), ("cube.urdf", 0.15)):
+        clutter.append(p.loadURDF(name, useFixedBase=True, globalScaling=scale))
+
+    T_world_optical = None
+    for k in range(args.frames):
+        # Joints away from their limits; clutter about the base, some of it touching.
+        q = [lo + (hi - lo) * (0.15 + 0.7 * rng.random()) for (_, _, lo, hi) in joints]
+        for (j, _, _, _), qj in zip(joints, q):
+            p.resetJointState(robot, j, qj)
+        for body in clutter:
+            r, a = 0.25 + 0.6 * rng.random(), 2 * math.pi * rng.random()
+            p.resetBasePositionAndOrientation(body, [r * math.cos(a), r * math.sin(a), 0.06],
+                                              p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
+        if T_world_optical is None or not args.fixed_camera:
+            dist = 1.0 + 1.2 * rng.random()
+            az = math.radians(-70 + 140 * rng.random())
+            el = math.radians(10 + 30 * rng.random())
+            target = np.array([0.0, 0.0, look_height_m]) + rng.normal(0, 0.05, 3)
+            eye = target + dist * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            T_world_optical = look_at(eye, target)
+        z, seg = render(W, H, K, T_world_optical)
+        robot_px = (seg & ((1 << 24) - 1)) == robot
+        if not args.clean:
+            z = add_sensor_effects(z, rng)
+        d = os.path.join(args.out, f"frame_{k}")
+        os.makedirs(d, exist_ok=True)
+        write_pcd(os.path.join(d, "cloud.pcd"), cloud_of(z, K))
+        write_png_gray(os.path.join(d, "robot_mask.png"), np.where(robot_px, 255, 0))
+        with open(os.path.join(d, "joints.yaml"), "w") as f:
+            f.write("name: [" + ", ".join(n for (_, n, _, _) in joints) + "]\n")
+            f.write("position: [" + ", ".join(f"{qj:.9f}" for qj in q) + "]\n")
+        # The robot's base is at the world's origin, unturned: the world is the root link's frame.
+        t = T_world_optical[:3, 3]
+        with open(os.path.join(d, "truth.yaml"), "w") as f:
+            f.write(f"translation: [{t[0]:.9f}, {t[1]:.9f}, {t[2]:.9f}]\n")
+            f.write("rotation_xyzw: [" + ", ".join(f"{c:.12f}" for c in quaternion_xyzw(T_world_optical[:3, :3])) +
+                    "]\n")
+        print(f"{d}: {int(robot_px.sum())} robot pixels, {int(np.isfinite(z).sum())} with depth")
+
+
+if __name__ == "__main__":
+    main()
