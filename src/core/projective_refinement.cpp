@@ -32,6 +32,7 @@ struct Pair
   long group;  ///< the link, over all frames: its mesh error and its joints' encoder errors are the same in each
   double depth_m, incidence;  ///< along the ray; |cos| of the angle between the ray and the normal
   double scale_m;  ///< the robust scale of pairs like this one
+  long frame;  ///< the frame the pixel is of
 };
 
 // The scale of the residuals is taken from the residuals themselves, per class of pair: the noise of every depth
@@ -332,7 +333,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   // Per pair: its weight and weighted residual; the pairs of non-zero weight, and those of each group.
   std::vector<double> weight, weighted_residual;
   std::vector<std::size_t> weighted;
-  std::map<long, std::vector<std::size_t>> by_group;
+  std::map<long, std::vector<std::size_t>> by_group, by_frame;
   // Whether anything beyond the pose is asked for; the unknowns that the data are summed for: the pose alone where
   // nothing else is asked for, all of them otherwise.
   const bool any_gated = N > kExtra && (prior.tail(N - kExtra).array() < kHeld).any();
@@ -444,7 +445,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const double incidence = std::abs(n.dot(R * ray.normalized()));
             const int link = scenes[f].tag[tri];
             Eigen::Map<VecX> row(&rows_f[pairs_f.size() * static_cast<std::size_t>(N)], N);
-            pairs_f.push_back({source, target, n, n.dot(source - target), link, zr, incidence, 0.0});
+            pairs_f.push_back(
+                {source, target, n, n.dot(source - target), link, zr, incidence, 0.0, static_cast<long>(f)});
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
             row(kDepthScale) = n.dot(R * p_raw);
@@ -656,6 +658,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   //   the pixels' own scatter, as if independent.
   // - A delete-one-group jackknife, the groups being the links (over all frames): model error (a link's mesh, its
   //   joints' encoders) moves a whole link's pixels together, in every frame alike, which no per-pixel figure sees.
+  // - With three frames or more, a delete-one-frame jackknife: an error of the robot's kinematics (an encoder offset
+  //   held at 0) puts the robot somewhere else in each pose, and the frames then disagree about the camera. On frames
+  //   of a robot with the right shape and encoder offsets of 0.1-0.3 deg, five frames solved together were 7 mm off
+  //   with a link jackknife of 1 mm.
   out.centre_base = Eigen::Vector3d::Zero();
   for (const auto& q : pairs)
     out.centre_base += q.target;
@@ -670,6 +676,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   std::vector<double> squared_residual(pairs.size());  // w^2 r^2, the weights of B
   weighted.clear();
   by_group.clear();
+  by_frame.clear();
   for (std::size_t i = 0; i < pairs.size(); ++i)
   {
     const Pair& q = pairs[i];
@@ -682,6 +689,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     rowOf(i).head<3>() = (q.target - out.centre_base).cross(q.normal);
     weighted.push_back(i);
     by_group[q.group].push_back(i);
+    by_frame[q.frame].push_back(i);
     out.robot_points_base.push_back(q.target);
   }
   addNormalEquations(rows, N, used, weighted, weight, weighted_residual, A, g);
@@ -689,12 +697,18 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   addNormalEquations(rows, N, used, weighted, squared_residual, weighted_residual, B, unused);
   fillUpper(A);
   fillUpper(B);
-  for (const auto& grp : by_group)
-  {
-    auto& sums = groups.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-    addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
-    fillUpper(sums.first);
-  }
+  auto sumGroups = [&](const std::map<long, std::vector<std::size_t>>& members, Groups& sums_of) {
+    for (const auto& grp : members)
+    {
+      auto& sums = sums_of.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+      addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
+      fillUpper(sums.first);
+    }
+  };
+  sumGroups(by_group, groups);
+  Groups frame_groups;
+  if (by_frame.size() >= 3)
+    sumGroups(by_frame, frame_groups);
   VecX lambda = VecX::Zero(N);
   for (int k = kExtra; k < N; ++k)
     lambda(k) = priorWeight(k) * inflation(k);
@@ -710,8 +724,13 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   {
     const MatX M_inv = ldlt.solve(MatX::Identity(N, N));
     const MatX sandwich = M_inv * B * M_inv;
-    const MatX jackknife = jackknifeCovariance(M, g, prior_pull, groups);
-    covariance = jackknife.topLeftCorner<6, 6>().trace() > sandwich.topLeftCorner<6, 6>().trace() ? jackknife : sandwich;
+    covariance = sandwich;
+    for (const Groups* grouping : {&groups, &frame_groups})
+    {
+      const MatX jackknife = jackknifeCovariance(M, g, prior_pull, *grouping);
+      if (jackknife.topLeftCorner<6, 6>().trace() > covariance.topLeftCorner<6, 6>().trace())
+        covariance = jackknife;
+    }
     out.covariance = covariance.topLeftCorner<6, 6>();
     out.covariance_valid = out.covariance.allFinite();
   }
