@@ -340,6 +340,15 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   const int used = any_gated ? N : kExtra;
   MatX A(N, N), B(N, N);
   VecX g(N);
+  // The normal equations of each group of pairs (by link, by frame), for the jackknives.
+  auto sumGroups = [&](const std::map<long, std::vector<std::size_t>>& members, Groups& sums_of) {
+    for (const auto& grp : members)
+    {
+      auto& sums = sums_of.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
+      addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
+      fillUpper(sums.first);
+    }
+  };
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   MatX data_cov = MatX::Zero(N, N);  // the inverse information of the data alone (the unknowns held at 0 pinned)
   VecX inflation = VecX::Ones(N);  // per unknown: its variance with the links counted / its pixels' variance
@@ -491,11 +500,12 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       A.setZero();
       B.setZero();
       g.setZero();
-      Groups iteration_groups;
+      Groups iteration_groups, iteration_frames;
       weight.resize(pairs.size());
       weighted_residual.resize(pairs.size());
       weighted.clear();
       by_group.clear();
+      by_frame.clear();
       for (std::size_t i = 0; i < pairs.size(); ++i)
       {
         const Pair& q = pairs[i];
@@ -506,16 +516,16 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
           continue;
         weighted.push_back(i);
         if (any_gated)
+        {
           by_group[q.group].push_back(i);
+          by_frame[q.frame].push_back(i);
+        }
       }
       addNormalEquations(rows, N, used, weighted, weight, weighted_residual, A, g);
       fillUpper(A);
-      for (const auto& grp : by_group)
-      {
-        auto& sums = iteration_groups.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-        addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
-        fillUpper(sums.first);
-      }
+      sumGroups(by_group, iteration_groups);
+      if (by_frame.size() >= 3)
+        sumGroups(by_frame, iteration_frames);
       // An unknown is estimated only where the frames tell it much better than its prior: its data-only sigma,
       // marginal over everything else, is below half the prior's. The pixels are not independent, and model error
       // (a link's mesh, its joints' encoders) moves a whole link's pixels alike: the sigma is the pixels' (the
@@ -533,6 +543,9 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
           data(k, k) += gated(k) ? 1e-12 * (1.0 + data(k, k)) : kHeld;
         const Eigen::LDLT<MatX> ldlt(data);
         data_cov = ldlt.solve(MatX::Identity(N, N));
+        // With three frames or more, each unknown's spread with one frame left out: an offset that only some views'
+        // artefacts make (flying pixels at one pose's self-occlusions) is not what the others tell.
+        const MatX frames_jack = jackknifeCovariance(data, g, VecX::Zero(N), iteration_frames);
         // The ratio, of the pose alone (the other unknowns held): with one link left out and the joint offsets free,
         // a joint's offset and the camera's turn about its axis can become one.
         MatX pose_only = A;
@@ -564,6 +577,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const MatX jack_k = jackknifeCovariance(A_k, g_k, VecX::Zero(A_k.rows()), groups_k);
             var = std::max(var, jack_k(6, 6));
           }
+          if (gated(k) && k != kDepthOffset && k != kDepthScale)
+            var = std::max(var, frames_jack(k, k));
           data_sigma(k) = var > 0.0 && std::isfinite(var) ? std::sqrt(var) : 1e9;
           inflation(k) = k >= kExtra && data_cov(k, k) > 0.0 ? std::max(1.0, var / data_cov(k, k)) : 1.0;
         }
@@ -697,14 +712,6 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   addNormalEquations(rows, N, used, weighted, squared_residual, weighted_residual, B, unused);
   fillUpper(A);
   fillUpper(B);
-  auto sumGroups = [&](const std::map<long, std::vector<std::size_t>>& members, Groups& sums_of) {
-    for (const auto& grp : members)
-    {
-      auto& sums = sums_of.emplace(grp.first, std::make_pair(MatX::Zero(N, N), VecX::Zero(N))).first->second;
-      addNormalEquations(rows, N, used, grp.second, weight, weighted_residual, sums.first, sums.second);
-      fillUpper(sums.first);
-    }
-  };
   sumGroups(by_group, groups);
   Groups frame_groups;
   if (by_frame.size() >= 3)
