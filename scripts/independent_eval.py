@@ -66,6 +66,38 @@ def errors(t, q, t_est, q_est):
     return dt * 1000.0, math.degrees(2 * math.acos(min(1.0, dot)))
 
 
+def read_mismatch(path):
+    """mismatch.yaml of independent_frames.py: depth_offset_m, depth_scale, joint_offsets_rad: {joint: rad}."""
+    out = {"joint_offsets_rad": {}}
+    section = None
+    with open(path) as f:
+        for line in f:
+            key, _, value = line.strip().partition(":")
+            if line.startswith("  ") and section:
+                out[section][key] = float(value)
+            elif value.strip():
+                out[key] = float(value)
+            else:
+                section = key
+    return out
+
+
+def correction_errors(truth, corrections):
+    """The errors of what calibrate estimated (a held one counts as 0)."""
+    errs = {}
+    if "depth_offset_m" in corrections:
+        errs["depth_offset_error_mm"] = abs(corrections["depth_offset_m"]["value"] - truth["depth_offset_m"]) * 1000
+    if "depth_scale" in corrections:
+        errs["depth_scale_error_pct"] = abs(corrections["depth_scale"]["value"] - truth["depth_scale"]) * 100
+    joints = corrections.get("joint_offsets_rad", {})
+    estimated = [abs(v["value"] - truth["joint_offsets_rad"].get(j, 0.0)) for j, v in joints.items() if v["estimated"]]
+    if joints:
+        errs["joint_offset_errors_deg"] = [math.degrees(e) for e in estimated]
+        errs["joints_estimated"] = len(estimated)
+        errs["joints"] = len(joints)
+    return errs
+
+
 def pct(values, p):
     s = sorted(values)
     return s[min(len(s) - 1, int(round(p / 100.0 * (len(s) - 1))))] if s else float("nan")
@@ -119,6 +151,8 @@ def main():
                 e_mm, e_deg = errors(t, q, out["translation"], out["rotation_xyzw"])
                 run = {"frame": fd, "exit": proc.returncode, "mm": e_mm, "deg": e_deg,
                        "ms": out["time_ms"]["total"], "reason": out.get("reason", "")}
+                if os.path.exists(os.path.join(d, "mismatch.yaml")) and "corrections" in out:
+                    run.update(correction_errors(read_mismatch(os.path.join(d, "mismatch.yaml")), out["corrections"]))
                 sigma_m = out.get("uncertainty", {}).get("translation_m")
                 if sigma_m:
                     run["actual_over_predicted"] = e_mm / 1000.0 / sigma_m
@@ -141,6 +175,16 @@ def main():
             "accepted_translation_mm_median": statistics.median([r["mm"] for r in accepted]) if accepted else None,
             "ms_median": statistics.median([r["ms"] for r in solved]) if solved else None,
         }
+        for key in ("depth_offset_error_mm", "depth_scale_error_pct"):
+            values = [r[key] for r in solved if key in r]
+            if values:
+                rows[level][key] = {"median": statistics.median(values), "p95": pct(values, 95)}
+        joint_errors = [e for r in solved for e in r.get("joint_offset_errors_deg", [])]
+        if any("joints" in r for r in solved):
+            rows[level]["joint_offset_error_deg"] = {
+                "median": statistics.median(joint_errors) if joint_errors else None, "p95": pct(joint_errors, 95),
+                "estimated": sum(r.get("joints_estimated", 0) for r in solved),
+                "of": sum(r.get("joints", 0) for r in solved)}
         ratios = [r["actual_over_predicted"] for r in solved if "actual_over_predicted" in r]
         rows[level]["actual_over_predicted"] = {"median": statistics.median(ratios) if ratios else None,
                                                 "p95": pct(ratios, 95)}
@@ -153,6 +197,18 @@ def main():
     print("| level | runs | success | accepted | wrongly accepted | position median / p95 (mm) | "
           "orientation median / p95 (deg) | actual / predicted (median, p95) | ms |")
     print("|---|---|---|---|---|---|---|---|---|")
+    for level, r in rows.items():
+        extra = []
+        if "depth_offset_error_mm" in r:
+            extra.append(f"depth offset error {r['depth_offset_error_mm']['median']:.2f} mm")
+        if "depth_scale_error_pct" in r:
+            extra.append(f"depth scale error {r['depth_scale_error_pct']['median']:.3f} %")
+        if "joint_offset_error_deg" in r:
+            j = r["joint_offset_error_deg"]
+            extra.append(f"joint offsets estimated {j['estimated']} of {j['of']}" +
+                         (f", error median {j['median']:.3f} deg, p95 {j['p95']:.3f}" if j["median"] is not None else ""))
+        if extra:
+            print(f"{level}: " + "; ".join(extra))
     for level, r in rows.items():
         print(f"| {level} | {r['runs']} ({r['input_errors']} exit 2) | {100 * r['success_rate']:.0f} % | "
               f"{100 * r['accepted_rate']:.0f} % | {100 * r['wrongly_accepted_rate']:.0f} % | "

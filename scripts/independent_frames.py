@@ -154,6 +154,14 @@ def main():
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--fixed-camera", action="store_true", help="one camera for all frames (else one per frame)")
     ap.add_argument("--clean", action="store_true", help="no sensor effects, the render as it is")
+    ap.add_argument("--distance", type=float, nargs=2, default=(1.0, 2.2), metavar=("MIN", "MAX"),
+                    help="camera distance from the point it looks at, m")
+    ap.add_argument("--azimuth", type=float, default=70.0, help="largest angle from the robot's front, deg")
+    ap.add_argument("--joint-offsets-deg", type=float, nargs=2, metavar=("MIN", "MAX"),
+                    help="encoder offsets: each moving joint's reported position is off from the rendered one by "
+                         "MIN-MAX deg, random sign, the same in every frame")
+    ap.add_argument("--depth-offset-mm", type=float, default=0.0, help="the sensor's depths are this much too far")
+    ap.add_argument("--depth-scale-error", type=float, default=0.0, help="... and this fraction too long")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
@@ -189,6 +197,20 @@ def main():
                         ("sphere_small.urdf", 2.0), ("cube.urdf", 0.15)):
         clutter.append(p.loadURDF(name, useFixedBase=True, globalScaling=scale))
 
+    # What the model gets wrong, the same in every frame. mismatch.yaml holds what calibrate's corrections should
+    # come out at: the reported joints plus joint_offsets_rad are the rendered ones, and depth_scale z + depth_offset_m
+    # is the true depth of a reported depth z.
+    offsets = [0.0] * len(joints)
+    if args.joint_offsets_deg:
+        lo_deg, hi_deg = args.joint_offsets_deg
+        offsets = [math.radians(lo_deg + (hi_deg - lo_deg) * rng.random()) * rng.choice([-1.0, 1.0])
+                   if p.getJointInfo(robot, j)[2] == p.JOINT_REVOLUTE else 0.0 for (j, _, _, _) in joints]
+    sensor_scale, sensor_offset_m = 1.0 + args.depth_scale_error, args.depth_offset_mm / 1000.0
+    if args.joint_offsets_deg or sensor_offset_m or args.depth_scale_error:
+        with open(os.path.join(args.out, "mismatch.yaml"), "w") as f:
+            f.write(f"depth_offset_m: {-sensor_offset_m / sensor_scale:.9f}\ndepth_scale: {1.0 / sensor_scale:.9f}\n")
+            f.write("joint_offsets_rad:\n" + "".join(f"  {n}: {o:.9f}\n" for (_, n, _, _), o in zip(joints, offsets)))
+
     T_world_optical = None
     for k in range(args.frames):
         # Joints away from their limits; clutter about the base, some of it touching.
@@ -200,14 +222,15 @@ def main():
             p.resetBasePositionAndOrientation(body, [r * math.cos(a), r * math.sin(a), 0.06],
                                               p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
         if T_world_optical is None or not args.fixed_camera:
-            dist = 1.0 + 1.2 * rng.random()
-            az = math.radians(-70 + 140 * rng.random())
+            dist = args.distance[0] + (args.distance[1] - args.distance[0]) * rng.random()
+            az = math.radians(args.azimuth * (2 * rng.random() - 1))
             el = math.radians(10 + 30 * rng.random())
             target = np.array([0.0, 0.0, look_height_m]) + rng.normal(0, 0.05, 3)
             eye = target + dist * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
             T_world_optical = look_at(eye, target)
         z, seg = render(W, H, K, T_world_optical)
         robot_px = (seg & ((1 << 24) - 1)) == robot
+        z = z * sensor_scale + sensor_offset_m
         if not args.clean:
             z = add_sensor_effects(z, rng)
         d = os.path.join(args.out, f"frame_{k}")
@@ -216,7 +239,7 @@ def main():
         write_png_gray(os.path.join(d, "robot_mask.png"), np.where(robot_px, 255, 0))
         with open(os.path.join(d, "joints.yaml"), "w") as f:
             f.write("name: [" + ", ".join(n for (_, n, _, _) in joints) + "]\n")
-            f.write("position: [" + ", ".join(f"{qj:.9f}" for qj in q) + "]\n")
+            f.write("position: [" + ", ".join(f"{qj - o:.9f}" for qj, o in zip(q, offsets)) + "]\n")
         # The robot's base is at the world's origin, unturned: the world is the root link's frame.
         t = T_world_optical[:3, 3]
         with open(os.path.join(d, "truth.yaml"), "w") as f:
