@@ -134,7 +134,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("min_points", T::Int, "points", 10, 1e7, "quality gate: cropped real points needed per frame", quality.min_points));
   t.push_back(VSC_NUM("min_virtual_coverage", T::Double, "", 0, 1, "quality gate: fraction of the virtual scan matched by real points", quality.min_virtual_coverage));
   t.push_back(VSC_NUM("depth_tolerance_m", T::Double, "m", 0.001, 0.5, "quality gate: a real depth this close to the rendered model agrees", quality.depth_tolerance_m));
-  t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels (rendered at the result) whose real depth agrees within depth_tolerance_m", quality.min_depth_match));
+  t.push_back(VSC_NUM("min_depth_match", T::Double, "", 0, 1, "quality gate: fraction of the robot's pixels (rendered at the result) whose real depth, the median of the sensor's pixels each covers, agrees within depth_tolerance_m", quality.min_depth_match));
   t.push_back(VSC_NUM("max_see_through", T::Double, "", 0, 1, "quality gate: largest fraction of the robot's pixels where the camera sees through the model", quality.max_see_through));
   t.push_back(VSC_NUM("weak_observability_ratio", T::Double, "", 0, 1, "warn when the smallest / largest information eigenvalue is below this", quality.weak_observability_ratio));
   t.push_back(VSC_NUM("max_predicted_translation_m", T::Double, "m", 1e-6, 10, "quality gate: largest accepted predicted 1-sigma uncertainty of the camera centre (organized clouds)", quality.max_predicted_translation_m));
