@@ -97,7 +97,7 @@ def cloud_of(z, K):
     return np.dstack(((u - cx) / fx * z, (v - cy) / fy * z, z)).astype(np.float32)
 
 
-def add_sensor_effects(z, rng):
+def add_sensor_effects(z, rng, flying=True):
     """A time-of-flight-like sensor: depth noise growing with range, 1 mm steps, and flying pixels at depth edges
     (a pixel next to a step of more than 3 cm takes a depth between the two sides, half of the time)."""
     z = z.copy()
@@ -111,7 +111,7 @@ def add_sensor_effects(z, rng):
     for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
         lo = np.minimum(lo, np.roll(np.roll(near, dv, 0), du, 1))
         hi = np.maximum(hi, np.roll(np.roll(far, dv, 0), du, 1))
-    edge = valid & np.isfinite(lo) & np.isfinite(hi) & (hi - lo > 0.03) & (rng.random(z.shape) < 0.5)
+    edge = valid & np.isfinite(lo) & np.isfinite(hi) & (hi - lo > 0.03) & (rng.random(z.shape) < (0.5 if flying else 0.0))
     t = rng.random(z.shape)
     z[edge] = lo[edge] + t[edge] * (hi[edge] - lo[edge])
     return np.round(z * 1000.0) / 1000.0
@@ -154,6 +154,7 @@ def main():
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--fixed-camera", action="store_true", help="one camera for all frames (else one per frame)")
     ap.add_argument("--clean", action="store_true", help="no sensor effects, the render as it is")
+    ap.add_argument("--no-flying-pixels", action="store_true", help="the sensor's noise and steps, no flying pixels")
     ap.add_argument("--distance", type=float, nargs=2, default=(1.0, 2.2), metavar=("MIN", "MAX"),
                     help="camera distance from the point it looks at, m")
     ap.add_argument("--azimuth", type=float, default=70.0, help="largest angle from the robot's front, deg")
@@ -232,7 +233,7 @@ def main():
         robot_px = (seg & ((1 << 24) - 1)) == robot
         z = z * sensor_scale + sensor_offset_m
         if not args.clean:
-            z = add_sensor_effects(z, rng)
+            z = add_sensor_effects(z, rng, flying=not args.no_flying_pixels)
         d = os.path.join(args.out, f"frame_{k}")
         os.makedirs(d, exist_ok=True)
         write_pcd(os.path.join(d, "cloud.pcd"), cloud_of(z, K))
