@@ -543,8 +543,9 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
           data(k, k) += gated(k) ? 1e-12 * (1.0 + data(k, k)) : kHeld;
         const Eigen::LDLT<MatX> ldlt(data);
         data_cov = ldlt.solve(MatX::Identity(N, N));
-        // With three frames or more, each unknown's spread with one frame left out: an offset that only some views'
-        // artefacts make (flying pixels at one pose's self-occlusions) is not what the others tell.
+        // With three frames or more, each unknown's spread with one frame left out: a joint or time offset that one
+        // view's noise makes up is not what the others tell. (Not for the depth offset and scale, which their own
+        // jackknife over links covers: the frames' spread held true ones too.)
         const MatX frames_jack = jackknifeCovariance(data, g, VecX::Zero(N), iteration_frames);
         // The ratio, of the pose alone (the other unknowns held): with one link left out and the joint offsets free,
         // a joint's offset and the camera's turn about its axis can become one.
@@ -675,8 +676,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   //   joints' encoders) moves a whole link's pixels together, in every frame alike, which no per-pixel figure sees.
   // - With three frames or more, a delete-one-frame jackknife: an error of the robot's kinematics (an encoder offset
   //   held at 0) puts the robot somewhere else in each pose, and the frames then disagree about the camera. On frames
-  //   of a robot with the right shape and encoder offsets of 0.1-0.3 deg, five frames solved together were 7 mm off
-  //   with a link jackknife of 1 mm.
+  //   of a robot with the right shape and encoder offsets of 0.1-0.3 deg, five frames solved together were 7 mm off,
+  //   and the links' jackknife predicted about 1 mm.
   out.centre_base = Eigen::Vector3d::Zero();
   for (const auto& q : pairs)
     out.centre_base += q.target;
