@@ -155,6 +155,8 @@ def main():
     ap.add_argument("--fixed-camera", action="store_true", help="one camera for all frames (else one per frame)")
     ap.add_argument("--clean", action="store_true", help="no sensor effects, the render as it is")
     ap.add_argument("--no-flying-pixels", action="store_true", help="the sensor's noise and steps, no flying pixels")
+    ap.add_argument("--no-floor", action="store_true", help="no floor under the robot (the clutter floats)")
+    ap.add_argument("--noise-seed", type=int, help="draw the sensor's noise from this seed (the scene from --seed)")
     ap.add_argument("--distance", type=float, nargs=2, default=(1.0, 2.2), metavar=("MIN", "MAX"),
                     help="camera distance from the point it looks at, m")
     ap.add_argument("--azimuth", type=float, default=70.0, help="largest angle from the robot's front, deg")
@@ -168,6 +170,7 @@ def main():
     args = ap.parse_args()
 
     rng = np.random.default_rng(args.seed)
+    noise_rng = rng if args.noise_seed is None else np.random.default_rng(args.noise_seed)
     data = pybullet_data.getDataPath()
     urdf_rel, look_height_m = ROBOTS[args.robot]
     W, H, fx, fy, cx, cy = CAMERAS[args.camera]
@@ -184,7 +187,8 @@ def main():
     p.connect(p.DIRECT)
     p.setAdditionalSearchPath(data)
     robot = p.loadURDF(os.path.join(data, urdf_rel), useFixedBase=True)
-    p.loadURDF("plane.urdf")
+    if not args.no_floor:
+        p.loadURDF("plane.urdf")
     joints = []
     for j in range(p.getNumJoints(robot)):
         info = p.getJointInfo(robot, j)
@@ -233,7 +237,7 @@ def main():
         robot_px = (seg & ((1 << 24) - 1)) == robot
         z = z * sensor_scale + sensor_offset_m
         if not args.clean:
-            z = add_sensor_effects(z, rng, flying=not args.no_flying_pixels)
+            z = add_sensor_effects(z, noise_rng, flying=not args.no_flying_pixels)
         d = os.path.join(args.out, f"frame_{k}")
         os.makedirs(d, exist_ok=True)
         write_pcd(os.path.join(d, "cloud.pcd"), cloud_of(z, K))
