@@ -1565,6 +1565,24 @@ TEST(Bench, MismatchTrialsGiveTheDesignKeys)
   EXPECT_TRUE(contains(bad.err, "'gain'")) << bad;
 }
 
+// Where only the mismatch is wrong (a depth offset and scale, encoder offsets), the estimation recovers the depth
+// scale and brings the camera in. The depth scale's regressor was the measured depth, which carries the noise that is
+// in the residual too: that biased the scale, and these three groups came out at 0.13 % and 1.73 mm.
+TEST(Bench, MismatchTrialsRecoverTheDepthScaleWhereOnlyTheMismatchIsWrong)
+{
+  const RunResult r =
+      run(kBench, {"--suite", "mismatch", "--groups", "3", "--json", "--realistic-off",
+                   "detail,cable,tool,second_robot,base_clutter,flying,multipath,intrinsics"}, 300.0);
+  ASSERT_EQ(r.code, 0) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  const Json* m = j.get("mismatch");
+  ASSERT_TRUE(m && m->has("depth_scale_error") && m->has("on")) << r.out;
+  EXPECT_LT(m->get("depth_scale_error")->get("median")->number, 0.0006) << r.out;
+  EXPECT_LT(m->get("on")->get("translation_mm")->get("median")->number, 1.5) << r.out;
+  EXPECT_GT(m->get("off")->get("translation_mm")->get("median")->number, 3.0) << "the mismatch must matter";
+}
+
 TEST(Bench, PlotScriptRejectsInputWithoutSuites)
 {
   TempDir dir;
