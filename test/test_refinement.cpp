@@ -341,13 +341,15 @@ TEST(ProjectiveRefinement, FramesThatDisagreeAboutTheCameraWidenItsPredictedUnce
   // the views' disagreement shows it. The prediction must show it: the views spread by 0.33 deg (1-sigma), so their
   // mean is uncertain by about 0.2 deg. It predicts 0.14 deg; without a delete-one-frame jackknife, 0.06 deg.
   const Eigen::Isometry3d T_true = truth();
-  std::vector<vsc::CalibrationFrame> frames;
-  std::vector<vsc::PosedRobot> posed;
+  std::vector<vsc::CalibrationFrame> frames, agreeing;
+  std::vector<vsc::PosedRobot> posed, agreeing_posed;
   const double reported_off_deg[] = {0.0, 0.4, -0.4};
   int k = 0;
   for (const char* stem : {"multi_0", "multi_1", "multi_2"})
   {
-    frames.push_back(frame(stem));
+    agreeing.push_back(frame(stem));
+    agreeing_posed.push_back(sia5()->forwardKinematics(agreeing.back().joints));
+    frames.push_back(agreeing.back());
     frames.back().joints["joint_s"] += reported_off_deg[k++] * vsc::kDegToRad;
     posed.push_back(sia5()->forwardKinematics(frames.back().joints));
   }
@@ -357,13 +359,6 @@ TEST(ProjectiveRefinement, FramesThatDisagreeAboutTheCameraWidenItsPredictedUnce
   EXPECT_GT(sigma_deg, 0.1);
   EXPECT_LT(sigma_deg, 1.0);
   // The views agreeing, the same frames predict far less (0.016 deg).
-  std::vector<vsc::CalibrationFrame> agreeing;
-  std::vector<vsc::PosedRobot> agreeing_posed;
-  for (const char* stem : {"multi_0", "multi_1", "multi_2"})
-  {
-    agreeing.push_back(frame(stem));
-    agreeing_posed.push_back(sia5()->forwardKinematics(agreeing.back().joints));
-  }
   const vsc::ProjectiveOutcome right = vsc::refineProjective(*sia5(), agreeing_posed, agreeing, {}, T_true, {}, {});
   ASSERT_TRUE(right.ok && right.covariance_valid);
   EXPECT_LT(std::sqrt(right.covariance.topLeftCorner<3, 3>().trace()) / vsc::kDegToRad, 0.2 * sigma_deg);
