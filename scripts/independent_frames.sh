@@ -6,7 +6,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 venv=${VSC_INDEPENDENT_VENV:-$here/.catkin_ws/independent_venv}
 if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import pybullet, numpy' 2>/dev/null; then
-  command -v python3 >/dev/null || { echo "independent_frames: python3 is needed" >&2; exit 1; }
+  [ -x /usr/bin/python3 ] || { echo "independent_frames: /usr/bin/python3 is needed" >&2; exit 1; }
   /usr/bin/python3 -m venv "$venv" 2>/dev/null || {
     apt-get install -y python3-venv >/dev/null && /usr/bin/python3 -m venv "$venv"; }
   "$venv/bin/pip" install -q "numpy>=2" "pybullet==3.2.7"

@@ -457,10 +457,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             pairs_f.push_back(
                 {source, target, n, n.dot(source - target), link, zr, incidence, 0.0, static_cast<long>(f)});
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
-            // The depth scale's row takes the model's depth along the ray where the point's own is exact: the
-            // measured depth carries the pixel's noise, which is in the residual too, and that regressor biased the
-            // scale by about -(noise / spread of the robot's depths)^2 (-0.1 % at 3.5 mm of noise over 10 cm; the
-            // depth offset took the opposite, +1.7 mm at 1.6 m) with nothing wrong.
+            // The depth scale's row takes the model's depth along the ray, not the measured one that the exact
+            // derivative has: the measured depth carries the pixel's noise, which is in the residual too, and as the
+            // regressor it biased the scale by about -(noise / spread of the robot's depths)^2 (-0.1 % at 3.5 mm of
+            // noise over 10 cm; the depth offset took the opposite, +1.7 mm at 1.6 m) with nothing wrong.
             row(kDepthOffset) = n.dot(R * (p_raw / p_raw.z()));
             row(kDepthScale) = n.dot(R * ray) * zr;
             for (std::size_t j = 0; j < axes[f].size(); ++j)
