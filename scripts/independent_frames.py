@@ -17,6 +17,7 @@ Run it through scripts/independent_frames.sh, which installs pybullet in a virtu
 import argparse
 import math
 import os
+import re
 import struct
 import zlib
 
@@ -25,10 +26,12 @@ import pybullet as p
 import pybullet_data
 
 ROBOTS = {
-    # name: (URDF inside pybullet_data, height of the point the camera looks at, m)
-    "panda": ("franka_panda/panda.urdf", 0.45),
-    "iiwa": ("kuka_iiwa/model.urdf", 0.55),
-    "xarm6": ("xarm/xarm6_robot.urdf", 0.35),
+    # name: (URDF inside pybullet_data, height of the point the camera looks at, m, the world's URDF if it differs)
+    "panda": ("franka_panda/panda.urdf", 0.45, None),
+    "iiwa": ("kuka_iiwa/model.urdf", 0.55, None),
+    "xarm6": ("xarm/xarm6_robot.urdf", 0.35, None),
+    # The world's arm carries a gripper that the model given to the calibration lacks.
+    "xarm6_gripper": ("xarm/xarm6_robot.urdf", 0.35, "xarm/xarm6_with_gripper.urdf"),
 }
 
 CAMERAS = {
@@ -36,6 +39,8 @@ CAMERAS = {
     "realsense_640": (640, 480, 615.2, 615.6, 322.4, 236.9),
     "azure_nfov": (640, 576, 504.1, 504.3, 321.7, 330.2),
     "realsense_1280": (1280, 720, 912.8, 913.1, 644.3, 361.7),
+    "kinect2_sd": (512, 424, 365.5, 365.5, 254.9, 205.4),
+    "zed_540": (960, 540, 534.6, 534.6, 478.1, 261.0),
 }
 
 NEAR_M, FAR_M = 0.2, 6.0
@@ -117,6 +122,52 @@ def add_sensor_effects(z, rng, flying=True):
     return np.round(z * 1000.0) / 1000.0
 
 
+def box_blur(a, r):
+    """Mean over a (2r+1) x (2r+1) window, edges clamped."""
+    for axis in (0, 1):
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (r + 1, r)
+        c = np.cumsum(np.pad(a, pad, mode="edge"), axis=axis)
+        n = a.shape[axis]
+        a = (np.take(c, np.arange(2 * r + 1, 2 * r + 1 + n), axis=axis) -
+             np.take(c, np.arange(0, n), axis=axis)) / (2 * r + 1)
+    return a
+
+
+def add_stereo_effects(z, K, rng, baseline_m):
+    """An active-stereo-like sensor (the left camera's depth): disparity noise that is spatially correlated
+    (0.07 px over a matching window, 0.02 px per pixel), so the depth noise grows with the square of the range;
+    foreground fattening at depth edges (the matching window carries the nearer side out by a few pixels);
+    no depth where the right camera cannot see (the band left of every nearer object); holes in blobs."""
+    fx = K[0]
+    H, W = z.shape
+    valid = np.isfinite(z)
+    zf = np.where(valid, z, np.inf)
+    r_fat = max(1, int(round(W / 400)))
+    near = zf.copy()
+    for dv in range(-r_fat, r_fat + 1):
+        for du in range(-r_fat, r_fat + 1):
+            near = np.minimum(near, np.roll(np.roll(zf, dv, 0), du, 1))
+    fat = np.isfinite(near) & (zf - near > 0.03) & (rng.random(z.shape) < 0.7)
+    z = np.where(fat, near, z)
+    valid = np.isfinite(z)
+    disparity = np.where(valid, fx * baseline_m / np.where(valid, z, 1.0), 0.0)
+    # A background pixel is hidden from the right camera when a pixel right of it lands at or left of it there.
+    u = np.arange(W)[None, :].astype(np.float64)
+    u_right = u - disparity
+    seen_min = np.minimum.accumulate(u_right[:, ::-1], axis=1)[:, ::-1]
+    seen_min = np.concatenate([seen_min[:, 1:], np.full((H, 1), np.inf)], axis=1)
+    occluded = valid & (seen_min < u_right - 0.5)
+    field = box_blur(rng.normal(0.0, 1.0, z.shape), max(2, W // 160))
+    field /= field.std()
+    noise_px = 0.07 * field + 0.02 * rng.normal(0.0, 1.0, z.shape)
+    holes = box_blur(rng.normal(0.0, 1.0, z.shape), max(3, W // 80))
+    holes = holes > np.quantile(holes, 0.97)
+    out = np.where(valid, fx * baseline_m / np.maximum(disparity + noise_px, 1e-6), np.nan)
+    out[occluded | holes | (out > 4.0)] = np.nan
+    return out
+
+
 def write_pcd(path, xyz):
     H, W, _ = xyz.shape
     data = xyz.reshape(-1, 3).astype("<f4").tobytes()
@@ -155,11 +206,21 @@ def main():
     ap.add_argument("--fixed-camera", action="store_true", help="one camera for all frames (else one per frame)")
     ap.add_argument("--clean", action="store_true", help="no sensor effects, the render as it is")
     ap.add_argument("--no-flying-pixels", action="store_true", help="the sensor's noise and steps, no flying pixels")
+    ap.add_argument("--sensor", choices=("tof", "stereo"), default="tof",
+                    help="tof: noise, 1 mm steps and flying pixels; stereo: correlated disparity noise, edge "
+                         "fattening, occlusion bands and holes")
+    ap.add_argument("--baseline-m", type=float, default=0.05, help="the stereo sensor's baseline")
+    ap.add_argument("--second-robot", action="store_true",
+                    help="another arm of the same kind 1.0-1.5 m to the side, in its own random pose (clutter)")
     ap.add_argument("--no-floor", action="store_true", help="no floor under the robot (the clutter floats)")
     ap.add_argument("--noise-seed", type=int, help="draw the sensor's noise from this seed (the scene from --seed)")
     ap.add_argument("--distance", type=float, nargs=2, default=(1.0, 2.2), metavar=("MIN", "MAX"),
                     help="camera distance from the point it looks at, m")
     ap.add_argument("--azimuth", type=float, default=70.0, help="largest angle from the robot's front, deg")
+    ap.add_argument("--elevation", type=float, nargs=2, default=(10.0, 40.0), metavar=("MIN", "MAX"),
+                    help="the camera's angle above the horizontal, seen from the point it looks at, deg (at most 85)")
+    ap.add_argument("--roll", type=float, default=0.0,
+                    help="largest turn of the camera about its optical axis, deg (else its rows stay horizontal)")
     ap.add_argument("--joint-offsets-deg", type=float, nargs=2, metavar=("MIN", "MAX"),
                     help="encoder offsets: each moving joint's reported position is off from the rendered one by "
                          "MIN-MAX deg, random sign, the same in every frame")
@@ -168,11 +229,13 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
+    if not -85.0 <= args.elevation[0] <= args.elevation[1] <= 85.0:
+        ap.error("--elevation: MIN <= MAX, both within +-85 deg")
 
     rng = np.random.default_rng(args.seed)
     noise_rng = rng if args.noise_seed is None else np.random.default_rng(args.noise_seed)
     data = pybullet_data.getDataPath()
-    urdf_rel, look_height_m = ROBOTS[args.robot]
+    urdf_rel, look_height_m, world_urdf_rel = ROBOTS[args.robot]
     W, H, fx, fy, cx, cy = CAMERAS[args.camera]
     K = (fx, fy, cx, cy)
     os.makedirs(args.out, exist_ok=True)
@@ -186,17 +249,27 @@ def main():
 
     p.connect(p.DIRECT)
     p.setAdditionalSearchPath(data)
-    robot = p.loadURDF(os.path.join(data, urdf_rel), useFixedBase=True)
+    robot = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True)
     if not args.no_floor:
         p.loadURDF("plane.urdf")
-    joints = []
-    for j in range(p.getNumJoints(robot)):
-        info = p.getJointInfo(robot, j)
-        if info[2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC):
-            lo, hi = info[8], info[9]
-            if not hi > lo:
-                lo, hi = -math.pi, math.pi
-            joints.append((j, info[1].decode(), lo, hi))
+    with open(os.path.join(data, urdf_rel)) as f:
+        model_joints = set(re.findall(r'<joint\s+name\s*=\s*"([^"]+)"', f.read()))
+
+    def moving_joints(body):
+        out = []
+        for j in range(p.getNumJoints(body)):
+            info = p.getJointInfo(body, j)
+            if info[2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC):
+                lo, hi = info[8], info[9]
+                if not hi > lo:
+                    lo, hi = -math.pi, math.pi
+                out.append((j, info[1].decode(), lo, hi))
+        return out
+
+    # The world's joints that the model lacks (a gripper's) move too, but are not reported.
+    joints = [jt for jt in moving_joints(robot) if jt[1] in model_joints]
+    extra_joints = [jt for jt in moving_joints(robot) if jt[1] not in model_joints]
+    other = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True) if args.second_robot else None
     clutter = []
     for name, scale in (("cube_small.urdf", 2.0), ("duck_vhacd.urdf", 1.5), ("teddy_vhacd.urdf", 1.5),
                         ("sphere_small.urdf", 2.0), ("cube.urdf", 0.15)):
@@ -218,25 +291,48 @@ def main():
 
     T_world_optical = None
     for k in range(args.frames):
-        # Joints away from their limits; clutter about the base, some of it touching.
-        q = [lo + (hi - lo) * (0.15 + 0.7 * rng.random()) for (_, _, lo, hi) in joints]
-        for (j, _, _, _), qj in zip(joints, q):
-            p.resetJointState(robot, j, qj)
-        for body in clutter:
-            r, a = 0.25 + 0.6 * rng.random(), 2 * math.pi * rng.random()
-            p.resetBasePositionAndOrientation(body, [r * math.cos(a), r * math.sin(a), 0.06],
-                                              p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
-        if T_world_optical is None or not args.fixed_camera:
-            dist = args.distance[0] + (args.distance[1] - args.distance[0]) * rng.random()
-            az = math.radians(args.azimuth * (2 * rng.random() - 1))
-            el = math.radians(10 + 30 * rng.random())
-            target = np.array([0.0, 0.0, look_height_m]) + rng.normal(0, 0.05, 3)
-            eye = target + dist * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-            T_world_optical = look_at(eye, target)
-        z, seg = render(W, H, K, T_world_optical)
-        robot_px = (seg & ((1 << 24) - 1)) == robot
+        # A pose whose render comes within 2 cm of the near plane is drawn again: the plane cuts the geometry open,
+        # which no sensor shows (it gives no return there).
+        for attempt in range(100):
+            # Joints away from their limits; clutter about the base, some of it touching.
+            q = [lo + (hi - lo) * (0.15 + 0.7 * rng.random()) for (_, _, lo, hi) in joints]
+            for (j, _, _, _), qj in zip(joints, q):
+                p.resetJointState(robot, j, qj)
+            for (j, _, lo, hi) in extra_joints:
+                p.resetJointState(robot, j, lo + (hi - lo) * rng.random())
+            if other is not None:
+                side, a = 1.0 + 0.5 * rng.random(), math.radians(90 + 60 * (2 * rng.random() - 1)) * rng.choice([-1, 1])
+                p.resetBasePositionAndOrientation(other, [side * math.cos(a), side * math.sin(a), 0.0],
+                                                  p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
+                for (j, _, lo, hi) in moving_joints(other):
+                    p.resetJointState(other, j, lo + (hi - lo) * (0.15 + 0.7 * rng.random()))
+            for body in clutter:
+                r, a = 0.25 + 0.6 * rng.random(), 2 * math.pi * rng.random()
+                p.resetBasePositionAndOrientation(body, [r * math.cos(a), r * math.sin(a), 0.06],
+                                                  p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
+            if T_world_optical is None or not (args.fixed_camera and (k or attempt)):
+                dist = args.distance[0] + (args.distance[1] - args.distance[0]) * rng.random()
+                az = math.radians(args.azimuth * (2 * rng.random() - 1))
+                el = math.radians(args.elevation[0] + (args.elevation[1] - args.elevation[0]) * rng.random())
+                target = np.array([0.0, 0.0, look_height_m]) + rng.normal(0, 0.05, 3)
+                eye = target + dist * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+                T_world_optical = look_at(eye, target)
+                if args.roll:
+                    a = math.radians(args.roll * (2 * rng.random() - 1))
+                    c, s = math.cos(a), math.sin(a)
+                    T_world_optical[:3, :3] = T_world_optical[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+            z, seg = render(W, H, K, T_world_optical)
+            robot_px = (seg & ((1 << 24) - 1)) == robot
+            if not np.nanmin(z) < NEAR_M + 0.02:
+                break
+        else:
+            raise SystemExit(f"frame {k}: every pose drawn puts geometry within 2 cm of the near plane ({NEAR_M} m)")
         z = z * sensor_scale + sensor_offset_m
-        if not args.clean:
+        if args.clean:
+            pass
+        elif args.sensor == "stereo":
+            z = add_stereo_effects(z, K, noise_rng, args.baseline_m)
+        else:
             z = add_sensor_effects(z, noise_rng, flying=not args.no_flying_pixels)
         d = os.path.join(args.out, f"frame_{k}")
         os.makedirs(d, exist_ok=True)

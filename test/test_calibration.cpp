@@ -142,6 +142,44 @@ TEST(Calibration, ANoisierSensorsDepthsStillAgreeWithTheRobotAtTheRightPose)
   EXPECT_EQ(r.hypotheses, 1) << r.reason;  // the first solve only
 }
 
+TEST(Calibration, TheRobotsSurfacesOutsideTheSensorsRangeAreNotExpectedToBeSeen)
+{
+  // A sensor whose minimum range cuts the arm: in the three stored frames, the real points nearer than the nearest
+  // third of those in the robot's box are gone, and min_range_m says where the sensor stops. The model's surfaces
+  // nearer than that must not count as missing returns (the depth check) or as surface that no real point covers
+  // (the coverage check). Before, they did: a matching depth at 0.68 of the robot's pixels.
+  const Eigen::Isometry3d T_true = truth("multi");
+  std::vector<vsc::CalibrationFrame> frames = {frame("multi_0"), frame("multi_1"), frame("multi_2")};
+  std::vector<float> ranges;
+  for (const auto& f : frames)
+  {
+    const vsc::PosedRobot posed = sia5()->forwardKinematics(f.joints);
+    for (const auto& p : *f.cloud)
+      if (std::isfinite(p.z) && posed.bounds_base.contains(T_true * p.getVector3fMap().cast<double>()))
+        ranges.push_back(p.getVector3fMap().norm());
+  }
+  ASSERT_GT(ranges.size(), 3000u);
+  const std::size_t third = ranges.size() / 3;
+  std::nth_element(ranges.begin(), ranges.begin() + static_cast<std::ptrdiff_t>(third), ranges.end());
+  const float min_range_m = ranges[third];
+  for (auto& f : frames)
+  {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(*f.cloud));
+    for (auto& p : *cloud)
+      if (std::isfinite(p.z) && p.getVector3fMap().norm() < min_range_m)
+        p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+    f.cloud = cloud;
+  }
+  vsc::CalibrationSettings settings;
+  settings.preprocess.min_range_m = min_range_m;
+  vsc::Calibrator calibrator(sia5(), settings);
+  const Eigen::Isometry3d guess = offset(T_true, {0.4, 1, -0.2}, 0.02, {1, 0.3, 0.5}, 2.0 * vsc::kDegToRad);
+  const vsc::CalibrationResult r = calibrator.calibrate(frames, guess);
+  EXPECT_TRUE(r.converged) << r.reason << " (minimum range " << min_range_m << " m)";
+  EXPECT_LT(errorMm(r.T_base_camera, T_true), 2.0);
+  EXPECT_GT(r.depth_match_ratio, 0.8) << r.reason;
+}
+
 TEST(Calibration, PaperPipelineConvergesOnAnEasyCase)
 {
   const Eigen::Isometry3d T_true = truth("multi");

@@ -262,7 +262,8 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
           sensors[lane].scan(ps[f], sol.T, scans[lane]);
           scan_ms[f] = msSince(t0);
           t0 = Clock::now();
-          preprocessVirtual(scans[lane], s.preprocess, ps[f].bounds_base, margin, static_cast<float>(f), parts[f]);
+          preprocessVirtual(scans[lane], s.preprocess, ps[f].bounds_base, margin, sol.T.translation(),
+                            static_cast<float>(f), parts[f]);
           if (debug && f == 0)
             debug->virtual_cloud_base = scans[lane].points;
           preprocess_ms[f] = msSince(t0);
@@ -420,7 +421,8 @@ Solution solveFrom(const RobotModel& model, std::vector<VirtualSensor>& sensors,
   }
   // The depth agreement beside the fit, when there are two threads.
   auto agreement = [&] {
-    return depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m);
+    return depthAgreement(model, *checked_posed, *checked_frames, K, sol.T, s.quality.depth_tolerance_m,
+                          s.preprocess.min_range_m, s.preprocess.max_range_m);
   };
   Beside<DepthAgreement> agreement_beside;
   if (threads > 1)

@@ -139,16 +139,28 @@ struct Agreement
 // camera sees through the virtual robot (real farther), and where there is no return at all.
 // `interior_only`: the model's silhouette pixels do not count, where a sub-pixel offset, a mesh slightly larger than
 // the robot, or a sensor's smeared edge decides between robot and background.
+// Pixels whose range is outside `range_m` (min, max) do not count: the sensor gives no return there.
 void addAgreement(const TriangleScene& scene, const RealDepth& real, const CameraIntrinsics& K,
-                  const Eigen::Isometry3d& T, float tolerance_m, bool interior_only, DepthImage& render, Agreement& a)
+                  const Eigen::Isometry3d& T, float tolerance_m, bool interior_only, const Eigen::Vector2f& range_m,
+                  DepthImage& render, Agreement& a)
 {
   renderDepth(scene, K, T, true, render);
   const std::size_t W = static_cast<std::size_t>(K.width);
+  const bool windowed = range_m.x() > 0.0f || std::isfinite(range_m.y());
+  const Eigen::Vector2f range_sq = range_m.cwiseProduct(range_m);
   for (std::size_t k = 0; k < render.depth_m.size(); ++k)
   {
     const float zv = render.depth_m[k];
     if (!std::isfinite(zv))
       continue;
+    if (windowed)
+    {
+      const float x = static_cast<float>((static_cast<double>(k % W) - K.cx) / K.fx);
+      const float y = static_cast<float>((static_cast<double>(k / W) - K.cy) / K.fy);
+      const float r_sq = zv * zv * (1.0f + x * x + y * y);
+      if (r_sq < range_sq.x() || r_sq > range_sq.y())
+        continue;
+    }
     if (interior_only)
     {
       const std::size_t u = k % W;
@@ -176,10 +188,12 @@ class DepthScorer
 public:
   DepthScorer(const RobotModel& model, const std::vector<PosedRobot>& posed, const std::vector<CalibrationFrame>& frames,
               const CameraIntrinsics& intrinsics, double pixel_rad = kSearchPixelRad, double tolerance_m = kMatchDepthM,
-              bool interior_only = false)
+              bool interior_only = false,
+              const Eigen::Vector2f& range_m = Eigen::Vector2f(0.0f, std::numeric_limits<float>::infinity()))
     : K_(intrinsics.withPixelsOf(pixel_rad))
     , tolerance_m_(static_cast<float>(tolerance_m))
     , interior_only_(interior_only)
+    , range_m_(range_m)
     , scenes_(frames.size())
   {
     real_.reserve(frames.size());
@@ -202,13 +216,14 @@ private:
   {
     Agreement a;
     for (std::size_t f = 0; f < scenes_.size(); ++f)
-      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, interior_only_, render, a);
+      addAgreement(scenes_[f], real_[f], K_, T, tolerance_m_, interior_only_, range_m_, render, a);
     return a;
   }
 
   CameraIntrinsics K_;
   float tolerance_m_;
   bool interior_only_;
+  Eigen::Vector2f range_m_;  ///< (min, max) range of the pixels that count
   std::vector<RealDepth> real_;
   std::vector<TriangleScene> scenes_;
   DepthImage render_;
@@ -280,10 +295,12 @@ struct Hypothesis
 
 DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRobot>& posed,
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
-                              const Eigen::Isometry3d& T_base_camera, double tolerance_m)
+                              const Eigen::Isometry3d& T_base_camera, double tolerance_m, double min_range_m,
+                              double max_range_m)
 {
-  const Agreement a =
-      DepthScorer(model, posed, frames, intrinsics, kCheckPixelRad, tolerance_m, true).agreement(T_base_camera);
+  const Agreement a = DepthScorer(model, posed, frames, intrinsics, kCheckPixelRad, tolerance_m, true,
+                                  Eigen::Vector2f(static_cast<float>(min_range_m), static_cast<float>(max_range_m)))
+                          .agreement(T_base_camera);
   DepthAgreement out;
   if (a.robot_pixels > 0.0)
   {

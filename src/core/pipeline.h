@@ -23,9 +23,11 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
                    const CameraIntrinsics& intrinsics, const Eigen::AlignedBox3d& robot_box_base, double margin_m, const Eigen::Isometry3d& T_base_camera,
                    float label, RegCloud& out, pcl::PointCloud<pcl::PointXYZ>* cropped = nullptr);
 
-/// The virtual scan given the same crop and downsampling, base frame, `intensity` = label.
+/// The virtual scan given the same crop and downsampling, base frame, `intensity` = label. Like the real points, the
+/// virtual ones nearer to the camera (at camera_base) than min_range_m or farther than max_range_m are left out: the
+/// sensor cannot see them, so the real cloud never covers them.
 void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settings, const Eigen::AlignedBox3d& robot_box_base,
-                       double margin_m, float label, RegCloud& out);
+                       double margin_m, const Eigen::Vector3d& camera_base, float label, RegCloud& out);
 
 /// A search tree over a labelled target: points of different labels are never neighbours.
 /// `grid` (the setting `grid_search`): nanoflann KD-trees per label, bounded by the radius each query needs
@@ -83,9 +85,12 @@ struct DepthAgreement
   double match_ratio = 0.0;
   double see_through_ratio = 0.0;
 };
+/// The robot's pixels nearer to the camera than min_range_m or farther than max_range_m do not count: the sensor
+/// gives no return there, whatever the pose.
 DepthAgreement depthAgreement(const RobotModel& model, const std::vector<PosedRobot>& posed,
                               const std::vector<CalibrationFrame>& frames, const CameraIntrinsics& intrinsics,
-                              const Eigen::Isometry3d& T_base_camera, double tolerance_m);
+                              const Eigen::Isometry3d& T_base_camera, double tolerance_m, double min_range_m,
+                              double max_range_m);
 
 /// A better start pose near the guess: a pattern search over small turns about the camera centre and shifts
 /// along its axis, scored by depth agreement at low resolution; each step's neighbours on `threads` threads (the

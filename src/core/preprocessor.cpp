@@ -422,16 +422,28 @@ int preprocessReal(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const 
 }
 
 void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& s, const Eigen::AlignedBox3d& robot_box_base,
-                       double margin_m, float label, RegCloud& out)
+                       double margin_m, const Eigen::Vector3d& camera_base, float label, RegCloud& out)
 {
   out.clear();
   pcl::PointCloud<pcl::PointNormal>::Ptr points(new pcl::PointCloud<pcl::PointNormal>(scan.points));
-  pcl::IndicesPtr inside(new pcl::Indices);
+  pcl::IndicesPtr box(new pcl::Indices);
   pcl::CropBox<pcl::PointNormal> crop;
   crop.setInputCloud(points);
   crop.setMin(homogeneous(robot_box_base.min() - Eigen::Vector3d::Constant(margin_m)));
   crop.setMax(homogeneous(robot_box_base.max() + Eigen::Vector3d::Constant(margin_m)));
-  crop.filter(*inside);
+  crop.filter(*box);
+  // The sensor's range window, as for the real points (preprocessReal).
+  const Eigen::Vector3f camera = camera_base.cast<float>();
+  const float min_sq = static_cast<float>(s.min_range_m * s.min_range_m);
+  const float max_sq = static_cast<float>(s.max_range_m * s.max_range_m);
+  pcl::IndicesPtr inside(new pcl::Indices);
+  inside->reserve(box->size());
+  for (const auto i : *box)
+  {
+    const float range_sq = ((*points)[static_cast<std::size_t>(i)].getVector3fMap() - camera).squaredNorm();
+    if (range_sq >= min_sq && range_sq <= max_sq)
+      inside->push_back(i);
+  }
   pcl::PointCloud<pcl::PointNormal> reduced;
   downsample<pcl::PointNormal>(points, inside, s, reduced);
   out.reserve(reduced.size());

@@ -64,8 +64,8 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("surface_points", T::Int, "points", 100, 5e6, "surface mode: number of samples", virtual_sensor.surface_points));
   t.push_back(VSC_NUM("surface_density_per_m2", T::Double, "1/m^2", 0, 1e8, "surface mode: samples per square metre (0: use surface_points)", virtual_sensor.surface_density_per_m2));
   t.push_back(VSC_NUM("mesh_simplification_m", T::Double, "m", 0.0, 0.05, "the robot's meshes are simplified when loaded, to this geometric error (0: as loaded)", virtual_sensor.mesh_simplification_m));
-  t.push_back(VSC_NUM("min_range_m", T::Double, "m", 0.0, 100.0, "real points nearer than this are dropped", preprocess.min_range_m));
-  t.push_back(VSC_NUM("max_range_m", T::Double, "m", 0.01, 100.0, "real points farther than this are dropped", preprocess.max_range_m));
+  t.push_back(VSC_NUM("min_range_m", T::Double, "m", 0.0, 100.0, "real points nearer than this are dropped, and the model's surfaces nearer than this are not expected to be seen", preprocess.min_range_m));
+  t.push_back(VSC_NUM("max_range_m", T::Double, "m", 0.01, 100.0, "real points farther than this are dropped, and the model's surfaces farther than this are not expected to be seen", preprocess.max_range_m));
   t.push_back(VSC_NUM("crop_margin_m", T::Double, "m", 0.0, 2.0, "margin around the posed robot's box for the crop", preprocess.crop_margin_m));
   t.push_back(VSC_NUM("remove_table_plane", T::Bool, "", 0, 1, "remove the dominant plane at or below the robot's base", preprocess.remove_table_plane));
   t.push_back(VSC_NUM("plane_distance_m", T::Double, "m", 0.001, 0.1, "inlier distance of the table plane", preprocess.plane_distance_m));

@@ -18,7 +18,10 @@ enum class Downsample
 
 struct PreprocessSettings
 {
-  double min_range_m = 0.5;
+  /// The sensor's range window (distance from the camera centre). Real points outside it are dropped, and the
+  /// model's surfaces outside it are not expected to be seen. The default minimum is below any common depth
+  /// camera's own (a Kinect V2's is 0.5 m, a RealSense's 0.1-0.3 m), so a close camera keeps the links near it.
+  double min_range_m = 0.1;
   double max_range_m = 4.5;
   double crop_margin_m = 0.10;  ///< around the posed robot's box, seen through the estimate
   bool remove_table_plane = true;
