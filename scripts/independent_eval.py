@@ -7,12 +7,14 @@ under 5 mm and 0.5 deg. Accepted: `calibrate` exits 0 (converged). Wrongly accep
 0.5 deg or more off, as a fraction of all runs. Prints one table row a level, or JSON with --json.
 
     scripts/independent_eval.py DIR [DIR ...] [--levels small,medium] [--camera-info] [--params P.yaml] [--group N]
+        [--verbose [--commands]]
 """
 import argparse
 import json
 import math
 import os
 import random
+import shlex
 import statistics
 import subprocess
 import sys
@@ -115,7 +117,8 @@ def main():
     ap.add_argument("--group", type=int, default=1, help="solve N consecutive frames of one camera together")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--verbose", action="store_true", help="one line a run on stderr")
+    ap.add_argument("--commands", action="store_true", help="with --verbose, each run's calibrate command too")
     args = ap.parse_args()
 
     rng = random.Random(args.seed)
@@ -160,6 +163,8 @@ def main():
                 if args.verbose:
                     print(f"{fd} {level}: {e_mm:.2f} mm {e_deg:.3f} deg exit {proc.returncode} "
                           f"{run['ms']:.0f} ms {run['reason'][:100]}", file=sys.stderr)
+                    if args.commands:
+                        print("  " + " ".join(shlex.quote(c) for c in cmd), file=sys.stderr)
         solved = [r for r in runs if "mm" in r]
         ok = [r for r in solved if r["mm"] < 5.0 and r["deg"] < 0.5]
         accepted = [r for r in solved if r["exit"] == 0]
