@@ -144,10 +144,10 @@ TEST(Calibration, ANoisierSensorsDepthsStillAgreeWithTheRobotAtTheRightPose)
 
 TEST(Calibration, TheRobotsSurfacesOutsideTheSensorsRangeAreNotExpectedToBeSeen)
 {
-  // A sensor whose minimum range cuts the arm: in the three stored frames, the real points nearer than the nearest
-  // third of those in the robot's box are gone, and min_range_m says where the sensor stops. The model's surfaces
-  // nearer than that must not count as missing returns (the depth check) or as surface that no real point covers
-  // (the coverage check). Before, they did: a matching depth at 0.68 of the robot's pixels.
+  // A sensor whose minimum range cuts the arm: in the three stored frames, the nearest third of the real points in
+  // the robot's box, and every point as near, are gone, and min_range_m says where the sensor stops. The model's
+  // surfaces nearer than that must not count as missing returns (the depth check) or as surface that no real point
+  // covers (the coverage check). Before, they did: a matching depth at 0.68 of the robot's pixels.
   const Eigen::Isometry3d T_true = truth("multi");
   std::vector<vsc::CalibrationFrame> frames = {frame("multi_0"), frame("multi_1"), frame("multi_2")};
   std::vector<float> ranges;
