@@ -44,6 +44,7 @@ CAMERAS = {
 }
 
 NEAR_M, FAR_M = 0.2, 6.0
+TABLE_TOP_M = 0.625  # pybullet_data's table.urdf: its top's upper face
 
 
 def projection(W, H, fx, fy, cx, cy):
@@ -213,6 +214,9 @@ def main():
     ap.add_argument("--second-robot", action="store_true",
                     help="another arm of the same kind 1.0-1.5 m to the side, in its own random pose (clutter)")
     ap.add_argument("--no-floor", action="store_true", help="no floor under the robot (the clutter floats)")
+    ap.add_argument("--on-table", action="store_true",
+                    help="the robot stands on a table (pybullet's, 1.5 x 1 m, its top 0.625 m above the floor) near "
+                         "one end, the clutter on the table top")
     ap.add_argument("--noise-seed", type=int, help="draw the sensor's noise from this seed (the scene from --seed)")
     ap.add_argument("--distance", type=float, nargs=2, default=(1.0, 2.2), metavar=("MIN", "MAX"),
                     help="camera distance from the point it looks at, m")
@@ -251,7 +255,10 @@ def main():
     p.setAdditionalSearchPath(data)
     robot = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True)
     if not args.no_floor:
-        p.loadURDF("plane.urdf")
+        p.loadURDF("plane.urdf", [0.0, 0.0, -TABLE_TOP_M if args.on_table else 0.0])
+    if args.on_table:
+        # The table's top is at the robot's base (the world's z = 0), its near end 0.45 m behind the base.
+        p.loadURDF("table/table.urdf", [0.3, 0.0, -TABLE_TOP_M], useFixedBase=True)
     with open(os.path.join(data, urdf_rel)) as f:
         model_joints = set(re.findall(r'<joint\s+name\s*=\s*"([^"]+)"', f.read()))
 
@@ -307,8 +314,12 @@ def main():
                 for (j, _, lo, hi) in moving_joints(other):
                     p.resetJointState(other, j, lo + (hi - lo) * (0.15 + 0.7 * rng.random()))
             for body in clutter:
-                r, a = 0.25 + 0.6 * rng.random(), 2 * math.pi * rng.random()
-                p.resetBasePositionAndOrientation(body, [r * math.cos(a), r * math.sin(a), 0.06],
+                while True:
+                    r, a = 0.25 + 0.6 * rng.random(), 2 * math.pi * rng.random()
+                    x, y = r * math.cos(a), r * math.sin(a)
+                    if not args.on_table or (-0.35 < x < 0.95 and abs(y) < 0.4):
+                        break
+                p.resetBasePositionAndOrientation(body, [x, y, 0.06],
                                                   p.getQuaternionFromEuler([0, 0, 2 * math.pi * rng.random()]))
             if T_world_optical is None or not (args.fixed_camera and (k or attempt)):
                 dist = args.distance[0] + (args.distance[1] - args.distance[0]) * rng.random()
