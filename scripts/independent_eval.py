@@ -127,6 +127,8 @@ def main():
         dist_m, angle_deg = LEVELS[level]
         runs = []
         for d in args.dirs:
+            mismatch_path = os.path.join(d, "mismatch.yaml")
+            mismatch = read_mismatch(mismatch_path) if os.path.exists(mismatch_path) else None
             frames = sorted((f for f in os.listdir(d) if f.startswith("frame_")), key=lambda f: int(f[6:]))
             groups = [frames[i:i + args.group] for i in range(0, len(frames) - args.group + 1, args.group)]
             for group in groups:
@@ -154,8 +156,8 @@ def main():
                 e_mm, e_deg = errors(t, q, out["translation"], out["rotation_xyzw"])
                 run = {"frame": fd, "exit": proc.returncode, "mm": e_mm, "deg": e_deg,
                        "ms": out["time_ms"]["total"], "reason": out.get("reason", "")}
-                if os.path.exists(os.path.join(d, "mismatch.yaml")) and "corrections" in out:
-                    run.update(correction_errors(read_mismatch(os.path.join(d, "mismatch.yaml")), out["corrections"]))
+                if mismatch is not None and "corrections" in out:
+                    run.update(correction_errors(mismatch, out["corrections"]))
                 sigma_m = out.get("uncertainty", {}).get("translation_m")
                 if sigma_m:
                     run["actual_over_predicted"] = e_mm / 1000.0 / sigma_m

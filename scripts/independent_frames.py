@@ -339,11 +339,9 @@ def main():
         else:
             raise SystemExit(f"frame {k}: every pose drawn puts geometry within 2 cm of the near plane ({NEAR_M} m)")
         z = z * sensor_scale + sensor_offset_m
-        if args.clean:
-            pass
-        elif args.sensor == "stereo":
+        if args.sensor == "stereo" and not args.clean:
             z = add_stereo_effects(z, K, noise_rng, args.baseline_m)
-        else:
+        elif not args.clean:
             z = add_sensor_effects(z, noise_rng, flying=not args.no_flying_pixels)
         d = os.path.join(args.out, f"frame_{k}")
         os.makedirs(d, exist_ok=True)
