@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """Frames of robots this package did not describe, rendered by a renderer this package did not write.
 
-The robots are the URDFs that ship with pybullet (Franka Panda, KUKA LBR iiwa, UFactory xArm6), placed by
-pybullet's own kinematics and rasterized by its TinyRenderer, with a floor and clutter from pybullet_data.
+The robots are the URDFs that ship with pybullet (Franka Panda, KUKA LBR iiwa, UFactory xArm6) and with the
+example-robot-data package of PyPI (Universal Robots UR5 and UR10 and a Kinova Jaco 2 with COLLADA meshes, an xArm7
+with STL ones), placed by pybullet's own kinematics and rasterized by its TinyRenderer, with a floor and clutter from
+pybullet_data.
 Each frame is a directory in the layout `calibrate` and `bench --real` read:
 
     frame_K/cloud.pcd         organized cloud in the camera's optical frame, metres, NaN where nothing was hit
@@ -10,7 +12,7 @@ Each frame is a directory in the layout `calibrate` and `bench --real` read:
     frame_K/robot_mask.png    255 where the robot is (for scoring only)
     frame_K/truth.yaml        the true pose of the optical frame in the robot's root link
     camera_info.yaml          the camera's intrinsics
-    robot.urdf                the robot description, next to its meshes (a link into pybullet_data)
+    robot.urdf                the robot description, next to its meshes (a link into the package that has it)
 
 Run it through scripts/independent_frames.sh, which installs pybullet in a virtual environment first.
 """
@@ -25,13 +27,22 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+# example-robot-data's URDFs name their meshes package://example-robot-data/robots/..., found from its share directory.
+ERD_SHARE = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "cmeel.prefix", "share")
+ERD = "example-robot-data/robots/"
+
 ROBOTS = {
-    # name: (URDF inside pybullet_data, height of the point the camera looks at, m, the world's URDF if it differs)
+    # name: (URDF inside pybullet_data or ERD_SHARE, height of the point the camera looks at, m, the world's URDF if it
+    # differs)
     "panda": ("franka_panda/panda.urdf", 0.45, None),
     "iiwa": ("kuka_iiwa/model.urdf", 0.55, None),
     "xarm6": ("xarm/xarm6_robot.urdf", 0.35, None),
     # The world's arm carries a gripper that the model given to the calibration lacks.
     "xarm6_gripper": ("xarm/xarm6_robot.urdf", 0.35, "xarm/xarm6_with_gripper.urdf"),
+    "ur5": (ERD + "ur_description/urdf/ur5_robot.urdf", 0.3, None),
+    "ur10": (ERD + "ur_description/urdf/ur10_robot.urdf", 0.4, None),
+    "xarm7": (ERD + "xarm_description/urdf/xarm7.urdf", 0.35, None),
+    "jaco2": (ERD + "kinova_description/robots/kinova.urdf", 0.3, None),
 }
 
 CAMERAS = {
@@ -238,8 +249,11 @@ def main():
 
     rng = np.random.default_rng(args.seed)
     noise_rng = rng if args.noise_seed is None else np.random.default_rng(args.noise_seed)
-    data = pybullet_data.getDataPath()
     urdf_rel, look_height_m, world_urdf_rel = ROBOTS[args.robot]
+    data = ERD_SHARE if urdf_rel.startswith(ERD) else pybullet_data.getDataPath()
+    if not os.path.isfile(os.path.join(data, urdf_rel)):
+        raise SystemExit(f"--robot {args.robot}: no {os.path.join(data, urdf_rel)} (scripts/independent_frames.sh "
+                         "installs the package that has it)")
     W, H, fx, fy, cx, cy = CAMERAS[args.camera]
     K = (fx, fy, cx, cy)
     os.makedirs(args.out, exist_ok=True)
@@ -255,10 +269,10 @@ def main():
     p.setAdditionalSearchPath(data)
     robot = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True)
     if not args.no_floor:
-        p.loadURDF("plane.urdf", [0.0, 0.0, -TABLE_TOP_M if args.on_table else 0.0])
+        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "plane.urdf"), [0.0, 0.0, -TABLE_TOP_M if args.on_table else 0.0])
     if args.on_table:
         # The table's top is at the robot's base (the world's z = 0), its near end 0.45 m behind the base.
-        p.loadURDF("table/table.urdf", [0.3, 0.0, -TABLE_TOP_M], useFixedBase=True)
+        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "table/table.urdf"), [0.3, 0.0, -TABLE_TOP_M], useFixedBase=True)
     with open(os.path.join(data, urdf_rel)) as f:
         model_joints = set(re.findall(r'<joint\s+name\s*=\s*"([^"]+)"', f.read()))
 
@@ -280,7 +294,8 @@ def main():
     clutter = []
     for name, scale in (("cube_small.urdf", 2.0), ("duck_vhacd.urdf", 1.5), ("teddy_vhacd.urdf", 1.5),
                         ("sphere_small.urdf", 2.0), ("cube.urdf", 0.15)):
-        clutter.append(p.loadURDF(name, useFixedBase=True, globalScaling=scale))
+        clutter.append(p.loadURDF(os.path.join(pybullet_data.getDataPath(), name), useFixedBase=True,
+                                  globalScaling=scale))
 
     # What the model gets wrong, the same in every frame. mismatch.yaml holds what calibrate's corrections should
     # come out at: the reported joints plus joint_offsets_rad are the rendered ones, and depth_scale z + depth_offset_m
@@ -300,7 +315,7 @@ def main():
     for k in range(args.frames):
         # A pose whose render comes within 2 cm of the near plane is drawn again: the plane cuts the geometry open,
         # which no sensor shows (it gives no return there).
-        for attempt in range(100):
+        for attempt in range(1000):
             # Joints away from their limits; clutter about the base, some of it touching.
             q = [lo + (hi - lo) * (0.15 + 0.7 * rng.random()) for (_, _, lo, hi) in joints]
             for (j, _, _, _), qj in zip(joints, q):
@@ -332,12 +347,17 @@ def main():
                     a = math.radians(args.roll * (2 * rng.random() - 1))
                     c, s = math.cos(a), math.sin(a)
                     T_world_optical[:3, :3] = T_world_optical[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+            # A pose with a link below the floor (or the table's top) is drawn again: no robot can take it, and the
+            # floor would hide what the model shows.
+            if min(p.getAABB(robot, j)[0][2] for j in range(p.getNumJoints(robot))) < -0.01:
+                continue
             z, seg = render(W, H, K, T_world_optical)
             robot_px = (seg & ((1 << 24) - 1)) == robot
             if not np.nanmin(z) < NEAR_M + 0.02:
                 break
         else:
-            raise SystemExit(f"frame {k}: every pose drawn puts geometry within 2 cm of the near plane ({NEAR_M} m)")
+            raise SystemExit(f"frame {k}: every pose drawn puts a link below the floor or geometry within 2 cm of the "
+                             f"near plane ({NEAR_M} m)")
         z = z * sensor_scale + sensor_offset_m
         if args.sensor == "stereo" and not args.clean:
             z = add_stereo_effects(z, K, noise_rng, args.baseline_m)

@@ -520,6 +520,21 @@ TEST(Tools, HelpGoesToStandardOutputAndExitsZero)
   }
 }
 
+TEST(Tools, ModelInfoTakesTheUrdfAsCalibrateDoes)
+{
+  // `model_info --urdf X`, as calibrate is called, is `model_info X`; a second URDF is an unknown argument.
+  const std::string path = std::string(VSC_TOOL_DIR) + "/model_info";
+  const RunResult positional = run(path, {kUrdf});
+  const RunResult named = run(path, {"--urdf", kUrdf, "--collision"});
+  ASSERT_EQ(positional.code, 0) << positional;
+  ASSERT_EQ(named.code, 0) << named;
+  const auto firstLine = [](const std::string& s) { return s.substr(0, s.find('\n')); };
+  EXPECT_TRUE(contains(firstLine(named.out), "robot 'motoman_sia5")) << named;
+  EXPECT_EQ(firstLine(named.out), firstLine(positional.out));
+  EXPECT_EQ(run(path, {"--urdf", kUrdf, kUrdf}).code, 2);
+  EXPECT_EQ(run(path, {"--collision"}).code, 2);
+}
+
 // ---- result files and report ----------------------------------------------------------------------------
 
 TEST(Calibrate, OutputWritesYamlLaunchUrdfAndKeepsBackup)

@@ -13,6 +13,7 @@ int main(int argc, char** argv)
   {
     std::ostream& out = argc < 2 ? std::cerr : std::cout;  // asked for: stdout; a missing argument: stderr
     out << "usage: model_info ROBOT.urdf [--collision] [--simplify ERROR_M]\n"
+           "       model_info --urdf ROBOT.urdf [...]   (the same, named as calibrate names it)\n"
            "  --simplify  simplify the meshes to this geometric error (m), as mesh_simplification_m does\n";
     return argc < 2 ? 2 : 0;
   }
@@ -20,17 +21,24 @@ int main(int argc, char** argv)
   std::shared_ptr<vsc::RobotModel> model;
   try
   {
-    for (int i = 2; i < argc; ++i)
+    std::string urdf_path;
+    for (int i = 1; i < argc; ++i)
     {
       const std::string a = argv[i];
       if (a == "--collision")
         options.use_collision = true;
       else if (a == "--simplify" && i + 1 < argc)
         options.mesh_simplification_m = vsc::tools::parseNumber(argv[++i], a, 0.0, 0.05);
+      else if (urdf_path.empty() && a == "--urdf" && i + 1 < argc)
+        urdf_path = argv[++i];
+      else if (urdf_path.empty() && (a.empty() || a[0] != '-'))
+        urdf_path = a;
       else
         throw vsc::InputError("unknown argument '" + a + "' (see --help)");
     }
-    model = vsc::RobotModel::fromUrdfFile(argv[1], options);
+    if (urdf_path.empty())
+      throw vsc::InputError("no URDF given (see --help)");
+    model = vsc::RobotModel::fromUrdfFile(urdf_path, options);
   }
   catch (const vsc::InputError& e)
   {
