@@ -216,12 +216,15 @@ def main():
                          (f", error median {j['median']:.3f} deg, p95 {j['p95']:.3f}" if j["median"] is not None else ""))
         if extra:
             print(f"{level}: " + "; ".join(extra))
+    def num(v, digits):
+        return "none" if v is None else f"{v:.{digits}f}"  # every run of the level an input error
+
     for level, r in rows.items():
         print(f"| {level} | {r['runs']} ({r['input_errors']} exit 2) | {100 * r['success_rate']:.0f} % | "
               f"{100 * r['accepted_rate']:.0f} % | {100 * r['wrongly_accepted_rate']:.0f} % | "
-              f"{r['translation_mm']['median']:.2f} / {r['translation_mm']['p95']:.1f} | "
-              f"{r['rotation_deg']['median']:.3f} / {r['rotation_deg']['p95']:.2f} | "
-              f"{ratio(r['actual_over_predicted'])} | {r['ms_median']:.0f} |")
+              f"{num(r['translation_mm']['median'], 2)} / {num(r['translation_mm']['p95'], 1)} | "
+              f"{num(r['rotation_deg']['median'], 3)} / {num(r['rotation_deg']['p95'], 2)} | "
+              f"{ratio(r['actual_over_predicted'])} | {num(r['ms_median'], 0)} |")
 
 
 if __name__ == "__main__":

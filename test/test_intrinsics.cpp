@@ -857,12 +857,13 @@ TEST(AnyCamera, CalibratesWithFittedIntrinsicsAndWithCameraInfo)
 // A depth image's cloud that still carries radial lens distortion (as the Azure Kinect's and the Orbbec Femto's
 // drivers publish them, the points unprojected through the lens model): the pixel (u, v) holds the point whose ray
 // the lens bends onto it, u = fx a (1 + k1 r^2) + cx for a = x / z. Of two points on one pixel the nearer is kept.
+// The image is K's; `rays` may be of a wider camera, whose rays a barrel lens bends into K's image.
 pcl::PointCloud<pcl::PointXYZ>::Ptr withLensDistortion(const pcl::PointCloud<pcl::PointXYZ>& rays,
                                                        const CameraIntrinsics& K, double k1)
 {
   pcl::PointXYZ nan;
   nan.x = nan.y = nan.z = std::numeric_limits<float>::quiet_NaN();
-  pcl::PointCloud<pcl::PointXYZ>::Ptr out(new pcl::PointCloud<pcl::PointXYZ>(rays.width, rays.height, nan));
+  pcl::PointCloud<pcl::PointXYZ>::Ptr out(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height, nan));
   out->is_dense = false;
   for (const auto& p : rays)
   {
@@ -923,6 +924,69 @@ TEST(AnyCamera, AnOrganizedCloudWithLensDistortionIsPlacedOnItsCameraInfosPixels
   other.fx = other.fy = 1.3 * K.fx;
   resolver.setCameraInfo(other, "camera_info 'other.yaml'");
   EXPECT_INPUT_ERROR(resolver.resolve(*rays, "cloud 'rays.pcd'"), "other.yaml", "another stream");
+}
+
+TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
+{
+  const CameraIntrinsics K = cameras()[4].K;  // ZED 960x540
+  // The rays of a camera 120 px wider on every side, for the rays that a barrel lens bends into the image.
+  CameraIntrinsics wide = K;
+  wide.width += 240;
+  wide.height += 240;
+  wide.cx += 120;
+  wide.cy += 120;
+  const auto rays = depthImageCloud(wide, 5);
+  const Eigen::Isometry3d truth = cellCamera();
+  Eigen::Isometry3d guess = truth;
+  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
+  guess.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  vsc::CalibrationSettings settings;
+  settings.quality.max_predicted_translation_m = 0.003;
+  vsc::Calibrator calibrator(vsc_test::sia5(), settings, K);
+  for (const double k1 : {-0.12, -0.02})
+  {
+    SCOPED_TRACE(k1);
+    const auto distorted = withLensDistortion(*rays, K, k1);
+    const double reprojection_px = vsc::medianReprojectionPx(K, *distorted);
+    const double outside = vsc::fractionOutsideView(K, *distorted);
+    if (k1 < -0.1)
+    {
+      // A wide lens: points beyond the pinhole view (once more than 1 % refused as another stream's camera_info).
+      ASSERT_GT(reprojection_px, vsc::kMaxReprojectionPx);
+      ASSERT_GT(outside, 0.01);
+      ASSERT_LT(outside, vsc::kMaxOutsideDistortedFraction);
+    }
+    else
+    {
+      // A mild lens: within kMaxReprojectionPx (once used as it was, its edges' pixels looking along other rays).
+      ASSERT_GT(reprojection_px, vsc::kDistortedReprojectionPx);
+      ASSERT_LT(reprojection_px, vsc::kMaxReprojectionPx);
+      ASSERT_FALSE(vsc::fitIntrinsicsFromCloud(*distorted).ok);
+    }
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(K, "camera_info 'lens.yaml'");
+    const vsc::ResolvedIntrinsics r = resolver.resolve(*distorted, "cloud 'lens.pcd'");
+    ASSERT_TRUE(r.image);
+    EXPECT_TRUE(r.image_undistorts);
+    EXPECT_EQ(r.outside_view > 0, outside > 0.0);
+    if (outside > 0.0)
+      EXPECT_TRUE(contains(r.summary(), "outside its view left out")) << r.summary();
+    // Every point placed is back on the pixel of its own ray.
+    std::size_t placed = 0, moved = 0;
+    for (int v = 0; v < K.height; ++v)
+      for (int u = 0; u < K.width; ++u)
+        if (std::isfinite(r.image->at(u, v).z))
+        {
+          ++placed;
+          moved += r.image->at(u, v).getVector3fMap() != rays->at(u + 120, v + 120).getVector3fMap();
+        }
+    EXPECT_GT(placed, 100000u);
+    EXPECT_EQ(moved, 0u);
+    const vsc::CalibrationResult result = calibrator.calibrate({{r.image, cellJoints()}}, guess);
+    EXPECT_TRUE(result.converged) << result.reason;
+    EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
+    EXPECT_LT(vsc_test::errorDeg(result.T_base_camera, truth), 0.2);
+  }
 }
 
 TEST(AnyCamera, AnIntrinsicsSizeThatDisagreesWithTheCloudIsAnInputError)

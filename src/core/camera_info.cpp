@@ -41,6 +41,13 @@ bool pinholeInBodyFrame(const pcl::PointCloud<pcl::PointXYZ>& cloud)
     optical[i] = pcl::PointXYZ(-cloud[i].y, -cloud[i].z, cloud[i].x);
   return fitIntrinsicsFromCloud(optical).ok;
 }
+std::string formatPx(double px)
+{
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.1f px", px);
+  return buf;
+}
+
 const char* kBodyFrameText = "its points do follow a pinhole camera once turned from a body frame (x forward, y left, "
                              "z up) into an optical frame (x right, y down, z forward)";
 }  // namespace
@@ -86,7 +93,8 @@ std::string ResolvedIntrinsics::summary() const
     case IntrinsicsSource::Parameters:
       if (image_undistorts)
         return s + ", from " + origin +
-               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion)";
+               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion)" +
+               (outside_view ? ", " + std::to_string(outside_view) + " points outside its view left out" : "");
       return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
     case IntrinsicsSource::FittedFromRays:
       return s + ", the pixel grid that the rays of the unorganized " + origin +
@@ -889,16 +897,31 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       checkIntrinsicsMatchCloud((*given)->intrinsics, cloud, what);
       ResolvedIntrinsics out = **given;
       const bool organized = cloud.height > 1;
-      const bool off_pixels = organized && medianReprojectionPx(out.intrinsics, cloud) > kMaxReprojectionPx;
-      if (off_pixels && (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
-          fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideViewFraction)
+      const double reprojection_px = organized ? medianReprojectionPx(out.intrinsics, cloud) : -1.0;
+      const bool off_pixels = reprojection_px > kMaxReprojectionPx;
+      // Its pixels are no pinhole camera's, and nearly all its points lie within the view: lens distortion. Found once
+      // for the given intrinsics, as the later clouds are the same camera's. A mild one (its points within
+      // kMaxReprojectionPx of their pixels) counts too: used as they are, the edges' pixels would look along rays a
+      // few pixels off theirs. The points of a wide lens that the pinhole view cannot hold are left out.
+      std::string distortion_why;
+      if (reprojection_px > kDistortedReprojectionPx &&
+          (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
+          fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideDistortedFraction)
       {
-        // Its pixels are no pinhole camera's, and its points lie within the view: lens distortion. Found once for
-        // the given intrinsics, as the later clouds are the same camera's.
-        out.image = imageIfUsable(out.intrinsics, cloud);
-        out.image_undistorts = out.image != nullptr;
-        lens_distortion_ = lens_distortion_ || out.image_undistorts;
+        PointsAsImage placement = imageOfPoints(out.intrinsics, cloud);
+        if (usableAsImage(placement, distortion_why))
+        {
+          out.image = placement.image;
+          out.image_undistorts = true;
+          out.outside_view = placement.outside;
+          lens_distortion_ = true;
+        }
       }
+      if (!out.image && off_pixels && !distortion_why.empty())
+        throw InputError(what + " disagree as a lens's distortion would (the cloud's points project " +
+                         formatPx(reprojection_px) + " from their own pixels, median, and no pinhole camera fits "
+                         "them), but the cloud's points placed on the pixels of the intrinsics make no image: " +
+                         distortion_why + ". Give the cloud of the rectified depth image.");
       // An organized cloud on its own pixels passes; the check says why another does not, or looks at an
       // unorganized cloud's view.
       if (!out.image && (off_pixels || !organized))

@@ -159,6 +159,8 @@ vsc::tools::Json intrinsicsJson(const vsc::ResolvedIntrinsics& r)
     j.add("fit_rms_px", r.fit.rms_px).add("fit_pixels", r.fit.points);
   if (r.image)
     j.add("placed_on_pixels", true);
+  if (r.outside_view)
+    j.add("outside_view_points", static_cast<int>(r.outside_view));
   return j;
 }
 

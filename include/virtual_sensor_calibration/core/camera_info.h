@@ -87,6 +87,11 @@ constexpr const char* kOtherStreamAdvice =
 
 /// More than this fraction of an unorganized cloud's points outside the view of its intrinsics: not its camera's.
 constexpr double kMaxOutsideViewFraction = 0.01;
+/// An organized cloud whose points project at least this far from their own pixels (median) with the given intrinsics,
+/// and whose pixels follow no pinhole camera, carries lens distortion: its points are placed on the pixels of the
+/// intrinsics. Those of a wide lens that fall outside that view are left out, up to this fraction of them.
+constexpr double kDistortedReprojectionPx = 0.5;
+constexpr double kMaxOutsideDistortedFraction = 0.3;
 
 /// Throws InputError naming `what`, printing the intrinsics and those fitted from the cloud, and ending with
 /// `advice`, when an organized cloud of the intrinsics' size does not project to its own pixels with them
@@ -168,6 +173,7 @@ struct ResolvedIntrinsics
   /// distortion). Null when the cloud is used as it is.
   pcl::PointCloud<pcl::PointXYZ>::Ptr image;
   bool image_undistorts = false;  ///< `image` is an organized cloud's, whose pixels carried lens distortion
+  std::size_t outside_view = 0;   ///< with image_undistorts: the cloud's points outside the view, left out
 
   /// "960x540, fx 534.63 ... px, fitted from cloud 'a.pcd' (0.41 px RMS over 123456 pixels)"
   std::string summary() const;
