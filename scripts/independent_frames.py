@@ -107,11 +107,25 @@ def render(W, H, K, T_world_optical):
     return z, seg
 
 
-def cloud_of(z, K):
+def pixel_rays(W, H, K, k1=0.0, k2=0.0):
+    """The normalized ray (x / z, y / z) that each pixel sees: the pinhole's, or through a radial lens whose distorted
+    coordinates d = r (1 + k1 r^2 + k2 r^4) of the undistorted ones r are the pixel's (inverted by fixed-point
+    iteration)."""
     fx, fy, cx, cy = K
-    H, W = z.shape
     u, v = np.meshgrid(np.arange(W), np.arange(H))
-    return np.dstack(((u - cx) / fx * z, (v - cy) / fy * z, z)).astype(np.float32)
+    xd, yd = (u - cx) / fx, (v - cy) / fy
+    xu, yu = xd.copy(), yd.copy()
+    if k1 or k2:
+        for _ in range(50):
+            r2 = xu * xu + yu * yu
+            g = 1.0 + k1 * r2 + k2 * r2 * r2
+            xu, yu = xd / g, yd / g
+    return xu, yu
+
+
+def cloud_of(z, rays):
+    xu, yu = rays
+    return np.dstack((xu * z, yu * z, z)).astype(np.float32)
 
 
 def add_sensor_effects(z, rng, flying=True):
@@ -241,6 +255,10 @@ def main():
                          "MIN-MAX deg, random sign, the same in every frame")
     ap.add_argument("--depth-offset-mm", type=float, default=0.0, help="the sensor's depths are this much too far")
     ap.add_argument("--depth-scale-error", type=float, default=0.0, help="... and this fraction too long")
+    ap.add_argument("--lens-k1", type=float, default=0.0,
+                    help="radial lens distortion of the cloud's pixels (plumb_bob k1; negative: barrel), as the Azure "
+                         "Kinect's and Orbbec Femto's drivers give their clouds; the camera_info carries it")
+    ap.add_argument("--lens-k2", type=float, default=0.0, help="... and k2")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
@@ -263,7 +281,17 @@ def main():
     with open(os.path.join(args.out, "camera_info.yaml"), "w") as f:
         f.write(f"image_width: {W}\nimage_height: {H}\ncamera_name: {args.camera}\ncamera_matrix:\n  rows: 3\n"
                 f"  cols: 3\n  data: [{fx}, 0, {cx}, 0, {fy}, {cy}, 0, 0, 1]\ndistortion_model: plumb_bob\n"
-                f"distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n")
+                f"distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{args.lens_k1}, {args.lens_k2}, 0, 0, 0]\n")
+    # With a lens, the render is a pinhole camera of the same focal lengths wide enough for the rays the lens bends
+    # into the image; each pixel takes its ray's nearest pixel of that render.
+    rays = pixel_rays(W, H, K, args.lens_k1, args.lens_k2)
+    render_W, render_H, render_K, lens_index = W, H, K, None
+    if args.lens_k1 or args.lens_k2:
+        pu, pv = np.rint(fx * rays[0] + cx).astype(int), np.rint(fy * rays[1] + cy).astype(int)
+        left, top = max(0, -pu.min()), max(0, -pv.min())
+        render_W, render_H = max(W, pu.max() + 1) + left, max(H, pv.max() + 1) + top
+        render_K = (fx, fy, cx + left, cy + top)
+        lens_index = (pv + top, pu + left)
 
     p.connect(p.DIRECT)
     p.setAdditionalSearchPath(data)
@@ -351,7 +379,9 @@ def main():
             # floor would hide what the model shows.
             if min(p.getAABB(robot, j)[0][2] for j in range(p.getNumJoints(robot))) < -0.01:
                 continue
-            z, seg = render(W, H, K, T_world_optical)
+            z, seg = render(render_W, render_H, render_K, T_world_optical)
+            if lens_index is not None:
+                z, seg = z[lens_index], seg[lens_index]
             robot_px = (seg & ((1 << 24) - 1)) == robot
             if not np.nanmin(z) < NEAR_M + 0.02:
                 break
@@ -365,7 +395,7 @@ def main():
             z = add_sensor_effects(z, noise_rng, flying=not args.no_flying_pixels)
         d = os.path.join(args.out, f"frame_{k}")
         os.makedirs(d, exist_ok=True)
-        write_pcd(os.path.join(d, "cloud.pcd"), cloud_of(z, K))
+        write_pcd(os.path.join(d, "cloud.pcd"), cloud_of(z, rays))
         write_png_gray(os.path.join(d, "robot_mask.png"), np.where(robot_px, 255, 0))
         with open(os.path.join(d, "joints.yaml"), "w") as f:
             f.write("name: [" + ", ".join(n for (_, n, _, _) in joints) + "]\n")

@@ -961,7 +961,6 @@ TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
       // A mild lens: within kMaxReprojectionPx (once used as it was, its edges' pixels looking along other rays).
       ASSERT_GT(reprojection_px, vsc::kDistortedReprojectionPx);
       ASSERT_LT(reprojection_px, vsc::kMaxReprojectionPx);
-      ASSERT_FALSE(vsc::fitIntrinsicsFromCloud(*distorted).ok);
     }
     vsc::IntrinsicsResolver resolver;
     resolver.setCameraInfo(K, "camera_info 'lens.yaml'");
@@ -986,6 +985,34 @@ TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
     EXPECT_TRUE(result.converged) << result.reason;
     EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
     EXPECT_LT(vsc_test::errorDeg(result.T_base_camera, truth), 0.2);
+  }
+  // A pinhole cloud whose camera_info is 0.6 % off its own intrinsics (a unit's calibration against another's) is
+  // placed on the camera_info's pixels too, and still refused at 5 % (the camera_info of another stream).
+  const auto pinhole = depthImageCloud(K, 5);
+  for (const double scale : {1.006, 1.05})
+  {
+    SCOPED_TRACE(scale);
+    CameraIntrinsics given = K;
+    given.fx *= scale;
+    given.fy *= scale;
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(given, "camera_info 'unit.yaml'");
+    if (scale > 1.01)
+    {
+      EXPECT_INPUT_ERROR(resolver.resolve(*pinhole, "cloud 'unit.pcd'"), "unit.yaml", "another stream");
+      continue;
+    }
+    const double reprojection_px = vsc::medianReprojectionPx(given, *pinhole);
+    ASSERT_GT(reprojection_px, vsc::kDistortedReprojectionPx);
+    ASSERT_LT(reprojection_px, vsc::kMaxReprojectionPx);
+    const vsc::ResolvedIntrinsics r = resolver.resolve(*pinhole, "cloud 'unit.pcd'");
+    ASSERT_TRUE(r.image);
+    EXPECT_TRUE(r.image_undistorts);
+    EXPECT_LT(vsc::medianReprojectionPx(given, *r.image), 0.5);
+    vsc::Calibrator unit(vsc_test::sia5(), settings, given);
+    const vsc::CalibrationResult result = unit.calibrate({{r.image, cellJoints()}}, guess);
+    EXPECT_TRUE(result.converged) << result.reason;
+    EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
   }
 }
 

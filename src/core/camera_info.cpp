@@ -93,7 +93,8 @@ std::string ResolvedIntrinsics::summary() const
     case IntrinsicsSource::Parameters:
       if (image_undistorts)
         return s + ", from " + origin +
-               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion)" +
+               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion, or "
+               "other intrinsics)" +
                (outside_view ? ", " + std::to_string(outside_view) + " points outside its view left out" : "");
       return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
     case IntrinsicsSource::FittedFromRays:
@@ -899,14 +900,17 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       const bool organized = cloud.height > 1;
       const double reprojection_px = organized ? medianReprojectionPx(out.intrinsics, cloud) : -1.0;
       const bool off_pixels = reprojection_px > kMaxReprojectionPx;
-      // Its pixels are no pinhole camera's, and nearly all its points lie within the view: lens distortion. Found once
-      // for the given intrinsics, as the later clouds are the same camera's. A mild one (its points within
-      // kMaxReprojectionPx of their pixels) counts too: used as they are, the edges' pixels would look along rays a
-      // few pixels off theirs. The points of a wide lens that the pinhole view cannot hold are left out.
+      // Its pixels are no pinhole camera's, and most of its points lie within the view: lens distortion. Found once
+      // for the given intrinsics, as the later clouds are the same camera's. The points of a wide lens that the pinhole
+      // view cannot hold are left out. A cloud within kMaxReprojectionPx of its pixels (a mild distortion, or a unit's
+      // own intrinsics a little off the given ones) is placed too: used as it is, the pixels near the image's edges
+      // would be paired with the model's along rays a few pixels off theirs.
       std::string distortion_why;
-      if (reprojection_px > kDistortedReprojectionPx &&
-          (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
-          fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideDistortedFraction)
+      const bool mild = reprojection_px > kDistortedReprojectionPx && !off_pixels;
+      const bool distorted = off_pixels &&
+                             (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
+                             fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideDistortedFraction;
+      if (mild || distorted)
       {
         PointsAsImage placement = imageOfPoints(out.intrinsics, cloud);
         if (usableAsImage(placement, distortion_why))
@@ -914,10 +918,10 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
           out.image = placement.image;
           out.image_undistorts = true;
           out.outside_view = placement.outside;
-          lens_distortion_ = true;
+          lens_distortion_ = lens_distortion_ || distorted;
         }
       }
-      if (!out.image && off_pixels && !distortion_why.empty())
+      if (!out.image && distorted)
         throw InputError(what + " disagree as a lens's distortion would (the cloud's points project " +
                          formatPx(reprojection_px) + " from their own pixels, median, and no pinhole camera fits "
                          "them), but the cloud's points placed on the pixels of the intrinsics make no image: " +

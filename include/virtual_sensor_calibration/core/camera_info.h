@@ -87,9 +87,10 @@ constexpr const char* kOtherStreamAdvice =
 
 /// More than this fraction of an unorganized cloud's points outside the view of its intrinsics: not its camera's.
 constexpr double kMaxOutsideViewFraction = 0.01;
-/// An organized cloud whose points project at least this far from their own pixels (median) with the given intrinsics,
-/// and whose pixels follow no pinhole camera, carries lens distortion: its points are placed on the pixels of the
-/// intrinsics. Those of a wide lens that fall outside that view are left out, up to this fraction of them.
+/// An organized cloud whose points project more than kMaxReprojectionPx from their own pixels (median) with the given
+/// intrinsics, and whose pixels follow no pinhole camera, carries lens distortion: its points are placed on the pixels
+/// of the intrinsics. Those of a wide lens that fall outside that view are left out, up to kMaxOutsideDistortedFraction
+/// of them. A cloud between kDistortedReprojectionPx and kMaxReprojectionPx is placed too.
 constexpr double kDistortedReprojectionPx = 0.5;
 constexpr double kMaxOutsideDistortedFraction = 0.3;
 
@@ -172,7 +173,9 @@ struct ResolvedIntrinsics
   /// works on the image applies: an unorganized cloud, or an organized one whose pixels are no pinhole camera's (lens
   /// distortion). Null when the cloud is used as it is.
   pcl::PointCloud<pcl::PointXYZ>::Ptr image;
-  bool image_undistorts = false;  ///< `image` is an organized cloud's, whose pixels carried lens distortion
+  /// `image` is an organized cloud's, whose points did not project to their own pixels (lens distortion, or the unit's
+  /// own intrinsics a little off the given ones)
+  bool image_undistorts = false;
   std::size_t outside_view = 0;   ///< with image_undistorts: the cloud's points outside the view, left out
 
   /// "960x540, fx 534.63 ... px, fitted from cloud 'a.pcd' (0.41 px RMS over 123456 pixels)"
