@@ -283,7 +283,8 @@ def main():
                 f"  cols: 3\n  data: [{fx}, 0, {cx}, 0, {fy}, {cy}, 0, 0, 1]\ndistortion_model: plumb_bob\n"
                 f"distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{args.lens_k1}, {args.lens_k2}, 0, 0, 0]\n")
     # With a lens, the render is a pinhole camera of the same focal lengths wide enough for the rays the lens bends
-    # into the image; each pixel takes its ray's nearest pixel of that render.
+    # into the image; each pixel takes the point of its ray's nearest pixel of that render (a surface point, on a ray
+    # within half a pixel of the pixel's own: a depth along the pixel's own ray would lie off a slanted surface).
     rays = pixel_rays(W, H, K, args.lens_k1, args.lens_k2)
     render_W, render_H, render_K, lens_index = W, H, K, None
     if args.lens_k1 or args.lens_k2:
@@ -292,6 +293,7 @@ def main():
         render_W, render_H = max(W, pu.max() + 1) + left, max(H, pv.max() + 1) + top
         render_K = (fx, fy, cx + left, cy + top)
         lens_index = (pv + top, pu + left)
+        rays = ((pu - cx) / fx, (pv - cy) / fy)
 
     p.connect(p.DIRECT)
     p.setAdditionalSearchPath(data)
