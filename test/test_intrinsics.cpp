@@ -854,6 +854,23 @@ TEST(AnyCamera, CalibratesWithFittedIntrinsicsAndWithCameraInfo)
   }
 }
 
+// The cell's camera moved by about the bench's 3 cm / 3 deg level.
+Eigen::Isometry3d cellGuessSmall()
+{
+  Eigen::Isometry3d guess = cellCamera();
+  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
+  guess.linear() = guess.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  return guess;
+}
+
+// The defaults, with the gate's bound on the predicted uncertainty at 3 mm: the cell's camera sees the robot from afar.
+vsc::CalibrationSettings cellViewSettings()
+{
+  vsc::CalibrationSettings settings;
+  settings.quality.max_predicted_translation_m = 0.003;
+  return settings;
+}
+
 // A depth image's cloud that still carries radial lens distortion (as the Azure Kinect's and the Orbbec Femto's
 // drivers publish them, the points unprojected through the lens model): the pixel (u, v) holds the point whose ray
 // the lens bends onto it, u = fx a (1 + k1 r^2) + cx for a = x / z. Of two points on one pixel the nearer is kept.
@@ -909,11 +926,8 @@ TEST(AnyCamera, AnOrganizedCloudWithLensDistortionIsPlacedOnItsCameraInfosPixels
   EXPECT_EQ(moved, 0u);
   // And calibrated as the undistorted cloud is, from the cell's 3 cm / 3 deg guess.
   const Eigen::Isometry3d truth = cellCamera();
-  Eigen::Isometry3d guess = truth;
-  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
-  guess.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  vsc::CalibrationSettings settings;
-  settings.quality.max_predicted_translation_m = 0.003;
+  const Eigen::Isometry3d guess = cellGuessSmall();
+  const vsc::CalibrationSettings settings = cellViewSettings();
   vsc::Calibrator calibrator(vsc_test::sia5(), settings, K);
   const vsc::CalibrationResult result = calibrator.calibrate({{r.image, cellJoints()}}, guess);
   EXPECT_TRUE(result.converged) << result.reason;
@@ -937,11 +951,8 @@ TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
   wide.cy += 120;
   const auto rays = depthImageCloud(wide, 5);
   const Eigen::Isometry3d truth = cellCamera();
-  Eigen::Isometry3d guess = truth;
-  guess.translation() += 0.03 * Eigen::Vector3d(0.6, -0.48, 0.64);
-  guess.linear() = truth.linear() * Eigen::AngleAxisd(3.0 * vsc::kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  vsc::CalibrationSettings settings;
-  settings.quality.max_predicted_translation_m = 0.003;
+  const Eigen::Isometry3d guess = cellGuessSmall();
+  const vsc::CalibrationSettings settings = cellViewSettings();
   vsc::Calibrator calibrator(vsc_test::sia5(), settings, K);
   for (const double k1 : {-0.12, -0.02})
   {
