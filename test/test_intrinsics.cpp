@@ -997,6 +997,20 @@ TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
     EXPECT_LT(vsc_test::errorMm(result.T_base_camera, truth), 3.0);
     EXPECT_LT(vsc_test::errorDeg(result.T_base_camera, truth), 0.2);
   }
+  // A lens so wide that a third of its points lie beyond the pinhole view: refused, saying so.
+  {
+    CameraIntrinsics wider = K;
+    wider.width += 1200;
+    wider.height += 1200;
+    wider.cx += 600;
+    wider.cy += 600;
+    const auto fisheye = withLensDistortion(*depthImageCloud(wider, 5), K, -0.22);
+    ASSERT_GT(vsc::fractionOutsideView(K, *fisheye), vsc::kMaxOutsideDistortedFraction);
+    vsc::IntrinsicsResolver resolver;
+    resolver.setCameraInfo(K, "camera_info 'wfov.yaml'");
+    EXPECT_INPUT_ERROR(resolver.resolve(*fisheye, "cloud 'wfov.pcd'"), "wfov.yaml", "wfov.pcd", "wide-angle",
+                       "outside the view");
+  }
   // A pinhole cloud whose camera_info is 0.6 % off its own intrinsics (a unit's calibration against another's) is
   // placed on the camera_info's pixels too, and still refused at 5 % (the camera_info of another stream).
   const auto pinhole = depthImageCloud(K, 5);

@@ -907,9 +907,17 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       // would be paired with the model's along rays a few pixels off theirs.
       std::string distortion_why;
       const bool mild = reprojection_px > kDistortedReprojectionPx && !off_pixels;
-      const bool distorted = off_pixels &&
-                             (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud))) &&
-                             fractionOutsideView(out.intrinsics, cloud) <= kMaxOutsideDistortedFraction;
+      const bool lens = off_pixels &&
+                        (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud)));
+      const double outside = lens ? fractionOutsideView(out.intrinsics, cloud) : 0.0;
+      if (lens && outside > kMaxOutsideDistortedFraction)
+        throw InputError(what + " disagree as a wide-angle lens's would: no pinhole camera fits the cloud's own "
+                         "pixels, and " + std::to_string(static_cast<int>(std::lround(100.0 * outside))) +
+                         " % of its points lie outside the view of the intrinsics (" + describeIntrinsics(out.intrinsics) +
+                         "; at most " + std::to_string(static_cast<int>(std::lround(100.0 * kMaxOutsideDistortedFraction))) +
+                         " % can be left out). Give the cloud of a narrower mode or of the rectified depth image. " +
+                         kOtherStreamAdvice);
+      const bool distorted = lens;
       if (mild || distorted)
       {
         PointsAsImage placement = imageOfPoints(out.intrinsics, cloud);
