@@ -299,10 +299,12 @@ def main():
     p.setAdditionalSearchPath(data)
     robot = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True)
     if not args.no_floor:
-        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "plane.urdf"), [0.0, 0.0, -TABLE_TOP_M if args.on_table else 0.0])
+        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "plane.urdf"),
+                   [0.0, 0.0, -TABLE_TOP_M if args.on_table else 0.0])
     if args.on_table:
         # The table's top is at the robot's base (the world's z = 0), its near end 0.45 m behind the base.
-        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "table/table.urdf"), [0.3, 0.0, -TABLE_TOP_M], useFixedBase=True)
+        p.loadURDF(os.path.join(pybullet_data.getDataPath(), "table/table.urdf"), [0.3, 0.0, -TABLE_TOP_M],
+                   useFixedBase=True)
     with open(os.path.join(data, urdf_rel)) as f:
         model_joints = set(re.findall(r'<joint\s+name\s*=\s*"([^"]+)"', f.read()))
 

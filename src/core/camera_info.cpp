@@ -93,8 +93,8 @@ std::string ResolvedIntrinsics::summary() const
     case IntrinsicsSource::Parameters:
       if (image_undistorts)
         return s + ", from " + origin +
-               "; the organized cloud's points placed on its pixels (they do not project to their own: lens distortion, or "
-               "other intrinsics)" +
+               "; the organized cloud's points placed on its pixels (they do not project to their own: lens "
+               "distortion, or other intrinsics)" +
                (outside_view ? ", " + std::to_string(outside_view) + " points outside its view left out" : "");
       return s + ", from " + origin + (image ? "; the unorganized cloud's points placed on its pixels" : "");
     case IntrinsicsSource::FittedFromRays:
@@ -900,40 +900,39 @@ ResolvedIntrinsics IntrinsicsResolver::resolve(const pcl::PointCloud<pcl::PointX
       const bool organized = cloud.height > 1;
       const double reprojection_px = organized ? medianReprojectionPx(out.intrinsics, cloud) : -1.0;
       const bool off_pixels = reprojection_px > kMaxReprojectionPx;
-      // Its pixels are no pinhole camera's, and most of its points lie within the view: lens distortion. Found once
-      // for the given intrinsics, as the later clouds are the same camera's. The points of a wide lens that the pinhole
-      // view cannot hold are left out. A cloud within kMaxReprojectionPx of its pixels (a mild distortion, or a unit's
-      // own intrinsics a little off the given ones) is placed too: used as it is, the pixels near the image's edges
-      // would be paired with the model's along rays a few pixels off theirs.
-      std::string distortion_why;
+      // Its pixels are no pinhole camera's: lens distortion (found once for the given intrinsics, as the later clouds
+      // are the same camera's). Its points are placed on the pixels of the intrinsics, and those of a wide lens that
+      // the pinhole view cannot hold are left out. A cloud within kMaxReprojectionPx of its pixels (a mild distortion,
+      // or a unit's own intrinsics a little off the given ones) is placed too: used as it is, the pixels near the
+      // image's edges would be paired with the model's along rays a few pixels off theirs.
       const bool mild = reprojection_px > kDistortedReprojectionPx && !off_pixels;
       const bool lens = off_pixels &&
                         (lens_distortion_ || (!fitIntrinsicsFromCloud(cloud).ok && !pinholeInBodyFrame(cloud)));
       const double outside = lens ? fractionOutsideView(out.intrinsics, cloud) : 0.0;
+      const auto percent = [](double f) { return std::to_string(static_cast<int>(std::lround(100.0 * f))) + " %"; };
       if (lens && outside > kMaxOutsideDistortedFraction)
         throw InputError(what + " disagree as a wide-angle lens's would: no pinhole camera fits the cloud's own "
-                         "pixels, and " + std::to_string(static_cast<int>(std::lround(100.0 * outside))) +
-                         " % of its points lie outside the view of the intrinsics (" + describeIntrinsics(out.intrinsics) +
-                         "; at most " + std::to_string(static_cast<int>(std::lround(100.0 * kMaxOutsideDistortedFraction))) +
-                         " % can be left out). Give the cloud of a narrower mode or of the rectified depth image. " +
+                         "pixels, and " + percent(outside) + " of its points lie outside the view of the intrinsics (" +
+                         describeIntrinsics(out.intrinsics) + "; at most " + percent(kMaxOutsideDistortedFraction) +
+                         " can be left out). Give the cloud of a narrower mode or of the rectified depth image. " +
                          kOtherStreamAdvice);
-      const bool distorted = lens;
-      if (mild || distorted)
+      std::string placement_why;
+      if (mild || lens)
       {
         PointsAsImage placement = imageOfPoints(out.intrinsics, cloud);
-        if (usableAsImage(placement, distortion_why))
+        if (usableAsImage(placement, placement_why))
         {
           out.image = placement.image;
           out.image_undistorts = true;
           out.outside_view = placement.outside;
-          lens_distortion_ = lens_distortion_ || distorted;
+          lens_distortion_ = lens_distortion_ || lens;
         }
       }
-      if (!out.image && distorted)
+      if (!out.image && lens)
         throw InputError(what + " disagree as a lens's distortion would (the cloud's points project " +
                          formatPx(reprojection_px) + " from their own pixels, median, and no pinhole camera fits "
                          "them), but the cloud's points placed on the pixels of the intrinsics make no image: " +
-                         distortion_why + ". Give the cloud of the rectified depth image.");
+                         placement_why + ". Give the cloud of the rectified depth image.");
       // An organized cloud on its own pixels passes; the check says why another does not, or looks at an
       // unorganized cloud's view.
       if (!out.image && (off_pixels || !organized))
