@@ -517,6 +517,37 @@ TEST(CalibrationNodelet, CorruptCloudsAreReportedOneByOneAndTheManagerLives)
   EXPECT_TRUE(ros::service::call("/fixture/calibration/save", save));
 }
 
+TEST(CalibrationNodelet, AJointTheJointStatesLackTakesItsMissingJointPosition)
+{
+  ros::NodeHandle nh;
+  ASSERT_TRUE(waitForServices({"/missing/calibration/reset"}, 30.0));
+  const FixtureSet set = loadMulti("mj_ir");
+  ASSERT_DOUBLE_EQ(set.joints[0].at("joint_t"), 0.2) << "the instance's ~missing_joint_positions";
+  vsc::JointPositions arm = set.joints[0];
+  arm.erase("joint_t");
+  Player player(nh, "/missing");
+  player.start([&](double) { return jointMsg(arm); }, [&](double) { return &set.clouds[0]; });
+  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
+  PoseError error{1e9, 1e9};
+  for (int i = 0; i < 100 && (error.translation_m > 0.003 || error.rotation_deg > 0.2); ++i)
+  {
+    Eigen::Isometry3d T;
+    if (lookup(*g_tf, "base_link", "mj_link", T))
+      error = poseError(T * T_camera_cloud, set.T_base_cloud_truth);
+    ros::WallDuration(0.2).sleep();
+  }
+  EXPECT_LT(error.translation_m, 0.003);
+  EXPECT_LT(error.rotation_deg, 0.2);
+  // The diagnostics (published once a second) count the clouds used.
+  diagnostic_msgs::DiagnosticStatus status;
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(5.0);
+  while (ros::WallTime::now() < deadline &&
+         !(g_diag->latest("missing/calibration", status) && DiagnosticsWatcher::value(status, "clouds used") != "0"))
+    ros::WallDuration(0.2).sleep();
+  player.stop();
+  EXPECT_NE(DiagnosticsWatcher::value(status, "clouds used"), "0");
+}
+
 int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);
@@ -548,6 +579,7 @@ int main(int argc, char** argv)
   add(T_camera_cloud, "late_link", "late_ir");
   add(T_camera_cloud, "ci_link", "ci_ir");
   add(T_camera_cloud, "bad_link", "bad_ir");
+  add(T_camera_cloud, "mj_link", "mj_ir");
   add(fixtureGuess(truth) * T_camera_cloud.inverse(), "base_link", "fixA_guess");
   static_tf.sendTransform(frames);
 

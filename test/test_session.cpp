@@ -2,11 +2,13 @@
 // (still frames only, distinct poses, the collect timeout, once and continuous mode, reset), on the stored
 // fixtures in test/data.
 #include "fixtures.h"
+#include "test_util.h"
 
 #include "virtual_sensor_calibration/core/session.h"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <memory>
 #include <string>
 #include <vector>
@@ -105,6 +107,45 @@ TEST(FrameJoints, WithMovingFramesTheMovingRobotGivesItsJointsAndTheirVelocities
   ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
   EXPECT_NEAR(q.joint_velocities.at("joint_s"), 0.0, 1e-9) << "still there";
   EXPECT_FALSE(vsc::frameJointsAt(buffer, model->activeJointNames(), 10.0, o, q, problem));
+}
+
+TEST(FrameJoints, AJointTheJointStatesLackTakesItsGivenPositionAndItsOwnSamplesWhereItHasThem)
+{
+  const auto model = sia5();
+  const vsc::CalibrationFrame f = frame("multi_0");
+  vsc::JointPositions arm = f.joints;
+  arm.erase("joint_t");  // published by another node, or by none
+  const vsc::JointStateBuffer buffer = stillThenTurning(arm);
+  vsc::SessionOptions o;
+  vsc::CalibrationFrame q;
+  std::string problem;
+  // Without it: the joint is named as missing, with where to give it.
+  EXPECT_FALSE(vsc::frameJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem));
+  EXPECT_NE(problem.find("joint_t"), std::string::npos) << problem;
+  EXPECT_NE(problem.find("missing_joint_positions"), std::string::npos) << problem;
+  // With it: the given position, and 0 velocity in a moving frame.
+  o.missing_joint_positions = {{"joint_t", f.joints.at("joint_t")}};
+  ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 1.0, o, q, problem)) << problem;
+  EXPECT_EQ(q.joints.size(), f.joints.size());
+  for (const auto& kv : f.joints)
+    EXPECT_NEAR(q.joints.at(kv.first), kv.second, 1e-9) << kv.first;
+  o.moving_frames = true;
+  ASSERT_TRUE(vsc::frameJointsAt(buffer, model->activeJointNames(), 3.0, o, q, problem)) << problem;
+  EXPECT_EQ(q.joint_velocities.at("joint_t"), 0.0);
+  EXPECT_NEAR(q.joint_velocities.at("joint_s"), 0.3, 1e-6);
+  // A joint that does have samples keeps them: the given position is for where there are none.
+  vsc::JointStateBuffer full = stillThenTurning(f.joints);
+  o.moving_frames = false;
+  o.missing_joint_positions = {{"joint_t", 1.5}};
+  ASSERT_TRUE(vsc::frameJointsAt(full, model->activeJointNames(), 1.0, o, q, problem)) << problem;
+  EXPECT_NEAR(q.joints.at("joint_t"), f.joints.at("joint_t"), 1e-9);
+  // Names that are no moving joint of the robot are an input error that names them.
+  EXPECT_NO_THROW(vsc::checkMissingJointPositions(o.missing_joint_positions, model->activeJointNames(), "p"));
+  EXPECT_INPUT_ERROR(vsc::checkMissingJointPositions({{"finger_joint", 0.0}, {"joint_t", 0.0}},
+                                                     model->activeJointNames(), "parameter ~missing_joint_positions"),
+                     "~missing_joint_positions", "'finger_joint'", "joint_s");
+  EXPECT_INPUT_ERROR(vsc::checkMissingJointPositions({{"joint_t", std::nan("")}}, model->activeJointNames(), "p"),
+                     "joint_t", "not finite");
 }
 
 TEST(Session, OnceModeCollectsDistinctPosesThenCalibratesThemTogether)

@@ -41,14 +41,65 @@ bool distinctPose(const std::vector<CalibrationFrame>& collected, const JointPos
   });
 }
 
+void checkMissingJointPositions(const JointPositions& missing_joint_positions,
+                                const std::vector<std::string>& active_joints, const std::string& what)
+{
+  std::string unknown;
+  for (const auto& kv : missing_joint_positions)
+  {
+    if (std::find(active_joints.begin(), active_joints.end(), kv.first) == active_joints.end())
+      unknown += (unknown.empty() ? "'" : ", '") + kv.first + "'";
+    else if (!std::isfinite(kv.second))
+      throw InputError(what + ": the position of joint '" + kv.first + "' is not finite");
+  }
+  if (!unknown.empty())
+  {
+    std::string active;
+    for (const auto& name : active_joints)
+      active += (active.empty() ? "" : ", ") + name;
+    throw InputError(what + ": " + unknown + " is no moving joint of the robot (its moving joints: " + active + ")");
+  }
+}
+
 bool frameJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
                    const SessionOptions& options, CalibrationFrame& frame, std::string& problem)
 {
   frame.joint_velocities.clear();
-  if (!joints.lookup(stamp_s, frame.joints, active_joints, &problem))
+  // The joints that must come from the joint states; the others take their own sample where they have one.
+  std::vector<std::string> reported, optional;  // optional: in missing_joint_positions
+  for (const auto& name : active_joints)
+    (options.missing_joint_positions.count(name) ? optional : reported).push_back(name);
+  frame.joints.clear();
+  if (!reported.empty() && !joints.lookup(stamp_s, frame.joints, reported, &problem))
+  {
+    if (problem.compare(0, 17, "joint states lack") == 0)
+      problem += " (the positions of joints that the joint states never carry can be given in "
+                 "missing_joint_positions)";
     return false;
+  }
+  std::vector<std::string> sampled = reported, held;
+  for (const auto& name : optional)
+  {
+    JointPositions one;
+    if (joints.lookup(stamp_s, one, {name}))
+    {
+      frame.joints[name] = one.at(name);
+      sampled.push_back(name);
+    }
+    else
+    {
+      frame.joints[name] = options.missing_joint_positions.at(name);
+      held.push_back(name);
+    }
+  }
   if (options.moving_frames)
-    return joints.velocities(stamp_s, frame.joint_velocities, active_joints, &problem);
+  {
+    if (!sampled.empty() && !joints.velocities(stamp_s, frame.joint_velocities, sampled, &problem))
+      return false;
+    for (const auto& name : held)
+      frame.joint_velocities[name] = 0.0;
+    return true;
+  }
   std::string fastest;
   const double velocity =
       joints.maxVelocity(stamp_s - options.velocity_window_s, stamp_s + options.velocity_window_s, &fastest);

@@ -57,6 +57,8 @@ void CalibrationNodelet::onInit()
     ROS_INFO_NAMED(kLogger, "[%s] robot '%s' from %s: %zu links, %zu triangles, base frame %s", getName().c_str(),
                    model_->name().c_str(), key.c_str(), model_->linkNames().size(), model_->triangleCount(),
                    base_frame_.c_str());
+    checkMissingJointPositions(p.session.missing_joint_positions, model_->activeJointNames(),
+                               "parameter " + pnh.resolveName("missing_joint_positions"));
     session_.reset(new CalibrationSession(model_, p.settings, p.session, p.nominal_intrinsics));
   }
   catch (const std::exception& e)

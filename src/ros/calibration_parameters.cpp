@@ -36,6 +36,7 @@ CalibrationNodeParameters readCalibrationNodeParameters(const ros::NodeHandle& n
   o.frames_per_calibration = readIntParam(pnh, "frames_per_calibration", 1, 1, 50, "frames", L);
   o.min_pose_change_rad = readDoubleParam(pnh, "min_pose_change", 0.05, 0.0, 10.0, "rad (between collected frames)", L);
   o.collect_timeout_s = readDoubleParam(pnh, "collect_timeout", 20.0, 0.0, 3600.0, "s", L);
+  o.missing_joint_positions = readNumberMapParam(pnh, "missing_joint_positions", "(rad or m)", L);
   p.camera_tf_timeout_s = readDoubleParam(pnh, "camera_tf_timeout", 2.0, 0.0, 60.0, "s", L);
   p.robot_free_distance_m = readDoubleParam(pnh, "robot_free_distance", 0.03, 0.001, 1.0, "m", L);
   p.publish_initial_guess = readBoolParam(pnh, "publish_initial_guess", true, L);
@@ -69,6 +70,7 @@ CalibrationNodeParameters readCalibrationNodeParameters(const ros::NodeHandle& n
                     {"robot_description", "base_frame", "camera_frame", "cloud_frame", "initial_frame", "initial_pose",
                      "mode", "rate", "max_update_rate", "max_joint_velocity", "joint_velocity_window",
                      "joint_state_tolerance", "frames_per_calibration", "min_pose_change", "collect_timeout",
+                     "missing_joint_positions",
                      "camera_tf_timeout", "robot_free_distance", "publish_initial_guess", "calibrate_on_start",
                      "save_on_success", "result_file", "camera_info_topic", "image_width", "image_height", "fx", "fy",
                      "cx", "cy", "diagnostic_period"},

@@ -370,6 +370,28 @@ bool readDoubleListParam(const ros::NodeHandle& nh, const std::string& name, std
   return true;
 }
 
+JointPositions readNumberMapParam(const ros::NodeHandle& nh, const std::string& name, const std::string& unit,
+                                  const std::string& logger)
+{
+  JointPositions out;
+  XmlRpc::XmlRpcValue v;
+  if (!nh.getParam(name, v))
+    return out;
+  const std::string what = "parameter " + qualified(nh, name);
+  if (v.getType() != XmlRpc::XmlRpcValue::TypeStruct)
+    throw InputError(what + " must be a map of names to numbers ({name: value, ...}), not " + typeName(v));
+  std::string text;
+  for (auto& kv : v)
+  {
+    if (!isNumber(kv.second))
+      throw InputError(what + ": '" + kv.first + "' must be a number, not " + typeName(kv.second));
+    out[kv.first] = toNumber(kv.second);
+    text += (text.empty() ? "" : ", ") + kv.first + ": " + number(out[kv.first]);
+  }
+  ROS_INFO_NAMED(logger, "%s = {%s} %s", name.c_str(), text.c_str(), unit.c_str());
+  return out;
+}
+
 bool readPoseParam(const ros::NodeHandle& nh, const std::string& name, Eigen::Isometry3d& pose)
 {
   XmlRpc::XmlRpcValue v;

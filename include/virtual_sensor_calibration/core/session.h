@@ -30,10 +30,20 @@ struct SessionOptions
   double velocity_window_s = 0.2;  ///< either side of a cloud's stamp
   /// Frames of a moving robot are used too, with their joint velocities (set when estimate_time_offset is on).
   bool moving_frames = false;
+  /// Positions (rad or m) of joints that the joint states may lack (a gripper driven by a node of its own, a passive
+  /// joint): used at a stamp where the joint has no sample of its own. Names that are no active joint of the robot
+  /// are an error (checkMissingJointPositions).
+  JointPositions missing_joint_positions;
 };
 
+/// Throws InputError naming them when `missing_joint_positions` names joints that are not among `active_joints`
+/// (the robot's moving, non-mimic joints), or holds a position that is not finite. `what` names the input.
+void checkMissingJointPositions(const JointPositions& missing_joint_positions,
+                                const std::vector<std::string>& active_joints, const std::string& what);
+
 /// The robot's joints at `stamp_s` (frame.joints), and with moving_frames their velocities there
-/// (frame.joint_velocities). False, with the reason in `problem`, when the joints are not known at that stamp, or,
+/// (frame.joint_velocities). A joint of `options.missing_joint_positions` without a sample there takes its given
+/// position (and velocity 0). False, with the reason in `problem`, when the joints are not known at that stamp, or,
 /// without moving_frames, a joint moves faster than the options allow.
 bool frameJointsAt(const JointStateBuffer& joints, const std::vector<std::string>& active_joints, double stamp_s,
                    const SessionOptions& options, CalibrationFrame& frame, std::string& problem);

@@ -83,6 +83,11 @@ std::string readStringParam(const ros::NodeHandle& nh, const std::string& name, 
 /// A list of numbers (ints are taken as doubles). Returns false when the parameter is not set.
 bool readDoubleListParam(const ros::NodeHandle& nh, const std::string& name, std::vector<double>& out);
 
+/// A map of names to numbers ({joint_a: 0.0, joint_b: 0.5}), logged on `logger` when set. Returns an empty map when the
+/// parameter is not set; throws InputError naming it when it is not a map of numbers.
+JointPositions readNumberMapParam(const ros::NodeHandle& nh, const std::string& name, const std::string& unit,
+                                  const std::string& logger);
+
 /// A pose given as a "x y z roll pitch yaw" string or a list of six numbers (metres, radians, URDF
 /// roll-pitch-yaw). Returns false when the parameter is not set; throws InputError when it is malformed.
 bool readPoseParam(const ros::NodeHandle& nh, const std::string& name, Eigen::Isometry3d& pose);
