@@ -901,7 +901,39 @@ TEST(CalibrateBadInput, JointMissingFromJointsFile)
   writeFile(dir.file("short.yaml"),
             "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b]\n"
             "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5]\n");
-  expectBadInput(calibrateJoints(dir.file("short.yaml")), {"short.yaml", "joint_t"});
+  expectBadInput(calibrateJoints(dir.file("short.yaml")), {"short.yaml", "joint_t", "--missing-joint"});
+}
+
+TEST(Calibrate, AMissingJointTakesItsGivenPositionWhereTheJointsFileLacksIt)
+{
+  TempDir dir;
+  writeFile(dir.file("short.yaml"),
+            "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b]\n"
+            "position: [0.3, 0.4, 0.2, 0.6, 0.3, -0.5]\n");
+  const std::vector<std::string> args = {"--urdf", kUrdf, "--frame", dir.file("short.yaml"), data("multi_0.pcd"),
+                                         "--initial", multiGuess(), "--json"};
+  std::vector<std::string> given = args;
+  given.insert(given.end(), {"--missing-joint", "joint_t=0.2"});  // multi_0's own joint_t
+  expectGoodRun(calibrate(given), 1, multiTruth(), 3.0, 0.2);
+  // A file that has the joint keeps its own position: a wrong given one changes nothing.
+  std::vector<std::string> full = {"--urdf", kUrdf, "--frame", data("multi_0.yaml"), data("multi_0.pcd"),
+                                   "--initial", multiGuess(), "--json"};
+  const auto translation = [](const RunResult& r) {
+    const std::size_t at = r.out.find("\"translation\"");
+    return at == std::string::npos ? std::string() : r.out.substr(at, r.out.find(']', at) - at);
+  };
+  const RunResult own = calibrate(full);
+  full.insert(full.end(), {"--missing-joint", "joint_t=1.5"});
+  const RunResult with_given = calibrate(full);
+  ASSERT_FALSE(translation(own).empty()) << own;
+  EXPECT_EQ(translation(with_given), translation(own)) << with_given;
+  // Not a moving joint of the robot, or not NAME=POSITION: bad input that names it.
+  given = args;
+  given.insert(given.end(), {"--missing-joint", "finger_joint=0"});
+  expectBadInput(calibrate(given), {"--missing-joint", "finger_joint"});
+  given = args;
+  given.insert(given.end(), {"--missing-joint", "joint_t"});
+  expectBadInput(calibrate(given), {"--missing-joint", "NAME=POSITION"});
 }
 
 TEST(CalibrateBadInput, JointsFileWithoutLists)

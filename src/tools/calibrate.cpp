@@ -23,7 +23,7 @@ void usage(std::ostream& out)
   out << "usage: calibrate --urdf ROBOT.urdf --frame JOINTS.yaml CLOUD.pcd [--frame JOINTS2.yaml CLOUD2.pcd ...]\n"
          "                 --initial \"x y z roll pitch yaw\" [--base-frame LINK] [--params P.yaml]\n"
          "                 [--camera-info CAMERA.yaml] [--output RESULT.yaml [--child-frame FRAME]] [--report DIR]\n"
-         "                 [--json]\n"
+         "                 [--missing-joint NAME=POSITION ...] [--json]\n"
          "       calibrate --urdf ROBOT.urdf --bag FILE.bag (--initial \"x y z roll pitch yaw\" | --initial-frame FRAME)\n"
          "                 [--cloud-topic T] [--joint-topic T] [--camera-info-topic T] [--tf-topic T]\n"
          "                 [--tf-static-topic T] [--camera-frame FRAME]\n"
@@ -49,6 +49,8 @@ void usage(std::ostream& out)
          "  --frames    at most this many frames from the bag (default 5)\n"
          "  --min-pose-change  largest joint change (rad) that makes a pose distinct (default 0.05)\n"
          "  --max-joint-velocity  joint speed (rad/s) above which a cloud is not used (default 0.05)\n"
+         "  --missing-joint  the position (rad, m) of a joint that the joints files or the bag's joint states may\n"
+         "              lack (a gripper driven apart, a passive joint); where they have it, theirs is used\n"
          "  --list-params  print every tunable of --params (name, default, range, meaning) and exit\n"
          "exit: 0 converged, 3 not converged, 2 bad input\n";
 }
@@ -124,6 +126,15 @@ Args parse(int argc, char** argv)
       a.bag.rules.min_pose_change_rad = vsc::tools::parseNumber(next(), arg, 0.0, 10.0);
     else if (arg == "--max-joint-velocity")
       a.bag.rules.max_joint_velocity = vsc::tools::parseNumber(next(), arg, 0.0, 100.0);
+    else if (arg == "--missing-joint")
+    {
+      const std::string value = next();
+      const auto eq = value.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw vsc::InputError("--missing-joint '" + value + "': give NAME=POSITION (rad, or m for a prismatic joint)");
+      a.bag.rules.missing_joint_positions[value.substr(0, eq)] =
+          vsc::tools::parseNumber(value.substr(eq + 1), "--missing-joint " + value.substr(0, eq), -1e6, 1e6);
+    }
     else
       throw vsc::InputError("unknown argument '" + arg + "' (see --help)");
   }
@@ -305,18 +316,23 @@ int main(int argc, char** argv)
     options.mesh_simplification_m = settings.virtual_sensor.mesh_simplification_m;
     model = vsc::RobotModel::fromUrdfFile(args.urdf, options);
     const auto known = model->jointNames();
+    vsc::checkMissingJointPositions(args.bag.rules.missing_joint_positions, model->activeJointNames(),
+                                    "--missing-joint");
     for (const auto& f : args.frames)
     {
       vsc::CalibrationFrame frame;
       frame.joints = vsc::loadJointsYaml(f.first);
       vsc::checkJointNames(frame.joints, known, "joints file '" + f.first + "'");
+      for (const auto& kv : args.bag.rules.missing_joint_positions)
+        frame.joints.insert(kv);  // only where the file lacks the joint
       try
       {
         model->forwardKinematics(frame.joints);  // every joint the model moves has a position
       }
       catch (const vsc::InputError& e)
       {
-        throw vsc::InputError("joints file '" + f.first + "': " + e.what());
+        throw vsc::InputError("joints file '" + f.first + "': " + e.what() +
+                              " (list them in the file, or give --missing-joint NAME=POSITION)");
       }
       frame.cloud = vsc::loadCloudPcd(f.second);
       frames.push_back(frame);
