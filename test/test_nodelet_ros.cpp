@@ -49,6 +49,23 @@ FixtureSet loadMulti(const std::string& frame)
   return set;
 }
 
+// How far the published `camera_link` (its cloud frame, testCameraToCloud) is from the truth, once it is within 3 mm and
+// 0.2 deg of it, or when `timeout_s` has passed.
+PoseError waitForTruth(const std::string& camera_link, const Eigen::Isometry3d& T_base_cloud_truth, double timeout_s)
+{
+  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
+  PoseError error{1e9, 1e9};
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  while (ros::WallTime::now() < deadline && (error.translation_m > 0.003 || error.rotation_deg > 0.2))
+  {
+    Eigen::Isometry3d T;
+    if (lookup(*g_tf, "base_link", camera_link, T))
+      error = poseError(T * T_camera_cloud, T_base_cloud_truth);
+    ros::WallDuration(0.2).sleep();
+  }
+  return error;
+}
+
 // The guess for the /fixture instance: the truth moved 4 cm and turned 4 deg.
 Eigen::Isometry3d fixtureGuess(const Eigen::Isometry3d& T_base_cloud_truth)
 {
@@ -274,15 +291,7 @@ TEST(CalibrationNodelet, CameraInfoIsUsedAndAMismatchIsReported)
   EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics source", "camera_info", 10.0, last)) << last;
   EXPECT_TRUE(g_diag->waitForValue(node, "intrinsics", "from camera_info on /caminfo/camera_info", 1.0, last))
       << last;
-  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
-  PoseError error{1e9, 1e9};
-  for (int i = 0; i < 75 && (error.translation_m > 0.003 || error.rotation_deg > 0.2); ++i)
-  {
-    Eigen::Isometry3d T;
-    if (lookup(*g_tf, "base_link", "ci_link", T))
-      error = poseError(T * T_camera_cloud, set.T_base_cloud_truth);
-    ros::WallDuration(0.2).sleep();
-  }
+  const PoseError error = waitForTruth("ci_link", set.T_base_cloud_truth, 15.0);
   EXPECT_LT(error.translation_m, 0.003);
   EXPECT_LT(error.rotation_deg, 0.2);
 
@@ -527,15 +536,7 @@ TEST(CalibrationNodelet, AJointTheJointStatesLackTakesItsMissingJointPosition)
   arm.erase("joint_t");
   Player player(nh, "/missing");
   player.start([&](double) { return jointMsg(arm); }, [&](double) { return &set.clouds[0]; });
-  const Eigen::Isometry3d T_camera_cloud = testCameraToCloud();
-  PoseError error{1e9, 1e9};
-  for (int i = 0; i < 100 && (error.translation_m > 0.003 || error.rotation_deg > 0.2); ++i)
-  {
-    Eigen::Isometry3d T;
-    if (lookup(*g_tf, "base_link", "mj_link", T))
-      error = poseError(T * T_camera_cloud, set.T_base_cloud_truth);
-    ros::WallDuration(0.2).sleep();
-  }
+  const PoseError error = waitForTruth("mj_link", set.T_base_cloud_truth, 20.0);
   EXPECT_LT(error.translation_m, 0.003);
   EXPECT_LT(error.rotation_deg, 0.2);
   // The diagnostics (published once a second) count the clouds used.
