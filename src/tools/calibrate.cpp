@@ -132,6 +132,7 @@ Args parse(int argc, char** argv)
       const auto eq = value.find('=');
       if (eq == std::string::npos || eq == 0)
         throw vsc::InputError("--missing-joint '" + value + "': give NAME=POSITION (rad, or m for a prismatic joint)");
+      // The nodelet's rules hold them for a bag; the joints files take them from there too.
       a.bag.rules.missing_joint_positions[value.substr(0, eq)] =
           vsc::tools::parseNumber(value.substr(eq + 1), "--missing-joint " + value.substr(0, eq), -1e6, 1e6);
     }
@@ -331,8 +332,9 @@ int main(int argc, char** argv)
       }
       catch (const vsc::InputError& e)
       {
+        const bool lacking = std::string(e.what()).compare(0, 20, "joint positions lack") == 0;
         throw vsc::InputError("joints file '" + f.first + "': " + e.what() +
-                              " (list them in the file, or give --missing-joint NAME=POSITION)");
+                              (lacking ? " (list them in the file, or give --missing-joint NAME=POSITION)" : ""));
       }
       frame.cloud = vsc::loadCloudPcd(f.second);
       frames.push_back(frame);
