@@ -61,13 +61,14 @@ catkin_package(
 
 set(VSC_WARNINGS -Wall -Wextra)
 
-# assimp's exported target name differs between releases.
-if(TARGET assimp::assimp)
-  set(VSC_ASSIMP_LIBRARIES assimp::assimp)
-else()
-  set(VSC_ASSIMP_LIBRARIES ${ASSIMP_LIBRARIES})
-  link_directories(${ASSIMP_LIBRARY_DIRS})
+# assimp: the library and headers themselves. The exported target is not used: Ubuntu 20.04's assimp 5.0
+# config gives it the include directory /usr/lib/include and a library under bin/, which do not exist.
+find_library(VSC_ASSIMP_LIBRARY NAMES assimp HINTS ${ASSIMP_LIBRARY_DIRS})
+find_path(VSC_ASSIMP_INCLUDE_DIR assimp/scene.h HINTS ${ASSIMP_INCLUDE_DIRS})
+if(NOT VSC_ASSIMP_LIBRARY OR NOT VSC_ASSIMP_INCLUDE_DIR)
+  message(FATAL_ERROR "assimp's library or headers not found (Debian and Ubuntu: libassimp-dev)")
 endif()
+set(VSC_ASSIMP_LIBRARIES ${VSC_ASSIMP_LIBRARY})
 if(TARGET yaml-cpp::yaml-cpp)
   set(VSC_YAML_LIBRARIES yaml-cpp::yaml-cpp)
 elseif(TARGET yaml-cpp)
@@ -97,6 +98,7 @@ add_library(${PROJECT_NAME}_core
   src/core/result_io.cpp
   src/core/frame_io.cpp
   src/core/camera_info.cpp
+  src/core/yaml_text.cpp
 )
 if(VSC_HAVE_NANOFLANN)
   target_sources(${PROJECT_NAME}_core PRIVATE src/core/labelled_kd_search.cpp)
@@ -112,7 +114,7 @@ endif()
 target_include_directories(${PROJECT_NAME}_core PUBLIC include)
 target_include_directories(${PROJECT_NAME}_core SYSTEM PUBLIC
   ${EIGEN3_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS} ${urdfdom_headers_INCLUDE_DIRS})
-target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${ASSIMP_INCLUDE_DIRS})
+target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${VSC_ASSIMP_INCLUDE_DIR})
 target_compile_definitions(${PROJECT_NAME}_core PUBLIC ${PCL_DEFINITIONS})
 if(meshoptimizer_FOUND)
   target_compile_definitions(${PROJECT_NAME}_core PRIVATE VSC_HAVE_MESHOPTIMIZER)

@@ -141,7 +141,8 @@ void removeTablePlane(pcl::PointCloud<pcl::PointXYZ>& cloud, const PreprocessSet
   const pcl::PointCloud<pcl::PointXYZ>::ConstPtr input(&cloud, [](const pcl::PointCloud<pcl::PointXYZ>*) {});
   // What pcl::SACSegmentation does for SACMODEL_PERPENDICULAR_PLANE and SAC_RANSAC with optimized coefficients,
   // on the faster model of the same counts.
-  const auto model = std::make_shared<TablePlaneModel>(input);
+  // pcl::shared_ptr: boost's with PCL 1.10 (Ubuntu 20.04), std's from 1.11 on.
+  const pcl::shared_ptr<TablePlaneModel> model(new TablePlaneModel(input));
   model->setAxis(up_camera);
   model->setEpsAngle(0.5);  // the estimate may be off by up to about 25 degrees
   pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(model, s.plane_distance_m);
