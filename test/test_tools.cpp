@@ -9,6 +9,7 @@
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
 #include "virtual_sensor_calibration/core/result_io.h"
 #include "virtual_sensor_calibration/core/robot_model.h"
+#include "../src/core/yaml_text.h"
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -949,6 +950,30 @@ TEST(CalibrateBadInput, MissingJointsFile)
   expectBadInput(calibrateJoints(dir.file("no_such_joints.yaml")), {"no_such_joints.yaml"});
 }
 
+TEST(YamlText, TheFlowColonThatOldYamlCppLoopsOnIsFoundAndNothingElse)
+{
+  // yaml-cpp before 0.7 (Ubuntu 20.04: 0.6.2) loops without end on these, allocating as it goes.
+  EXPECT_EQ(vsc::yamlParserHangAt("position: [0.3, 0.:]\n"), "line 1, column 19");
+  for (const std::string hang : {"[:]", "[a, b:]", "{:", "[:", "{a:]", "x:\n  - [[a:]]\n", "[a :]"})
+    EXPECT_FALSE(vsc::yamlParserHangAt(hang).empty()) << hang;
+  for (const std::string fine : {"[a: ]", "{a:}", "[a:, b]", "[1:2]", "x: 'a:]'", "x: \"[a:]\"", "# [a:]\nx: 1",
+                                 "x: 1 # [a:]", "url: http://host:80/", "x: ':'", "x: [\"a:\", 'it''s:']", "x: a:",
+                                 "name: [joint_s, joint_l]\nposition: [0.1, -0.2]\n"})
+    EXPECT_EQ(vsc::yamlParserHangAt(fine), "") << fine;
+}
+
+TEST(CalibrateBadInput, YamlThatOldYamlCppLoopsOnIsAnInputErrorOnEveryRelease)
+{
+  TempDir dir;
+  writeFile(dir.file("colon.yaml"), "name: [joint_s, joint_l, joint_e, joint_u, joint_r, joint_b, joint_t]\n"
+                                    "position: [0.3, 0.2, 0.2, 0.6, 0.3, 0.1, 0.:]\n");
+  expectBadInput(calibrateJoints(dir.file("colon.yaml")), {"colon.yaml", "line 2, column 44"});
+  writeFile(dir.file("params.yaml"), "correspondence_schedule_m: [0.15, 0.06:]\n");
+  expectBadInput(calibrate(goodArgs({"--params", dir.file("params.yaml")})), {"params.yaml", "line 1"});
+  writeFile(dir.file("info.yaml"), "image_width: 512\nimage_height: 424\ncamera_matrix: {rows: 3, cols: 3, data:");
+  expectBadInput(calibrate(goodArgs({"--camera-info", dir.file("info.yaml")})), {"info.yaml", "line 3"});
+}
+
 TEST(CalibrateBadInput, MalformedInitial)
 {
   const std::vector<std::string> bad = {"1.5 0.6 0.9 -1.9 0", "1.5 0.6 0.9 -1.9 0 two", "guess", "",
@@ -1555,7 +1580,8 @@ TEST(Bench, RealModeScoresAnUnorganizedCopyAsTheDataset)
 
 // bench --unorganized gives each simulated cloud unorganized, as calibrate takes one without camera_info. The realistic
 // world's rays lie on its camera's pixel grid, so each trial must come out as with the organized cloud: the same image,
-// with intrinsics that agree with the organized cloud's fit to about 1e-6 (a trial's result moves by 0.02 mm).
+// with intrinsics that agree with the organized cloud's fit to about 1e-6 (a trial's result moves by 0.02 mm; by 0.11 mm
+// with PCL 1.10 and its kd-tree, on Ubuntu 20.04).
 TEST(Bench, UnorganizedRealisticCloudsComeOutAsTheImages)
 {
   std::map<bool, Json> trials;
@@ -1578,7 +1604,7 @@ TEST(Bench, UnorganizedRealisticCloudsComeOutAsTheImages)
   ASSERT_EQ(a.size(), 2u);
   ASSERT_EQ(b.size(), a.size());
   for (std::size_t i = 0; i < a.size(); ++i)
-    EXPECT_NEAR(b[i].number, a[i].number, 0.1) << "trial " << i;
+    EXPECT_NEAR(b[i].number, a[i].number, 0.25) << "trial " << i;
 }
 
 // The mismatch trials give DESIGN.md's `mismatch` object, each estimate scored once per group.

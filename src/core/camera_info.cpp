@@ -2,6 +2,8 @@
 
 #include "virtual_sensor_calibration/core/frame_io.h"
 
+#include "yaml_text.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -208,7 +210,7 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
   YAML::Node root;
   try
   {
-    root = YAML::LoadFile(path);  // the first document: `rostopic echo -n 1` ends one with "---"
+    root = loadYamlFile(path, what);  // the first document: `rostopic echo -n 1` ends one with "---"
   }
   catch (const YAML::Exception& e)
   {

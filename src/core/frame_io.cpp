@@ -3,6 +3,8 @@
 
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/io/pcd_io.h>
+#include "yaml_text.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -164,6 +166,15 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloudPcd(const std::string& path)
   {
     throw InputError("cloud '" + path + "': not a readable PCD file (more points than memory)");
   }
+  catch (const InputError&)
+  {
+    throw;
+  }
+  catch (const std::exception& e)
+  {
+    // PCL 1.10 (Ubuntu 20.04) throws std::out_of_range on an ASCII line with fewer values than the header gives.
+    throw InputError("cloud '" + path + "': not a readable PCD file (" + e.what() + ")");
+  }
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
   try
   {
@@ -200,7 +211,11 @@ JointPositions loadJointsYaml(const std::string& path)
   YAML::Node root;
   try
   {
-    root = YAML::Load(text.str());
+    root = loadYamlText(text.str(), "joints file '" + path + "'");
+  }
+  catch (const InputError&)
+  {
+    throw;
   }
   catch (const std::exception& e)
   {

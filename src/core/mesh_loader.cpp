@@ -90,8 +90,18 @@ TriangleMesh loadMeshFile(const std::string& path)
 
   Assimp::Importer importer;
   importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
-  const aiScene* scene = importer.ReadFile(
-      path, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType | aiProcess_FindDegenerates);
+  // Read first, post-process after: a mesh without faces (a PLY of vertices only) has no primitive type, and
+  // assimp 5.0 (Ubuntu 20.04) asserts on it in aiProcess_SortByPType, which aborts the process. Such a mesh is a
+  // set of points, so it is marked as one and removed with the points and lines.
+  const aiScene* scene = importer.ReadFile(path, 0);
+  if (scene)
+  {
+    for (unsigned i = 0; i < scene->mNumMeshes; ++i)
+      if (scene->mMeshes[i] && scene->mMeshes[i]->mPrimitiveTypes == 0)
+        scene->mMeshes[i]->mPrimitiveTypes = aiPrimitiveType_POINT;
+    scene = importer.ApplyPostProcessing(aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType |
+                                         aiProcess_FindDegenerates);
+  }
   if (!scene || !scene->mRootNode)
     throw InputError("mesh '" + path + "': assimp cannot read it (" + importer.GetErrorString() + ")");
 

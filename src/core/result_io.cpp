@@ -1,5 +1,7 @@
 #include "virtual_sensor_calibration/core/result_io.h"
 
+#include "yaml_text.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -323,7 +325,11 @@ ResultRecord readResultYaml(const std::string& path)
   YAML::Node root;
   try
   {
-    root = YAML::LoadFile(path);
+    root = loadYamlFile(path, "result file '" + path + "'");
+  }
+  catch (const InputError&)
+  {
+    throw;
   }
   catch (const std::exception& e)
   {

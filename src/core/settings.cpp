@@ -2,6 +2,8 @@
 
 #include "virtual_sensor_calibration/core/common.h"
 
+#include "yaml_text.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
@@ -304,7 +306,11 @@ void loadParametersYaml(const std::string& path, CalibrationSettings& settings)
   YAML::Node root;
   try
   {
-    root = YAML::LoadFile(path);
+    root = loadYamlFile(path, "params file '" + path + "'");
+  }
+  catch (const InputError&)
+  {
+    throw;
   }
   catch (const std::exception& e)
   {

@@ -8,6 +8,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 #include <pcl/kdtree/kdtree_flann.h>
+#include "core/yaml_text.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <dirent.h>
@@ -183,7 +185,7 @@ std::map<std::string, Eigen::Isometry3d> loadReferences(const std::string& path)
   std::map<std::string, Eigen::Isometry3d> out;
   try
   {
-    const YAML::Node root = YAML::LoadFile(path);
+    const YAML::Node root = loadYamlFile(path, "reference poses '" + path + "'");
     for (const auto& e : root["estimates"])
     {
       const auto t = e.second["translation"].as<std::vector<double>>();
