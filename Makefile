@@ -7,7 +7,7 @@ WS ?= $(CURDIR)/.catkin_ws
 export VSC_WS := $(WS)
 export PATH := /usr/bin:/bin:$(PATH)
 
-.PHONY: system-deps deps build test demo bench lint clean fixtures screenshot
+.PHONY: system-deps deps build test demo bench lint clean fixtures screenshot check-ubuntu2004
 
 system-deps:
 	@scripts/install_deps.sh
@@ -43,6 +43,10 @@ screenshot: build
 lint: system-deps
 	@catkin_lint -W1 $(CURDIR) || true
 	@catkin_lint -W0 --strict $(CURDIR)
+
+# Build and test in an Ubuntu 20.04 root (debootstrap; root and a Debian host): the libraries ROS Noetic builds against.
+check-ubuntu2004:
+	@scripts/check_ubuntu2004.sh
 
 clean:
 	rm -rf $(WS)
