@@ -73,6 +73,7 @@ EOF
   # diagnostic_updater: the headers and the CMake config from Debian's package, and an empty library in place of
   # its one (Debian's is built against a newer C library; the package uses none of its symbols).
   tmp=$(mktemp -d)
+  chmod 755 "$tmp"  # apt fetches as its own user
   (cd "$tmp" && apt-get download -qq libdiagnostic-updater-dev && dpkg -x libdiagnostic-updater-dev_*.deb x)
   cp -r "$tmp/x/usr/include/diagnostic_updater" "$root/usr/include/"
   cp -r "$tmp/x/usr/lib/x86_64-linux-gnu/cmake/diagnostic_updater" "$root/usr/lib/x86_64-linux-gnu/cmake/"
