@@ -1,10 +1,9 @@
 #include "virtual_sensor_calibration/core/frame_io.h"
 #include "virtual_sensor_calibration/core/common.h"
+#include "yaml_text.h"
 
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/io/pcd_io.h>
-#include "yaml_text.h"
-
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>

@@ -38,7 +38,7 @@ std::string yamlParserHangAt(const std::string& text)
         else
           quote = 0;
       }
-      else if (quote == '"' && c == '\\')
+      else if (quote == '"' && c == '\\' && i + 1 < text.size() && text[i + 1] != '\n')
         ++i, ++column;
       previous = c;
       continue;
