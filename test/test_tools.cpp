@@ -1684,7 +1684,8 @@ TEST(Scripts, ReplicateVisualsMultipliesTheTrianglesOfMeshVisualsOnly)
   ASSERT_EQ(r.code, 0) << r;
   auto triangles = [](const std::string& urdf) {
     std::size_t n = 0;
-    for (const auto& g : vsc::RobotModel::fromUrdfFile(urdf)->geometry())
+    const auto model = vsc::RobotModel::fromUrdfFile(urdf);  // alive through the loop, which reads into it
+    for (const auto& g : model->geometry())
       n += g.mesh.triangles.size();
     return n;
   };
