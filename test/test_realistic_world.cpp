@@ -354,6 +354,54 @@ TEST(RealisticWorld, TemplatesFindTheRobotFromTwentyFiveCentimetresAmidClutter)
   }
 }
 
+// The robot well off the axis of a camera, and a guess turned 25 deg further that way, which puts the robot 40 deg
+// off the guess's axis and out of its view: the templates are seen with the robot on the axis, so their image is not
+// stretched as it is out there, and the best of them places the robot within a few centimetres of where it is.
+TEST(RealisticWorld, TemplatesFindARobotThatTheGuessPutsFarOffItsAxis)
+{
+  const RealisticWorld& world = defaultWorld();
+  const RealisticScene scene = world.drawScene(5);
+  Eigen::Isometry3d camera = kCamera;
+  camera.linear() = camera.linear() * Eigen::AngleAxisd(15.0 * kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const RealisticFrame f = world.render(scene, armPose(), camera, 3);
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  const std::vector<CalibrationFrame> frames{{f.cloud, armPose()}};
+  const std::vector<PosedRobot> posed{sia5()->forwardKinematics(armPose())};
+  const Eigen::Vector3d centre_base = posed[0].bounds_base.center();
+  const Eigen::Vector3d centre_true = camera.inverse() * centre_base;
+  Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
+  for (const Eigen::Vector3d& shift : {Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(0, 1, 0.5), Eigen::Vector3d(-0.5, -1, 1)})
+  {
+    Eigen::Isometry3d guess = camera;
+    guess.translation() += 0.25 * (camera.linear() * shift.normalized());
+    guess.linear() = camera.linear() * Eigen::AngleAxisd(25.0 * kDegToRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    const Eigen::Vector3d centre_guess = guess.inverse() * centre_base;
+    const double off_axis_deg = std::acos(centre_guess.normalized().z()) * kRadToDeg;
+    const std::vector<Eigen::Isometry3d> hypotheses =
+        templateHypotheses(*sia5(), posed, frames, fit.intrinsics, guess, 6);
+    ASSERT_FALSE(hypotheses.empty());
+    double nearest_mm = 1e9, nearest_deg = 0.0;
+    for (const auto& T : hypotheses)
+    {
+      const double mm = (T.inverse() * centre_base - centre_true).norm() * 1e3;
+      if (mm < nearest_mm)
+      {
+        nearest_mm = mm;
+        nearest_deg = Eigen::AngleAxisd((camera.inverse() * T).linear()).angle() * kRadToDeg;
+      }
+    }
+    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const double result_mm = (r.T_base_camera.inverse() * centre_base - centre_true).norm() * 1e3;
+    std::printf("robot %.0f deg off the guess's axis: the nearest hypothesis puts it %.0f mm off (camera %.1f deg off), "
+                "the result %.1f mm\n",
+                off_axis_deg, nearest_mm, nearest_deg, result_mm);
+    EXPECT_GT(off_axis_deg, 30.0);
+    EXPECT_LT(nearest_mm, 100.0);  // 51-62 mm; 259-564 mm with the templates seen from the guess itself
+    EXPECT_LT(result_mm, 20.0);
+  }
+}
+
 int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);

@@ -582,8 +582,8 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
   constexpr int kRolls = 3, kShifts = 1, kMaxTemplatePixels = 400;
   const CameraIntrinsics K = intrinsics.withPixelsOf(kSearchPixelRad);
   const int W = K.width, H = K.height;
-  // The templates are rendered on a canvas three times the image, so the robot is in them even where the
-  // guess puts it outside the camera's view.
+  // The templates are rendered on a canvas three times the image, so the robot is whole in them even where it is
+  // bigger than the camera's view.
   CameraIntrinsics canvas = K;
   canvas.width = 3 * W;
   canvas.height = 3 * H;
@@ -592,7 +592,7 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
   const std::size_t F = frames.size();
   std::vector<DepthRange> real(F);
   std::vector<TriangleScene> scenes(F);
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // the robot's, in the guessed camera
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // the robot's, in the guessed camera (then in the view's)
   for (std::size_t f = 0; f < F; ++f)
   {
     real[f] = depthRange(realDepthImage(*frames[f].cloud, K), W, H);
@@ -602,7 +602,13 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
   centre /= static_cast<double>(F);
   if (!(centre.z() > 0.1))
     return {};
-  const Eigen::Vector3d axis = centre.normalized();
+  // The templates are seen from the guess turned about its centre until the robot's centre is on the optical axis.
+  // Far off the axis, where a guess turned by 25 deg may put it, the robot's image is stretched by the perspective
+  // and is unlike its image in the real view; on the axis it differs from that by the real view's smaller angle.
+  Eigen::Isometry3d T_view = T_guess;
+  T_view.linear() = T_guess.linear() * Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), centre).toRotationMatrix();
+  centre = Eigen::Vector3d(0.0, 0.0, centre.norm());
+  const Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
   auto turnAndShift = [&](int roll, int shift) {
     Eigen::Isometry3d delta = Eigen::Isometry3d::Identity();
     delta.linear() = Eigen::AngleAxisd(roll * kRollStepRad, axis).toRotationMatrix();
@@ -624,7 +630,7 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
       RobotTemplate t{roll, shift, std::vector<std::vector<TemplatePixel>>(F)};
       for (std::size_t f = 0; f < F; ++f)
       {
-        renderDepth(scenes[f], canvas, T_guess * delta, true, render);
+        renderDepth(scenes[f], canvas, T_view * delta, true, render);
         const auto n = std::count_if(render.depth_m.begin(), render.depth_m.end(), [](float z) { return std::isfinite(z); });
         const int stride =
             std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(n) / kMaxTemplatePixels))));
@@ -687,7 +693,7 @@ std::vector<Eigen::Isometry3d> templateHypotheses(const RobotModel& model, const
     turn.translation() = -p.match.depth_m * c;
     // Not refined by the depth search: ICP's wide first stage takes it from here (a pattern search over the
     // renders costs more than it gains, and with a detailed mesh it cost hundreds of milliseconds).
-    out.push_back(T_guess * delta * turn);
+    out.push_back(T_view * delta * turn);
   }
   return out;
 }

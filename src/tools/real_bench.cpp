@@ -290,10 +290,10 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
       if (options.verbose)
         std::fprintf(stderr,
                      "real %s frame %d: %s, %.1f ms, residual %.2f mm, %.2f mm from %s (inliers %.2f, rmse %.2f mm, "
-                     "depth match %.2f, %d hypotheses)%s%s\n",
+                     "depth match %.2f, %d hypotheses, from the guess %s)%s%s\n",
                      level.name, k, r.converged ? "accepted" : "rejected", r.ms.total, res, from_centre,
                      centre_name.c_str(), r.inlier_ratio, r.rmse_m * 1e3, r.depth_match_ratio, r.hypotheses,
-                     r.converged ? "" : ": ", r.reason.c_str());
+                     poseText(guess).c_str(), r.converged ? "" : ": ", r.reason.c_str());
       // Every result counts, accepted or not: the figures say how well single views agree, and `accepted` says
       // how many the quality gate would have let through.
       accepted += r.converged ? 1 : 0;
@@ -354,34 +354,49 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
                      displacementMm(frames, joint.T_base_camera, T_centre), centre_name.c_str(),
                      joint.converged ? "" : ": ", joint.reason.c_str());
     }
-    const double joint_residual = residualMm(frames, joint.T_base_camera);
+    // Without the splits and the solve of every frame (--real-singles), only the single frames' figures are given.
+    const bool joint_run = options.splits_and_all;
+    const double joint_residual = joint_run ? residualMm(frames, joint.T_base_camera) : 0.0;
     Json from_reference;
     for (const auto& r : references)
-      from_reference.add(r.first, displacementMm(frames, joint.T_base_camera, r.second));
+      if (joint_run)
+        from_reference.add(r.first, displacementMm(frames, joint.T_base_camera, r.second));
 
     Json rep, R, ms;
     rep.add("median", quantile(pairs, 0.5)).add("max", pairs.empty() ? 0.0 : *std::max_element(pairs.begin(), pairs.end()));
-    ms.add("single", quantile(single_ms, 0.5)).add("half", quantile(multi_ms, 0.5)).add("all_frames", joint_ms);
+    ms.add("single", quantile(single_ms, 0.5));
+    if (joint_run)
+      ms.add("half", quantile(multi_ms, 0.5)).add("all_frames", joint_ms);
     R.add("frames", n)
         .add("accepted", accepted)
         .add("repeatability_mm", rep)
         .add("accepted_repeatability_mm", Json()
                                               .add("median", quantile(accepted_pairs, 0.5))
-                                              .add("pairs", static_cast<int>(accepted_pairs.size())))
-        .add("split_half_mm", quantile(split_mm, 0.5))
-        .add("residual_mm", joint_residual)
-        .add("single_residual_mm", quantile(single_residual, 0.5))
-        .add("reference_residual_mm", reference_residual)
-        .add("reference_displacement_mm", from_reference)
-        .add("single_displacement_from_" + centre_name + "_mm", quantile(single_from_centre, 0.5))
-        .add("all_frames_converged", joint.converged)
-        .add("ms", ms);
+                                              .add("pairs", static_cast<int>(accepted_pairs.size())));
+    if (joint_run)
+      R.add("split_half_mm", quantile(split_mm, 0.5)).add("residual_mm", joint_residual);
+    R.add("single_residual_mm", quantile(single_residual, 0.5))
+        .add("reference_residual_mm", reference_residual);
+    if (joint_run)
+      R.add("reference_displacement_mm", from_reference);
+    R.add("single_displacement_from_" + centre_name + "_mm", quantile(single_from_centre, 0.5));
+    if (joint_run)
+      R.add("all_frames_converged", joint.converged);
+    R.add("ms", ms);
     if (joint.uncertainty.valid)
       R.add("predicted_displacement_mm", joint.uncertainty.displacement_m * 1e3);
     if (!single_predicted.empty())  // two independent results differ by sqrt(2) times this, were it right
       R.add("single_predicted_displacement_mm", quantile(single_predicted, 0.5));
     dataset.add(level.name, R);
-    if (text)
+    if (text && !joint_run)
+      std::fprintf(text,
+                   "%-7s accepted %d/%d  repeatability median %.2f max %.2f mm  residual (single) %.2f mm (%s %.2f)  "
+                   "%.0f ms single;  predicted 1-sigma at the robot %.2f mm single\n",
+                   level.name, accepted, n, quantile(pairs, 0.5),
+                   pairs.empty() ? 0.0 : *std::max_element(pairs.begin(), pairs.end()), quantile(single_residual, 0.5),
+                   centre_name.c_str(), reference_residual_mm[centre_name], quantile(single_ms, 0.5),
+                   quantile(single_predicted, 0.5));
+    else if (text)
     {
       std::fprintf(text,
                    "%-7s accepted %d/%d  repeatability median %.2f max %.2f mm  split-half %.2f mm  residual %.2f mm "
