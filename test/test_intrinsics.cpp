@@ -980,7 +980,9 @@ TEST(AnyCamera, AWideLensAndAMildOneArePlacedOnTheCameraInfosPixelsToo)
     EXPECT_TRUE(r.image_undistorts);
     EXPECT_EQ(r.outside_view > 0, outside > 0.0);
     if (outside > 0.0)
+    {
       EXPECT_TRUE(contains(r.summary(), "outside its view left out")) << r.summary();
+    }
     // Every point placed is back on the pixel of its own ray.
     std::size_t placed = 0, moved = 0;
     for (int v = 0; v < K.height; ++v)

@@ -1607,6 +1607,47 @@ TEST(Bench, UnorganizedRealisticCloudsComeOutAsTheImages)
     EXPECT_NEAR(b[i].number, a[i].number, 0.25) << "trial " << i;
 }
 
+// A realistic trial written by --dump-realistic replays with calibrate: the same cloud, joints and guess give the
+// error the bench scored; a directory that cannot be written is an error that names the file.
+TEST(Bench, DumpedRealisticTrialReplaysWithCalibrate)
+{
+  TempDir dir;
+  const RunResult r = run(kBench, {"--trials", "1", "--suite", "realistic", "--levels", "small", "--json",
+                                   "--dump-realistic", dir.path()},
+                          300.0);
+  ASSERT_EQ(r.code, 0) << r;
+  Json j;
+  ASSERT_TRUE(parseJsonObject(r.out, j)) << r;
+  const Json* small = j.get("realistic") ? j.get("realistic")->get("pipelines")->get("default")->get("small") : nullptr;
+  ASSERT_TRUE(small && small->has("per_trial")) << r.out;
+  const auto& scored = small->get("per_trial")->get("translation_mm")->items;
+  ASSERT_EQ(scored.size(), 1u);
+
+  const std::string truth = dir.file("trial_0_truth.yaml");
+  const Eigen::Isometry3d T_true = readTruth(truth);
+  std::string guess;
+  for (std::istringstream in(readText(truth)); std::getline(in, guess);)
+    if (guess.rfind("guess_small:", 0) == 0)
+      break;
+  ASSERT_EQ(guess.rfind("guess_small:", 0), 0u) << readText(truth);
+  guess = guess.substr(guess.find('"') + 1);
+  guess = guess.substr(0, guess.find('"'));
+  const RunResult c = calibrate({"--urdf", kUrdf, "--frame", dir.file("trial_0.yaml"), dir.file("trial_0.pcd"),
+                                 "--initial", guess, "--json"});
+  ASSERT_TRUE(c.code == 0 || c.code == 3) << c;
+  Json result;
+  ASSERT_TRUE(parseJsonObject(c.out, result)) << c;
+  Eigen::Isometry3d T;
+  ASSERT_TRUE(checkContract(result, T)) << c.out;
+  EXPECT_NEAR((T.translation() - T_true.translation()).norm() * 1e3, scored[0].number, 0.05) << c.out;
+
+  const RunResult bad = run(kBench, {"--trials", "1", "--suite", "realistic", "--levels", "small", "--dump-realistic",
+                                     dir.file("no/such/dir")},
+                            300.0);
+  EXPECT_EQ(bad.code, 2) << bad;
+  EXPECT_TRUE(contains(bad.err, "trial_0.pcd")) << bad;
+}
+
 // The mismatch trials give DESIGN.md's `mismatch` object, each estimate scored once per group.
 TEST(Bench, MismatchTrialsGiveTheDesignKeys)
 {

@@ -14,6 +14,7 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
+#include <pcl/io/pcd_io.h>
 #ifdef VSC_HAVE_NANOFLANN
 #include "core/labelled_kd_search.h"
 #endif
@@ -21,7 +22,9 @@
 #include "virtual_sensor_calibration/sim/realistic_world.h"
 #include "virtual_sensor_calibration/core/calibrator.h"
 #include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/sim/fixture_writer.h"
 #include "virtual_sensor_calibration/sim/kinect_simulator.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 
 #include <sys/resource.h>
 
@@ -355,6 +358,8 @@ void usage(std::ostream& out = std::cerr)
          "             [--detailed-urdf ROBOT.urdf] (the workloads' detailed robot; default the LBR Med7 of\n"
          "             ../shared/data/real, skipped when absent)\n"
          "             [--verbose] (one line per trial on stderr) [--params P.yaml] (tunables of 'default')\n"
+         "             [--dump-realistic DIR] (each realistic trial's cloud, nominal joints, truth and guesses, as\n"
+         "             DIR/trial_N.pcd, trial_N.yaml, trial_N_truth.yaml, to replay with calibrate)\n"
          "             [--unorganized] (the simulated clouds given unorganized, as calibrate takes them without\n"
          "             camera_info)\n"
          "             [--realistic-off detail,cable,tool,second_robot,base_clutter,encoder,\n"
@@ -374,6 +379,7 @@ int main(int argc, char** argv)
   int trials = 20, groups = 10;
   unsigned seed = 2026;
   bool json = false, verbose = false, search_timing = false, unorganized = false;
+  std::string dump_realistic;  // a directory for every realistic trial's frame, to replay with calibrate
   int search_repeats = 7;
   std::string params, mismatch_estimate;
   std::string level_filter = "small,medium,large", suite_filter = "ideal,realistic,multi", realistic_off;
@@ -411,6 +417,8 @@ int main(int argc, char** argv)
       params = next();
     else if (a == "--verbose")
       verbose = true;
+    else if (a == "--dump-realistic")
+      dump_realistic = next();
     else if (a == "--unorganized")
       unorganized = true;
     else if (a == "--levels")
@@ -696,12 +704,48 @@ int main(int argc, char** argv)
     const vsc::CameraIntrinsics K = unorganized ? vsc::tools::resolveAsUnorganized(clouds)
                                                 : intrinsicsFromCloud(*rendered.cloud, fit_failures);
     const vsc::CalibrationFrame frame{clouds[0], joints};  // the nominal joints, not the world's
+    std::string truth_text;
+    if (!dump_realistic.empty())
+    {
+      const std::string stem = dump_realistic + "/trial_" + std::to_string(trial);
+      std::vector<double> positions;
+      for (const auto& name : names)
+        positions.push_back(joints.at(name));
+      try
+      {
+        if (pcl::io::savePCDFileBinary(stem + ".pcd", *rendered.cloud) != 0)
+          throw vsc::InputError("");
+      }
+      catch (const std::exception&)  // PCL throws when the file cannot be opened
+      {
+        std::cerr << "bench: --dump-realistic: cannot write '" << stem << ".pcd'\n";
+        return 2;
+      }
+      try
+      {
+        vsc::writeFixtureText(stem + ".yaml", vsc::jointsYaml(names, positions));
+      }
+      catch (const vsc::InputError& e)
+      {
+        std::cerr << "bench: --dump-realistic: " << e.what() << "\n";
+        return 2;
+      }
+      truth_text = vsc::fixtureTruthYaml(model->rootLink(), T_true, seed + 5000 + static_cast<unsigned>(trial), true);
+    }
     std::map<std::string, std::unique_ptr<vsc::Calibrator>> fitted;
     for (const auto& p : pipelines)
       fitted[p.first].reset(new vsc::Calibrator(model, p.second, K));
     for (const auto& level : levels)
     {
       const Eigen::Isometry3d T_guess = perturb(T_true, level.distance_m, level.angle_rad, rng_real);
+      if (!dump_realistic.empty())
+      {
+        const Eigen::Vector3d t = T_guess.translation(), rpy = vsc::rpyFromRotation(T_guess.linear());
+        char line[256];
+        std::snprintf(line, sizeof(line), "guess_%s: \"%.6f %.6f %.6f %.6f %.6f %.6f\"\n", level.name.c_str(), t.x(), t.y(),
+                      t.z(), rpy.x(), rpy.y(), rpy.z());
+        truth_text += line;
+      }
       for (auto& c : fitted)
       {
         const vsc::CalibrationResult r = c.second->calibrate({frame}, T_guess);
@@ -714,6 +758,16 @@ int main(int argc, char** argv)
                        r.converged ? "converged" : "rejected:", r.reason.c_str());
       }
     }
+    if (!dump_realistic.empty())
+      try
+      {
+        vsc::writeFixtureText(dump_realistic + "/trial_" + std::to_string(trial) + "_truth.yaml", truth_text);
+      }
+      catch (const vsc::InputError& e)
+      {
+        std::cerr << "bench: --dump-realistic: " << e.what() << "\n";
+        return 2;
+      }
     std::cerr << "bench: realistic trial " << trial + 1 << "/" << trials << "\r" << std::flush;
   }
   const double realistic_s = msSince(realistic_start) * 1e-3;
