@@ -711,12 +711,15 @@ int main(int argc, char** argv)
       std::vector<double> positions;
       for (const auto& name : names)
         positions.push_back(joints.at(name));
+      bool written = false;
       try
       {
-        if (pcl::io::savePCDFileBinary(stem + ".pcd", *rendered.cloud) != 0)
-          throw vsc::InputError("");
+        written = pcl::io::savePCDFileBinary(stem + ".pcd", *rendered.cloud) == 0;
       }
-      catch (const std::exception&)  // PCL throws when the file cannot be opened
+      catch (const std::exception&)  // PCL throws when it cannot open the file
+      {
+      }
+      if (!written)
       {
         std::cerr << "bench: --dump-realistic: cannot write '" << stem << ".pcd'\n";
         return 2;
