@@ -19,14 +19,24 @@ void writeFixtureText(const std::string& path, const std::string& text)
     throw InputError("cannot write '" + path + "'");
 }
 
+void writeFixtureCloud(const std::string& path, const pcl::PointCloud<pcl::PointXYZ>& cloud, bool compressed)
+{
+  bool written = false;
+  try
+  {
+    written = (compressed ? pcl::io::savePCDFileBinaryCompressed(path, cloud) : pcl::io::savePCDFileBinary(path, cloud)) == 0;
+  }
+  catch (const std::exception&)  // PCL throws when it cannot open the file
+  {
+  }
+  if (!written)
+    throw InputError("cannot write '" + path + "'");
+}
+
 FixtureFrameCounts writeFixtureFrame(const SimulatedFrame& frame, const std::vector<std::string>& names,
                                      const std::vector<double>& positions, const std::string& stem, bool compressed)
 {
-  const std::string pcd = stem + ".pcd";
-  const int written = compressed ? pcl::io::savePCDFileBinaryCompressed(pcd, *frame.cloud)
-                                 : pcl::io::savePCDFileBinary(pcd, *frame.cloud);
-  if (written != 0)
-    throw InputError("cannot write '" + pcd + "'");
+  writeFixtureCloud(stem + ".pcd", *frame.cloud, compressed);
   writeFixtureText(stem + ".yaml", jointsYaml(names, positions));
   FixtureFrameCounts counts;
   for (std::size_t p = 0; p < frame.cloud->size(); ++p)

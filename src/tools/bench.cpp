@@ -14,7 +14,6 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
-#include <pcl/io/pcd_io.h>
 #ifdef VSC_HAVE_NANOFLANN
 #include "core/labelled_kd_search.h"
 #endif
@@ -704,29 +703,17 @@ int main(int argc, char** argv)
     const vsc::CameraIntrinsics K = unorganized ? vsc::tools::resolveAsUnorganized(clouds)
                                                 : intrinsicsFromCloud(*rendered.cloud, fit_failures);
     const vsc::CalibrationFrame frame{clouds[0], joints};  // the nominal joints, not the world's
+    const std::string dump_stem = dump_realistic.empty() ? "" : dump_realistic + "/trial_" + std::to_string(trial);
     std::string truth_text;
-    if (!dump_realistic.empty())
+    if (!dump_stem.empty())
     {
-      const std::string stem = dump_realistic + "/trial_" + std::to_string(trial);
       std::vector<double> positions;
       for (const auto& name : names)
         positions.push_back(joints.at(name));
-      bool written = false;
       try
       {
-        written = pcl::io::savePCDFileBinary(stem + ".pcd", *rendered.cloud) == 0;
-      }
-      catch (const std::exception&)  // PCL throws when it cannot open the file
-      {
-      }
-      if (!written)
-      {
-        std::cerr << "bench: --dump-realistic: cannot write '" << stem << ".pcd'\n";
-        return 2;
-      }
-      try
-      {
-        vsc::writeFixtureText(stem + ".yaml", vsc::jointsYaml(names, positions));
+        vsc::writeFixtureCloud(dump_stem + ".pcd", *rendered.cloud, false);
+        vsc::writeFixtureText(dump_stem + ".yaml", vsc::jointsYaml(names, positions));
       }
       catch (const vsc::InputError& e)
       {
@@ -741,7 +728,7 @@ int main(int argc, char** argv)
     for (const auto& level : levels)
     {
       const Eigen::Isometry3d T_guess = perturb(T_true, level.distance_m, level.angle_rad, rng_real);
-      if (!dump_realistic.empty())
+      if (!dump_stem.empty())
       {
         const Eigen::Vector3d t = T_guess.translation(), rpy = vsc::rpyFromRotation(T_guess.linear());
         char line[256];
@@ -761,10 +748,10 @@ int main(int argc, char** argv)
                        r.converged ? "converged" : "rejected:", r.reason.c_str());
       }
     }
-    if (!dump_realistic.empty())
+    if (!dump_stem.empty())
       try
       {
-        vsc::writeFixtureText(dump_realistic + "/trial_" + std::to_string(trial) + "_truth.yaml", truth_text);
+        vsc::writeFixtureText(dump_stem + "_truth.yaml", truth_text);
       }
       catch (const vsc::InputError& e)
       {

@@ -357,31 +357,29 @@ Json runRealBench(const std::string& dir, const CalibrationSettings& settings, c
     // Without the splits and the solve of every frame (--real-singles), only the single frames' figures are given.
     const bool joint_run = options.splits_and_all;
     const double joint_residual = joint_run ? residualMm(frames, joint.T_base_camera) : 0.0;
-    Json from_reference;
-    for (const auto& r : references)
-      if (joint_run)
-        from_reference.add(r.first, displacementMm(frames, joint.T_base_camera, r.second));
-
     Json rep, R, ms;
     rep.add("median", quantile(pairs, 0.5)).add("max", pairs.empty() ? 0.0 : *std::max_element(pairs.begin(), pairs.end()));
     ms.add("single", quantile(single_ms, 0.5));
-    if (joint_run)
-      ms.add("half", quantile(multi_ms, 0.5)).add("all_frames", joint_ms);
     R.add("frames", n)
         .add("accepted", accepted)
         .add("repeatability_mm", rep)
         .add("accepted_repeatability_mm", Json()
                                               .add("median", quantile(accepted_pairs, 0.5))
-                                              .add("pairs", static_cast<int>(accepted_pairs.size())));
+                                              .add("pairs", static_cast<int>(accepted_pairs.size())))
+        .add("single_residual_mm", quantile(single_residual, 0.5))
+        .add("reference_residual_mm", reference_residual)
+        .add("single_displacement_from_" + centre_name + "_mm", quantile(single_from_centre, 0.5));
     if (joint_run)
-      R.add("split_half_mm", quantile(split_mm, 0.5)).add("residual_mm", joint_residual);
-    R.add("single_residual_mm", quantile(single_residual, 0.5))
-        .add("reference_residual_mm", reference_residual);
-    if (joint_run)
-      R.add("reference_displacement_mm", from_reference);
-    R.add("single_displacement_from_" + centre_name + "_mm", quantile(single_from_centre, 0.5));
-    if (joint_run)
-      R.add("all_frames_converged", joint.converged);
+    {
+      Json from_reference;
+      for (const auto& r : references)
+        from_reference.add(r.first, displacementMm(frames, joint.T_base_camera, r.second));
+      ms.add("half", quantile(multi_ms, 0.5)).add("all_frames", joint_ms);
+      R.add("split_half_mm", quantile(split_mm, 0.5))
+          .add("residual_mm", joint_residual)
+          .add("reference_displacement_mm", from_reference)
+          .add("all_frames_converged", joint.converged);
+    }
     R.add("ms", ms);
     if (joint.uncertainty.valid)
       R.add("predicted_displacement_mm", joint.uncertainty.displacement_m * 1e3);

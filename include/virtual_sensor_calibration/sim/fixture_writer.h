@@ -34,6 +34,10 @@ FixtureFrameCounts writeFixtureFrame(const SimulatedFrame& frame, const std::vec
 std::string fixtureTruthYaml(const std::string& base_frame, const Eigen::Isometry3d& T_base_camera, unsigned seed,
                              bool noise);
 
+/// Writes `cloud` to `path` as a binary (or binary_compressed) PCD; throws InputError naming the file when it cannot
+/// be written.
+void writeFixtureCloud(const std::string& path, const pcl::PointCloud<pcl::PointXYZ>& cloud, bool compressed);
+
 /// Writes `text` to `path`; throws InputError naming the file when it cannot be written.
 void writeFixtureText(const std::string& path, const std::string& text);
 
