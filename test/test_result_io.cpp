@@ -1,5 +1,8 @@
 // Result files: YAML, roslaunch and URDF snippets, atomic writes with a .bak of the previous file.
+#include "virtual_sensor_calibration/core/camera_info.h"
+#include "virtual_sensor_calibration/core/frame_io.h"
 #include "virtual_sensor_calibration/core/result_io.h"
+#include "virtual_sensor_calibration/core/settings.h"
 
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
@@ -8,6 +11,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -245,6 +249,38 @@ TEST(ResultIo, BadFilesNameThemselves)
                                        << "rotation_xyzw: [0, 0, 0.7071, 0.7071]\n";
   const vsc::ResultRecord rounded = vsc::readResultYaml(dir + "/rounded.yaml");
   EXPECT_TRUE(rounded.T_parent_child.linear().isApprox(Eigen::Matrix3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ())), 1e-6));
+}
+
+// Every YAML file the package reads says the same of a text that yaml-cpp cannot parse: which file, and where.
+TEST(ResultIo, EveryYamlReaderWordsAParseErrorAlike)
+{
+  const std::string dir = tempDir();
+  const std::vector<std::pair<std::string, std::function<void(const std::string&)>>> readers = {
+      {"result.yaml", [](const std::string& p) { vsc::readResultYaml(p); }},
+      {"params.yaml",
+       [](const std::string& p) {
+         vsc::CalibrationSettings settings;
+         vsc::loadParametersYaml(p, settings);
+       }},
+      {"joints.yaml", [](const std::string& p) { vsc::loadJointsYaml(p); }},
+      {"camera_info.yaml", [](const std::string& p) { vsc::loadCameraInfoYaml(p); }},
+  };
+  for (const auto& [name, read] : readers)
+  {
+    const std::string path = dir + "/" + name;
+    std::ofstream(path, std::ios::trunc) << "name: [a, b\nposition: {\n";
+    try
+    {
+      read(path);
+      ADD_FAILURE() << name << ": a broken text was accepted";
+    }
+    catch (const vsc::InputError& e)
+    {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("'" + path + "': not valid YAML ("), std::string::npos) << what;
+      EXPECT_NE(what.find("line "), std::string::npos) << what;
+    }
+  }
 }
 
 int main(int argc, char** argv)

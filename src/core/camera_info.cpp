@@ -207,15 +207,7 @@ CameraIntrinsics loadCameraInfoYaml(const std::string& path)
   struct stat st;
   if (stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
     throw InputError(what + ": file not found");
-  YAML::Node root;
-  try
-  {
-    root = loadYamlFile(path, what);  // the first document: `rostopic echo -n 1` ends one with "---"
-  }
-  catch (const YAML::Exception& e)
-  {
-    throw InputError(what + ": not valid YAML (" + e.what() + ")");
-  }
+  const YAML::Node root = loadYamlFile(path, what);  // the first document: `rostopic echo -n 1` ends one with "---"
   if (!root.IsMap())
     throw InputError(what + ": expected a map with image_width, image_height and camera_matrix");
   // Either camera_calibration_parsers' keys, or a sensor_msgs/CameraInfo message as `rostopic echo` prints it.

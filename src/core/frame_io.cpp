@@ -207,19 +207,7 @@ JointPositions loadJointsYaml(const std::string& path)
       break;
     text << line << "\n";
   }
-  YAML::Node root;
-  try
-  {
-    root = loadYamlText(text.str(), "joints file '" + path + "'");
-  }
-  catch (const InputError&)
-  {
-    throw;
-  }
-  catch (const std::exception& e)
-  {
-    throw InputError("joints file '" + path + "': invalid YAML (" + e.what() + ")");
-  }
+  const YAML::Node root = loadYamlText(text.str(), "joints file '" + path + "'");
   if (!root.IsMap() || !root["name"] || !root["position"])
     throw InputError("joints file '" + path + "': needs `name: [...]` and `position: [...]`");
   std::vector<std::string> names;

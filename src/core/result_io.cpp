@@ -322,19 +322,7 @@ ResultRecord readResultYaml(const std::string& path)
 {
   if (!std::ifstream(path))
     throw InputError("result file '" + path + "': cannot be opened: " + std::strerror(errno));
-  YAML::Node root;
-  try
-  {
-    root = loadYamlFile(path, "result file '" + path + "'");
-  }
-  catch (const InputError&)
-  {
-    throw;
-  }
-  catch (const std::exception& e)
-  {
-    throw InputError("result file '" + path + "': " + e.what());
-  }
+  const YAML::Node root = loadYamlFile(path, "result file '" + path + "'");
   ResultRecord r;
   try
   {

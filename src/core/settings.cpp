@@ -303,19 +303,7 @@ std::string parameterValueText(const CalibrationSettings& settings, const std::s
 
 void loadParametersYaml(const std::string& path, CalibrationSettings& settings)
 {
-  YAML::Node root;
-  try
-  {
-    root = loadYamlFile(path, "params file '" + path + "'");
-  }
-  catch (const InputError&)
-  {
-    throw;
-  }
-  catch (const std::exception& e)
-  {
-    throw InputError("params file '" + path + "': " + e.what());
-  }
+  const YAML::Node root = loadYamlFile(path, "params file '" + path + "'");
   if (root.IsNull())
     return;
   if (!root.IsMap())

@@ -66,7 +66,14 @@ YAML::Node loadYamlText(const std::string& text, const std::string& what)
   if (!at.empty())
     throw InputError(what + ": not valid YAML (at " + at +
                      ": a ':' directly before ']' or the end inside [...] or {...}; quote the value, or write ': ]')");
-  return YAML::Load(text);
+  try
+  {
+    return YAML::Load(text);
+  }
+  catch (const YAML::Exception& e)
+  {
+    throw InputError(what + ": not valid YAML (" + e.what() + ")");
+  }
 }
 
 YAML::Node loadYamlFile(const std::string& path, const std::string& what)

@@ -14,7 +14,8 @@ namespace virtual_sensor_calibration
 std::string yamlParserHangAt(const std::string& text);
 
 /// YAML::Load of `text`, after yamlParserHangAt: such a text throws InputError("<what>: ..."), on every yaml-cpp
-/// release alike. yaml-cpp's own exceptions pass through.
+/// release alike. A text that yaml-cpp cannot parse throws InputError("<what>: not valid YAML (<yaml-cpp's
+/// message>)"), so every reader words its errors alike.
 YAML::Node loadYamlText(const std::string& text, const std::string& what);
 
 /// The same for a file's content. A file that cannot be read throws InputError("<what>: cannot be read").
