@@ -3,6 +3,7 @@
 #include "virtual_sensor_calibration/core/frame_io.h"
 #include "virtual_sensor_calibration/core/result_io.h"
 #include "virtual_sensor_calibration/core/settings.h"
+#include "test_util.h"
 
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
@@ -21,11 +22,6 @@ namespace vsc = virtual_sensor_calibration;
 
 namespace
 {
-std::string tempDir()
-{
-  char tmpl[] = "/tmp/vsc_result_XXXXXX";
-  return mkdtemp(tmpl);
-}
 std::string slurp(const std::string& path)
 {
   std::ifstream in(path);
@@ -53,7 +49,8 @@ vsc::CalibrationResult sampleResult()
 
 TEST(ResultIo, YamlRoundTrip)
 {
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   const vsc::ResultRecord record = vsc::makeRecord(sampleResult(), "base_link", "kinect2_ir_optical_frame");
   vsc::writeResultFiles(record, dir + "/camera.yaml");
   const vsc::ResultRecord back = vsc::readResultYaml(dir + "/camera.yaml");
@@ -83,7 +80,8 @@ TEST(ResultIo, ChildFrameThroughCameraTransforms)
 
 TEST(ResultIo, SnippetsCarryThePose)
 {
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   const vsc::ResultRecord record = vsc::makeRecord(sampleResult(), "base_link", "kinect2_link");
   vsc::writeResultFiles(record, dir + "/cal.yaml");
   // The launch snippet runs publish_result on the YAML beside it, and shows the pose in its comment.
@@ -118,7 +116,8 @@ TEST(ResultIo, SnippetsCarryThePose)
 
 TEST(ResultIo, PreviousFileIsKeptAsBak)
 {
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   vsc::ResultRecord first = vsc::makeRecord(sampleResult(), "base_link", "kinect2_link");
   vsc::writeResultFiles(first, dir + "/cal.yaml");
   EXPECT_FALSE(exists(dir + "/cal.yaml.bak"));
@@ -149,7 +148,8 @@ TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
   const vsc::ResultRecord record = vsc::makeRecord(result, "base_link", "kinect2_link");
   ASSERT_TRUE(vsc::hasJointOffsets(record));
 
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   vsc::writeResultFiles(record, dir + "/plain.yaml");  // without the model: only the pose files
   EXPECT_FALSE(exists(dir + "/plain.joint_offsets.yaml"));
   vsc::writeResultFiles(record, dir + "/cal.yaml", model.get());
@@ -203,7 +203,8 @@ TEST(ResultIo, JointOffsetFilesAndCorrectedOriginsPoseTheLinksAsTheOffsetsDo)
 
 TEST(ResultIo, BadFilesNameThemselves)
 {
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   EXPECT_THROW(vsc::readResultYaml(dir + "/missing.yaml"), vsc::InputError);
   std::ofstream(dir + "/partial.yaml") << "parent_frame: base_link\nchild_frame: cam\n";
   try
@@ -254,7 +255,8 @@ TEST(ResultIo, BadFilesNameThemselves)
 // Every YAML file the package reads says the same of a text that yaml-cpp cannot parse: which file, and where.
 TEST(ResultIo, EveryYamlReaderWordsAParseErrorAlike)
 {
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   const std::vector<std::pair<std::string, std::function<void(const std::string&)>>> readers = {
       {"result.yaml", [](const std::string& p) { vsc::readResultYaml(p); }},
       {"params.yaml",
@@ -302,7 +304,8 @@ TEST(ResultIo, CorrectionsAreInTheYamlAndTheLogWithTheirSigmas)
   c.time_offset_estimated = c.time_offset_observed = true;
   c.time_offset_s = 0.0123;
   c.time_offset_sigma_s = 0.0011;
-  const std::string dir = tempDir();
+  const vsc_test::TempDir temp;  // removed with what the test wrote
+  const std::string& dir = temp.path();
   vsc::writeResultFiles(vsc::makeRecord(result, "base_link", "kinect2_link"), dir + "/c.yaml");
   const YAML::Node corrections = YAML::LoadFile(dir + "/c.yaml")["corrections"];
   ASSERT_TRUE(corrections.IsMap());
