@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <random>
 #include <vector>
 
 using namespace virtual_sensor_calibration;
@@ -400,6 +401,49 @@ TEST(RealisticWorld, TemplatesFindARobotThatTheGuessPutsFarOffItsAxis)
     EXPECT_LT(nearest_mm, 100.0);  // 51-62 mm; 259-564 mm with the templates seen from the guess itself
     EXPECT_LT(result_mm, 20.0);
   }
+}
+
+// A twin of the robot in view, in the same pose, 1 m to its side: from guesses 25 cm / 25 deg off, where the first
+// solve fails and the start hypotheses run, the search ends at the robot near the guess, not at the twin (which fits
+// as well, but is 1 m and more away from every guess).
+TEST(RealisticWorld, AnIdenticalRobotBesideItDoesNotEndTheSearchFarFromTheGuess)
+{
+  const RealisticWorld& world = defaultWorld();
+  RealisticScene scene = world.drawScene(7);
+  scene.T_base_second_robot = Eigen::Isometry3d(Eigen::Translation3d(0.0, 1.0, 0.0));
+  scene.second_robot_joints = armPose();
+  const Eigen::Isometry3d camera = lookAtOptical({2.4, 0.5, 1.0}, {0.1, 0.5, 0.4});
+  const RealisticFrame f = world.render(scene, armPose(), camera, 3);
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  const std::vector<CalibrationFrame> frames{{f.cloud, armPose()}};
+  const Eigen::Vector3d centre_base = sia5()->forwardKinematics(armPose()).bounds_base.center();
+  const Eigen::Vector3d centre_true = camera.inverse() * centre_base;
+  // Both robots are in the camera's view.
+  for (const Eigen::Vector3d& c : {centre_base, Eigen::Vector3d(scene.T_base_second_robot * centre_base)})
+  {
+    const Eigen::Vector3d p = camera.inverse() * c;
+    int u = 0, v = 0;
+    EXPECT_TRUE(p.z() > 0 && fit.intrinsics.pixelOf(p.x(), p.y(), p.z(), u, v)) << c.transpose();
+  }
+  Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal;
+  auto randomUnit = [&] { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized(); };
+  int hypotheses_ran = 0;
+  for (int trial = 0; trial < 6; ++trial)
+  {
+    // As the bench's 25 cm / 25 deg level: the centre moved by exactly 25 cm, the camera turned by exactly 25 deg.
+    Eigen::Isometry3d guess = camera;
+    guess.translation() += 0.25 * randomUnit();
+    guess.linear() = Eigen::AngleAxisd(25.0 * kDegToRad, randomUnit()).toRotationMatrix() * camera.linear();
+    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const double result_mm = (r.T_base_camera.inverse() * centre_base - centre_true).norm() * 1e3;
+    std::printf("guess %d: %d hypotheses, the robot %.1f mm off at the result\n", trial, r.hypotheses, result_mm);
+    hypotheses_ran += r.hypotheses > 0;
+    EXPECT_LT(result_mm, 50.0) << "trial " << trial;
+  }
+  EXPECT_GT(hypotheses_ran, 0) << "the start hypotheses must run for the test to mean anything";
 }
 
 int main(int argc, char** argv)

@@ -218,6 +218,16 @@ constexpr double kSettledDepthMatch = 0.8;
 // Two solutions this close end in the same basin.
 constexpr double kSameEndM = 0.01;
 constexpr double kSameEndRad = 1.0 * kDegToRad;
+// A solution this far from the guess, twice the 25 cm / 25 deg that the start search is made for, more likely fits
+// something else of the robot's shape (a second robot of the same kind in view) than the robot: it does not end the
+// search, and a good solution nearer the guess wins over it. Where none is found, it stands.
+constexpr double kNearGuessM = 0.5;
+constexpr double kNearGuessRad = 50.0 * kDegToRad;
+bool nearGuess(const Eigen::Isometry3d& T, const Eigen::Isometry3d& T_guess)
+{
+  const Eigen::Isometry3d d = T_guess.inverse() * T;
+  return d.translation().norm() <= kNearGuessM && Eigen::AngleAxisd(d.linear()).angle() <= kNearGuessRad;
+}
 
 // One registration problem solved from one start pose: re-scan, crop, ICP, until the pose stops moving. An empty
 // `first_schedule` runs no ICP: the last refinement alone moves the pose.
@@ -530,8 +540,14 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
-  bool best_good = gateReason(best, settings_, frames.size(), false).empty();
-  if (!best_good && r.coarse_init)
+  // 0: fails the gate; 1: passes it far from the guess; 2: passes it near the guess.
+  auto rank = [&](const Solution& sol) {
+    if (!sol.ok || !gateReason(sol, settings_, frames.size(), false).empty())
+      return 0;
+    return nearGuess(sol.T, T_base_camera_guess) ? 2 : 1;
+  };
+  int best_rank = rank(best);
+  if (best_rank < 2 && r.coarse_init)
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     std::vector<double> wide = r.correspondence_schedule_m;
@@ -557,21 +573,20 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
         Solution candidate = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_,
                                        impl_->intrinsics, T_h, r.coarse_crop_margin_m, wide, r.max_rescans, false,
                                        result.ms, debug);
-        const bool candidate_good = candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty();
-        const bool met = candidate_good && std::any_of(good_ends.begin(), good_ends.end(), [&](const Eigen::Isometry3d& T) {
+        const int candidate_rank = rank(candidate);
+        const bool met = candidate_rank == 2 && std::any_of(good_ends.begin(), good_ends.end(), [&](const Eigen::Isometry3d& T) {
                            const Eigen::Isometry3d d = T.inverse() * candidate.T;
                            return d.translation().norm() < kSameEndM && Eigen::AngleAxisd(d.linear()).angle() < kSameEndRad;
                          });
-        if (candidate_good)
+        if (candidate_rank == 2)
           good_ends.push_back(candidate.T);
-        if (candidate.ok &&
-            ((candidate_good && !best_good) || (candidate_good == best_good && candidate.score() > best.score())))
+        if (candidate.ok && (candidate_rank > best_rank || (candidate_rank == best_rank && candidate.score() > best.score())))
         {
           best = std::move(candidate);
-          best_good = candidate_good;
+          best_rank = candidate_rank;
         }
-        done = met || (best_good && (best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m ||
-                                     best.agreement.match_ratio >= kSettledDepthMatch));
+        done = met || (best_rank == 2 && (best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m ||
+                                          best.agreement.match_ratio >= kSettledDepthMatch));
       }
     };
     // Best first, each kind made only when the ones before have not settled it: the robot's templates slid over
@@ -579,7 +594,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     tryKind([&] { return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4); });
-    if (!best_good && frames.size() > 1)
+    if (best_rank < 2 && frames.size() > 1)
     {
       // Views solved together from a guess that fails: each view alone first (linear in the views), then the
       // joint problem from each view's accepted result, best first. One view that cannot be solved (the robot
@@ -607,11 +622,13 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
         Solution candidate = solveFrom(*model_, impl_->sensors, impl_->scans, impl_->posed, frames, settings_,
                                        impl_->intrinsics, start.T, settings_.preprocess.crop_margin_m,
                                        {r.correspondence_schedule_m.back()}, r.max_rescans, false, result.ms, debug);
-        if (candidate.ok && gateReason(candidate, settings_, frames.size(), false).empty())
+        const int candidate_rank = rank(candidate);
+        if (candidate_rank > best_rank)
         {
           best = std::move(candidate);
-          best_good = true;
-          break;
+          best_rank = candidate_rank;
+          if (best_rank == 2)
+            break;
         }
       }
     }
