@@ -56,6 +56,32 @@ TEST(Calibration, SingleFrameFromFiveCentimetresAndFiveDegrees)
   }
 }
 
+// A guess 60 cm off, beyond what the start search is made for: the robot is still found, and the result says how far
+// it moved, so a user can check that it is the robot and not another of its kind. A result near the guess says nothing.
+TEST(Calibration, AResultFarFromTheGuessSaysSo)
+{
+  const Eigen::Isometry3d T_true = truth("multi");
+  vsc::Calibrator calibrator(sia5(), vsc::CalibrationSettings());
+  auto farWarning = [](const vsc::CalibrationResult& r) {
+    for (const auto& w : r.warnings)
+      if (w.find("from the initial guess") != std::string::npos)
+        return w;
+    return std::string();
+  };
+  const vsc::CalibrationResult far =
+      calibrator.calibrate({frame("multi_0")}, offset(T_true, {0, -1, 0}, 0.6, {0, 0, 1}, 0.0));
+  ASSERT_TRUE(far.converged) << far.reason;
+  EXPECT_LT(errorMm(far.T_base_camera, T_true), 3.0);
+  const std::string warning = farWarning(far);
+  const std::size_t at = warning.find("the result is ");
+  ASSERT_NE(at, std::string::npos) << "no warning of a result far from the guess";
+  EXPECT_NEAR(std::stod(warning.substr(at + 14)), 600.0, 10.0) << warning;  // the mm moved
+  const vsc::CalibrationResult near =
+      calibrator.calibrate({frame("multi_0")}, offset(T_true, {0, -1, 0}, 0.05, {0, 0, 1}, 0.0));
+  ASSERT_TRUE(near.converged) << near.reason;
+  EXPECT_EQ(farWarning(near), "");
+}
+
 TEST(Calibration, MultiFrameIsMoreAccurateThanOneFrame)
 {
   const Eigen::Isometry3d T_true = truth("multi");

@@ -657,6 +657,15 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     result.warnings.push_back("weakly observable pose: " + result.observability.weak_direction +
                               " is poorly constrained; add frames with the robot in other poses (multi-frame) or "
                               "choose a pose that does not look like a cylinder from the camera");
+  if (result.converged && !nearGuess(result.T_base_camera, T_base_camera_guess))
+  {
+    const Eigen::Isometry3d d = T_base_camera_guess.inverse() * result.T_base_camera;
+    result.warnings.push_back(fmt("the result is %.0f mm and %.1f deg from the initial guess, more than the ",
+                                  d.translation().norm() * 1e3, Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg) +
+                              fmt("%.0f mm / %.0f deg that the start search is made for: check that it is the robot ",
+                                  kNearGuessM * 1e3, kNearGuessRad * kRadToDeg) +
+                              "and not another of its kind in view, or give a closer guess");
+  }
   result.ms.total = msSince(start);
   return result;
 }
