@@ -238,6 +238,9 @@ def main():
     ap.add_argument("--baseline-m", type=float, default=0.05, help="the stereo sensor's baseline")
     ap.add_argument("--second-robot", action="store_true",
                     help="another arm of the same kind 1.0-1.5 m to the side, in its own random pose (clutter)")
+    ap.add_argument("--occluder", type=float, nargs=2, metavar=("WIDTH", "HEIGHT"),
+                    help="an upright plate of this size (m) the model lacks, between the camera and a random link "
+                         "of the robot, 60-85 %% of the way, facing the camera: a post, a person, a fence panel")
     ap.add_argument("--no-floor", action="store_true", help="no floor under the robot (the clutter floats)")
     ap.add_argument("--on-table", action="store_true",
                     help="the robot stands on a table (pybullet's, 1.5 x 1 m, its top 0.625 m above the floor) near "
@@ -323,6 +326,11 @@ def main():
     joints = [jt for jt in moving_joints(robot) if jt[1] in model_joints]
     extra_joints = [jt for jt in moving_joints(robot) if jt[1] not in model_joints]
     other = p.loadURDF(os.path.join(data, world_urdf_rel or urdf_rel), useFixedBase=True) if args.second_robot else None
+    occluder = None
+    if args.occluder:
+        half = [0.01, args.occluder[0] / 2, args.occluder[1] / 2]
+        occluder = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half),
+                                     p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.6, 0.6, 0.6, 1]))
     clutter = []
     for name, scale in (("cube_small.urdf", 2.0), ("duck_vhacd.urdf", 1.5), ("teddy_vhacd.urdf", 1.5),
                         ("sphere_small.urdf", 2.0), ("cube.urdf", 0.15)):
@@ -379,6 +387,13 @@ def main():
                     a = math.radians(args.roll * (2 * rng.random() - 1))
                     c, s = math.cos(a), math.sin(a)
                     T_world_optical[:3, :3] = T_world_optical[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+            if occluder is not None:
+                eye = T_world_optical[:3, 3]
+                lo_hi = p.getAABB(robot, int(rng.integers(-1, p.getNumJoints(robot))))
+                link = 0.5 * (np.array(lo_hi[0]) + np.array(lo_hi[1]))
+                at = eye + (0.6 + 0.25 * rng.random()) * (link - eye)
+                p.resetBasePositionAndOrientation(occluder, at.tolist(), p.getQuaternionFromEuler(
+                    [0, 0, math.atan2(eye[1] - at[1], eye[0] - at[0])]))
             # A pose with a link below the floor (or the table's top) is drawn again: no robot can take it, and the
             # floor would hide what the model shows.
             if min(p.getAABB(robot, j)[0][2] for j in range(p.getNumJoints(robot))) < -0.01:

@@ -446,6 +446,45 @@ TEST(RealisticWorld, AnIdenticalRobotBesideItDoesNotEndTheSearchFarFromTheGuess)
   EXPECT_GT(hypotheses_ran, 0) << "the start hypotheses must run for the test to mean anything";
 }
 
+// A post the model lacks stands between the camera and the robot and hides part of it. From guesses 3 cm / 3 deg off,
+// the result stays at the robot, whether or not the gate then trusts it: when no start passes the gate, the one
+// nearest the guess is reported, not a better-scoring fit of the post and the wall elsewhere.
+TEST(RealisticWorld, AnOccludedRobotIsReportedWhereItIsNotFarAway)
+{
+  const RealisticWorld& world = defaultWorld();
+  RealisticScene scene = world.drawScene(9);
+  const Eigen::Isometry3d camera = kCamera;
+  const Eigen::Vector3d centre_base = sia5()->forwardKinematics(armPose()).bounds_base.center();
+  const Eigen::Vector3d eye = camera.translation();
+  const Eigen::Vector3d at = eye + 0.7 * (centre_base - eye);
+  Eigen::Isometry3f T_post = Eigen::Isometry3f::Identity();
+  T_post.translation() = at.cast<float>();
+  T_post.linear() =
+      Eigen::AngleAxisf(static_cast<float>(std::atan2(eye.y() - at.y(), eye.x() - at.x())), Eigen::Vector3f::UnitZ())
+          .toRotationMatrix();
+  scene.extra_environment.append(makeBox({0.02, 0.05, 1.2}), T_post);
+  const RealisticFrame f = world.render(scene, armPose(), camera, 4);
+  const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
+  ASSERT_TRUE(fit.ok) << fit.reason;
+  const std::vector<CalibrationFrame> frames{{f.cloud, armPose()}};
+  const Eigen::Vector3d centre_true = camera.inverse() * centre_base;
+  Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> normal;
+  auto randomUnit = [&] { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized(); };
+  for (int trial = 0; trial < 6; ++trial)
+  {
+    Eigen::Isometry3d guess = camera;
+    guess.translation() += 0.03 * randomUnit();
+    guess.linear() = Eigen::AngleAxisd(3.0 * kDegToRad, randomUnit()).toRotationMatrix() * camera.linear();
+    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const double result_mm = (r.T_base_camera.inverse() * centre_base - centre_true).norm() * 1e3;
+    std::printf("guess %d: %s, %d hypotheses, the robot %.1f mm off at the result\n", trial,
+                r.converged ? "converged" : r.reason.substr(0, 60).c_str(), r.hypotheses, result_mm);
+    EXPECT_LT(result_mm, 30.0) << "trial " << trial;
+  }
+}
+
 int main(int argc, char** argv)
 {
   testing::InitGoogleTest(&argc, argv);

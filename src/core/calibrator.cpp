@@ -540,14 +540,16 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
                             settings_.preprocess.crop_margin_m, r.correspondence_schedule_m, r.max_rescans, true,
                             result.ms, debug);
   const FitStatistics initial = best.initial_fit;
-  // 0: fails the gate; 1: passes it far from the guess; 2: passes it near the guess.
+  // Good (passing the gate) beats failing, and near the guess beats far from it: 3 good and near, 2 good and far,
+  // 1 failing near (its pose is still the likelier one to report), 0 failing far or not registered.
   auto rank = [&](const Solution& sol) {
-    if (!sol.ok || !gateReason(sol, settings_, frames.size(), false).empty())
+    if (!sol.ok)
       return 0;
-    return nearGuess(sol.T, T_base_camera_guess) ? 2 : 1;
+    const bool good = gateReason(sol, settings_, frames.size(), false).empty();
+    return (good ? 2 : 0) + (nearGuess(sol.T, T_base_camera_guess) ? 1 : 0);
   };
   int best_rank = rank(best);
-  if (best_rank < 2 && r.coarse_init)
+  if (best_rank < 3 && r.coarse_init)
   {
     // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
     std::vector<double> wide = r.correspondence_schedule_m;
@@ -574,18 +576,18 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
                                        impl_->intrinsics, T_h, r.coarse_crop_margin_m, wide, r.max_rescans, false,
                                        result.ms, debug);
         const int candidate_rank = rank(candidate);
-        const bool met = candidate_rank == 2 && std::any_of(good_ends.begin(), good_ends.end(), [&](const Eigen::Isometry3d& T) {
+        const bool met = candidate_rank == 3 && std::any_of(good_ends.begin(), good_ends.end(), [&](const Eigen::Isometry3d& T) {
                            const Eigen::Isometry3d d = T.inverse() * candidate.T;
                            return d.translation().norm() < kSameEndM && Eigen::AngleAxisd(d.linear()).angle() < kSameEndRad;
                          });
-        if (candidate_rank == 2)
+        if (candidate_rank == 3)
           good_ends.push_back(candidate.T);
         if (candidate.ok && (candidate_rank > best_rank || (candidate_rank == best_rank && candidate.score() > best.score())))
         {
           best = std::move(candidate);
           best_rank = candidate_rank;
         }
-        done = met || (best_rank == 2 && (best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m ||
+        done = met || (best_rank == 3 && (best.fit.rmse_m < 0.5 * settings_.quality.max_rmse_m ||
                                           best.agreement.match_ratio >= kSettledDepthMatch));
       }
     };
@@ -594,7 +596,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     tryKind([&] { return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4); });
-    if (best_rank < 2 && frames.size() > 1)
+    if (best_rank < 3 && frames.size() > 1)
     {
       // Views solved together from a guess that fails: each view alone first (linear in the views), then the
       // joint problem from each view's accepted result, best first. One view that cannot be solved (the robot
@@ -627,7 +629,7 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
         {
           best = std::move(candidate);
           best_rank = candidate_rank;
-          if (best_rank == 2)
+          if (best_rank == 3)
             break;
         }
       }
