@@ -403,15 +403,22 @@ TEST(RealisticWorld, TemplatesFindARobotThatTheGuessPutsFarOffItsAxis)
   }
 }
 
-// A twin of the robot in view, in the same pose, 1 m to its side: from guesses 25 cm / 25 deg off, where the first
-// solve fails and the start hypotheses run, the search ends at the robot near the guess, not at the twin (which fits
-// as well, but is 1 m and more away from every guess).
+// A twin of the robot in view, in the same pose, on a pedestal 1 m to its side: from guesses 25 cm / 25 deg off, where
+// the first solve fails and the start hypotheses run, the search ends at the robot near the guess, not at the twin
+// (which fits as well, but is 1 m and more away from every guess). Ending at the first good solution wherever it is,
+// 3 of these 12 ended on the twin.
 TEST(RealisticWorld, AnIdenticalRobotBesideItDoesNotEndTheSearchFarFromTheGuess)
 {
   const RealisticWorld& world = defaultWorld();
   RealisticScene scene = world.drawScene(7);
   scene.T_base_second_robot = Eigen::Isometry3d(Eigen::Translation3d(0.0, 1.0, 0.0));
   scene.second_robot_joints = armPose();
+  // The twin on a pedestal level with the table's top, as the world puts its second robot (the pedestal drawn for
+  // that one stays, empty, as clutter, with the boxes at the base).
+  const double table_h = world.settings().cell.table_size_m.z();
+  Eigen::Isometry3f T_pedestal = Eigen::Isometry3f::Identity();
+  T_pedestal.translation() = Eigen::Vector3f(0.0f, 1.0f, static_cast<float>(-0.5 * table_h));
+  scene.extra_environment.append(makeBox({0.4, 0.4, table_h}), T_pedestal);
   const Eigen::Isometry3d camera = lookAtOptical({2.4, 0.5, 1.0}, {0.1, 0.5, 0.4});
   const RealisticFrame f = world.render(scene, armPose(), camera, 3);
   const IntrinsicsFit fit = fitIntrinsicsFromCloud(*f.cloud);
@@ -431,7 +438,7 @@ TEST(RealisticWorld, AnIdenticalRobotBesideItDoesNotEndTheSearchFarFromTheGuess)
   std::normal_distribution<double> normal;
   auto randomUnit = [&] { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized(); };
   int hypotheses_ran = 0;
-  for (int trial = 0; trial < 6; ++trial)
+  for (int trial = 0; trial < 12; ++trial)
   {
     // As the bench's 25 cm / 25 deg level: the centre moved by exactly 25 cm, the camera turned by exactly 25 deg.
     Eigen::Isometry3d guess = camera;

@@ -551,13 +551,14 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   int best_rank = rank(best);
   if (best_rank < 3 && r.coarse_init)
   {
-    // The guess may be far off: try start hypotheses, each with the wide crop and a wide first stage.
+    // The guess may be far off (the first solution fails the gate, or passes it far from the guess): try start
+    // hypotheses, each with the wide crop and a wide first stage.
     std::vector<double> wide = r.correspondence_schedule_m;
     if (wide.empty() || wide.front() < 0.15)
       wide.insert(wide.begin(), 0.15);
-    // The search stops at a good solution with a low residual or a depth image that agrees (kSettledDepthMatch), or
-    // at the second good solution that ends where an earlier one did: two starts that meet have found the basin,
-    // whatever the sensor's noise.
+    // The search stops at a good solution near the guess with a low residual or a depth image that agrees
+    // (kSettledDepthMatch), or at the second such solution that ends where an earlier one did: two starts that meet
+    // have found the basin, whatever the sensor's noise.
     std::vector<Eigen::Isometry3d> good_ends;
     bool done = false;
     // One kind of hypothesis: made (timed with the registration), then tried until the search is done.
@@ -596,10 +597,10 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
     tryKind([&] { return templateHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return clusterHypotheses(*model_, impl_->posed[0], frames[0], impl_->intrinsics, T_base_camera_guess, 6); });
     tryKind([&] { return coarseHypotheses(*model_, impl_->posed, frames, impl_->intrinsics, T_base_camera_guess, r, 4); });
-    if (best_rank < 3 && frames.size() > 1)
+    if (best_rank < 2 && frames.size() > 1)
     {
-      // Views solved together from a guess that fails: each view alone first (linear in the views), then the
-      // joint problem from each view's accepted result, best first. One view that cannot be solved (the robot
+      // Views solved together from a guess where no start passed the gate: each view alone first (linear in the
+      // views), then the joint problem from each view's accepted result, best first. One view that cannot be solved (the robot
       // out of its sight, say) then does not spoil the others.
       struct Start
       {
@@ -662,11 +663,11 @@ CalibrationResult Calibrator::calibrate(const std::vector<CalibrationFrame>& inp
   if (result.converged && !nearGuess(result.T_base_camera, T_base_camera_guess))
   {
     const Eigen::Isometry3d d = T_base_camera_guess.inverse() * result.T_base_camera;
-    result.warnings.push_back(fmt("the result is %.0f mm and %.1f deg from the initial guess, more than the ",
+    result.warnings.push_back(fmt("the result is %.0f mm and %.1f deg from the initial guess, beyond ",
                                   d.translation().norm() * 1e3, Eigen::AngleAxisd(d.linear()).angle() * kRadToDeg) +
-                              fmt("%.0f mm / %.0f deg that the start search is made for: check that it is the robot ",
+                              fmt("%.0f mm or %.0f deg (twice what the start search is made for): check that it is ",
                                   kNearGuessM * 1e3, kNearGuessRad * kRadToDeg) +
-                              "and not another of its kind in view, or give a closer guess");
+                              "the robot and not another of its kind in view, or give a closer guess");
   }
   result.ms.total = msSince(start);
   return result;
