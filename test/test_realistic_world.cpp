@@ -43,6 +43,26 @@ JointPositions armPose()
 
 const Eigen::Isometry3d kCamera = lookAtOptical({1.5, 0.5, 0.7}, {0.15, 0.0, 0.35});
 
+/// Guesses as the bench's levels make them: the camera centre moved by exactly `distance_m` in a random direction,
+/// the camera turned by exactly `angle_rad` about a random axis through its centre.
+class LevelGuesses
+{
+public:
+  explicit LevelGuesses(unsigned seed) : rng_(seed) {}
+  Eigen::Isometry3d next(const Eigen::Isometry3d& camera, double distance_m, double angle_rad)
+  {
+    Eigen::Isometry3d guess = camera;
+    guess.translation() += distance_m * randomUnit();
+    guess.linear() = Eigen::AngleAxisd(angle_rad, randomUnit()).toRotationMatrix() * camera.linear();
+    return guess;
+  }
+
+private:
+  Eigen::Vector3d randomUnit() { return Eigen::Vector3d(normal_(rng_), normal_(rng_), normal_(rng_)).normalized(); }
+  std::mt19937 rng_;
+  std::normal_distribution<double> normal_;
+};
+
 
 /// Pixels whose exact depth has a step above `step_m` to a neighbour within `radius` pixels.
 std::vector<bool> nearStep(const RealisticFrame& f, int W, int H, int radius, double step_m)
@@ -434,17 +454,11 @@ TEST(RealisticWorld, AnIdenticalRobotBesideItDoesNotEndTheSearchFarFromTheGuess)
     EXPECT_TRUE(p.z() > 0 && fit.intrinsics.pixelOf(p.x(), p.y(), p.z(), u, v)) << c.transpose();
   }
   Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
-  std::mt19937 rng(5);
-  std::normal_distribution<double> normal;
-  auto randomUnit = [&] { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized(); };
+  LevelGuesses guesses(5);
   int hypotheses_ran = 0;
   for (int trial = 0; trial < 12; ++trial)
   {
-    // As the bench's 25 cm / 25 deg level: the centre moved by exactly 25 cm, the camera turned by exactly 25 deg.
-    Eigen::Isometry3d guess = camera;
-    guess.translation() += 0.25 * randomUnit();
-    guess.linear() = Eigen::AngleAxisd(25.0 * kDegToRad, randomUnit()).toRotationMatrix() * camera.linear();
-    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const CalibrationResult r = calibrator.calibrate(frames, guesses.next(camera, 0.25, 25.0 * kDegToRad));
     const double result_mm = (r.T_base_camera.inverse() * centre_base - centre_true).norm() * 1e3;
     std::printf("guess %d: %d hypotheses, the robot %.1f mm off at the result\n", trial, r.hypotheses, result_mm);
     hypotheses_ran += r.hypotheses > 0;
@@ -476,15 +490,10 @@ TEST(RealisticWorld, AnOccludedRobotIsReportedWhereItIsNotFarAway)
   const std::vector<CalibrationFrame> frames{{f.cloud, armPose()}};
   const Eigen::Vector3d centre_true = camera.inverse() * centre_base;
   Calibrator calibrator(sia5(), CalibrationSettings(), fit.intrinsics);
-  std::mt19937 rng(3);
-  std::normal_distribution<double> normal;
-  auto randomUnit = [&] { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized(); };
+  LevelGuesses guesses(3);
   for (int trial = 0; trial < 6; ++trial)
   {
-    Eigen::Isometry3d guess = camera;
-    guess.translation() += 0.03 * randomUnit();
-    guess.linear() = Eigen::AngleAxisd(3.0 * kDegToRad, randomUnit()).toRotationMatrix() * camera.linear();
-    const CalibrationResult r = calibrator.calibrate(frames, guess);
+    const CalibrationResult r = calibrator.calibrate(frames, guesses.next(camera, 0.03, 3.0 * kDegToRad));
     const double result_mm = (r.T_base_camera.inverse() * centre_base - centre_true).norm() * 1e3;
     std::printf("guess %d: %s, %d hypotheses, the robot %.1f mm off at the result\n", trial,
                 r.converged ? "converged" : r.reason.substr(0, 60).c_str(), r.hypotheses, result_mm);
