@@ -446,16 +446,20 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const Eigen::Vector3d p_raw = p.getVector3fMap().cast<double>();
             const double factor = 1.0 + extra(kDepthScale - kExtra) + extra(kDepthOffset - kExtra) / p_raw.z();
             const Eigen::Vector3d p_cam = factor * p_raw;
-            if (std::abs(p_cam.z() - zr) > s.projective_gate_m)
-              continue;
             const Eigen::Vector3d ray((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
             const Eigen::Vector3d n = scenes[f].normal[tri].cast<double>();
             const Eigen::Vector3d source = T * p_cam, target = T * (ray * zr);
+            // Gated by the distance from the model's surface, not by the depth difference: seen at a grazing angle,
+            // a pixel's depth noise moves it mostly along the surface, and such pixels at the sides of a thin link
+            // tell its position across the image (the real LBR Med7 frames' repeatability 12.9 -> 10.5 mm).
+            const double residual = n.dot(source - target);
+            if (std::abs(residual) > s.projective_gate_m)
+              continue;
             const double incidence = std::abs(n.dot(R * ray.normalized()));
             const int link = scenes[f].tag[tri];
             Eigen::Map<VecX> row(&rows_f[pairs_f.size() * static_cast<std::size_t>(N)], N);
             pairs_f.push_back(
-                {source, target, n, n.dot(source - target), link, zr, incidence, 0.0, static_cast<long>(f)});
+                {source, target, n, residual, link, zr, incidence, 0.0, static_cast<long>(f)});
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             // The depth scale's row takes the model's depth along the ray, not the measured one that the exact
             // derivative has: the measured depth carries the pixel's noise, which is in the residual too, and as the
