@@ -273,6 +273,36 @@ TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
   EXPECT_GT(errorMm(c.T_base_camera, a.T_base_camera), 2.0 * errorMm(b.T_base_camera, a.T_base_camera));
 }
 
+TEST(ProjectiveRefinement, GatesAPixelByItsDistanceFromTheSurfaceNotByItsDepth)
+{
+  // Every robot pixel moved 4 cm farther along its ray, beyond the 3 cm gate in depth. Where the ray meets the
+  // surface at a grazing angle (the sides of the SIA5's round links) the point is still within 3 cm of the surface,
+  // and is kept; where it meets it head-on, it is 4 cm off and left out. A gate on the depth difference would keep
+  // none of them.
+  const Eigen::Isometry3d T_true = truth();
+  const vsc::CalibrationFrame clean = frame("multi_0");
+  std::vector<vsc::PosedRobot> posed(1);
+  sia5()->forwardKinematics(clean.joints, posed[0]);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr farther(new pcl::PointCloud<pcl::PointXYZ>(*clean.cloud));
+  const std::vector<int> robot = vsc::robotPointIndices(*sia5(), clean.joints, *clean.cloud, T_true, 0.02);
+  ASSERT_GT(robot.size(), 2000u);
+  for (int i : robot)
+  {
+    auto& p = (*farther)[static_cast<std::size_t>(i)];
+    const float k = (p.z + 0.04f) / p.z;
+    p.x *= k, p.y *= k, p.z *= k;
+  }
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 1;  // the pairs of the render at the truth
+  ASSERT_DOUBLE_EQ(s.projective_gate_m, 0.03);
+  const vsc::ProjectiveOutcome a = vsc::refineProjective(*sia5(), posed, {clean}, {}, T_true, s, {});
+  const vsc::ProjectiveOutcome b =
+      vsc::refineProjective(*sia5(), posed, {vsc::CalibrationFrame{farther, clean.joints}}, {}, T_true, s, {});
+  ASSERT_TRUE(a.ok);
+  EXPECT_GT(b.points, a.points / 10) << "the pixels at grazing angles are kept";
+  EXPECT_LT(b.points, a.points * 3 / 4) << "the pixels that face the camera are left out";
+}
+
 TEST(ProjectiveRefinement, PredictsAnUncertaintyOfTheRightSize)
 {
   // The predicted 1-sigma is positive, and the error of the fixture's result is within a few sigma of it.
