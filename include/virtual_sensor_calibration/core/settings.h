@@ -57,7 +57,8 @@ struct RegistrationSettings
   /// (organized clouds only).
   bool projective_refinement = true;
   int projective_iterations = 10;
-  double projective_gate_m = 0.03;  ///< a pixel whose real point is farther than this from the model's surface (along its normal) is left out
+  /// A pixel whose real point is farther than this from the model's surface (along its normal) is left out.
+  double projective_gate_m = 0.03;
   double robust_scale_floor_m = 0.0005;  ///< the robust scale of the residuals is at least this
   /// What the last refinement estimates beside the pose, each with a zero-mean prior of the given 1-sigma. A
   /// joint's offset is estimated only where the frames tell it better than its prior; otherwise it is held at 0.
