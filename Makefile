@@ -7,7 +7,7 @@ WS ?= $(CURDIR)/.catkin_ws
 export VSC_WS := $(WS)
 export PATH := /usr/bin:/bin:$(PATH)
 
-.PHONY: system-deps deps build test demo bench lint clean fixtures screenshot check-ubuntu2004
+.PHONY: system-deps deps build test demo bench lint clean fixtures screenshot check-ubuntu2004 sanitize
 
 system-deps:
 	@scripts/install_deps.sh
@@ -47,6 +47,10 @@ lint: system-deps
 # Build and test in an Ubuntu 20.04 root (debootstrap; root and a Debian host): the libraries ROS Noetic builds against.
 check-ubuntu2004:
 	@scripts/check_ubuntu2004.sh
+
+# The gtests built with AddressSanitizer and UndefinedBehaviorSanitizer, in $(WS)/sanitize (about 30 min the first time).
+sanitize: system-deps
+	@scripts/sanitize.sh
 
 clean:
 	rm -rf $(WS)
