@@ -22,6 +22,13 @@ using vsc_test::sia5;
 
 Eigen::Isometry3d truth() { return vsc_test::truth("multi"); }
 
+// A real point moved along its pixel's ray so that its depth changes by dz_m.
+void moveAlongRay(pcl::PointXYZ& p, float dz_m)
+{
+  const float k = (p.z + dz_m) / p.z;
+  p.x *= k, p.y *= k, p.z *= k;
+}
+
 Eigen::Isometry3d motion(const Eigen::Vector3d& t, const Eigen::Vector3d& axis, double angle)
 {
   Eigen::Isometry3d M = Eigen::Isometry3d::Identity();
@@ -252,9 +259,7 @@ TEST(ProjectiveRefinement, ClutterTouchingTheRobotDoesNotPullTheEstimate)
   for (std::size_t i = 0; i < robot.size(); ++i)
     if ((robot[i] / static_cast<int>(cluttered->width)) % 10 < 2)  // two rows in ten
     {
-      auto& p = (*cluttered)[robot[i]];
-      const float k = (p.z - 0.02f) / p.z;
-      p.x *= k, p.y *= k, p.z *= k;
+      moveAlongRay((*cluttered)[robot[i]], -0.02f);
       ++moved;
     }
   ASSERT_GT(moved, 500);
@@ -287,11 +292,7 @@ TEST(ProjectiveRefinement, GatesAPixelByItsDistanceFromTheSurfaceNotByItsDepth)
   const std::vector<int> robot = vsc::robotPointIndices(*sia5(), clean.joints, *clean.cloud, T_true, 0.02);
   ASSERT_GT(robot.size(), 2000u);
   for (int i : robot)
-  {
-    auto& p = (*farther)[static_cast<std::size_t>(i)];
-    const float k = (p.z + 0.04f) / p.z;
-    p.x *= k, p.y *= k, p.z *= k;
-  }
+    moveAlongRay((*farther)[static_cast<std::size_t>(i)], 0.04f);
   vsc::RegistrationSettings s;
   s.projective_iterations = 1;  // the pairs of the render at the truth
   ASSERT_DOUBLE_EQ(s.projective_gate_m, 0.03);
@@ -407,10 +408,7 @@ TEST(ProjectiveRefinement, EstimatesADepthOffsetBesideThePose)
     pcl::PointCloud<pcl::PointXYZ>::Ptr far(new pcl::PointCloud<pcl::PointXYZ>(*f.cloud));
     for (auto& p : *far)
       if (std::isfinite(p.z))
-      {
-        const float k = (p.z + 0.004f) / p.z;
-        p.x *= k, p.y *= k, p.z *= k;
-      }
+        moveAlongRay(p, 0.004f);
     frames.push_back({far, f.joints});
     posed.push_back(sia5()->forwardKinematics(f.joints));
   }
