@@ -241,7 +241,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   const int W = K.width;
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render of the coarse meshes
-  // counts the model's pixels first, and the stride keeps about projective_max_points per frame.
+  // counts the model's pixels first, and the stride keeps about projective_max_points per frame (half as many in a
+  // solve of several frames).
   int model_pixels = 0;
   std::vector<PixelBox> boxes(F);  // each frame's model, in the sensor's pixels
   TriangleScene coarse;
@@ -257,7 +258,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
       model_pixels += tri >= 0 ? 16 : 0;
   }
   const double per_frame = static_cast<double>(model_pixels) / static_cast<double>(std::max<std::size_t>(1, F));
-  const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(per_frame / s.projective_max_points))));
+  // A solve of several frames keeps half as many a frame: it has the pixels of all of them, and its time would
+  // otherwise double with the single frame's cap (the realistic groups of five: 55 -> 111 ms, and 7.44 -> 7.55 mm).
+  const double max_points = F > 1 ? 0.5 * s.projective_max_points : s.projective_max_points;
+  const int stride = std::max(1, static_cast<int>(std::round(std::sqrt(per_frame / max_points))));
   const CameraIntrinsics Ks = K.strided(stride);
   // The model's silhouette and depth steps, dilated: pairing along the ray is ambiguous there.
   const int border = std::max(1, (pre.edge_radius_px + stride - 1) / stride);

@@ -117,7 +117,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("time_offset_prior_s", T::Double, "s", 1e-5, 1, "1-sigma of the zero-mean prior of the time offset; frames that tell it less well than this (a still robot) hold it at 0", registration.time_offset_prior_s));
   t.push_back(VSC_NUM("estimate_joint_offsets", T::Bool, "", 0, 1, "last refinement: estimate each observable joint's encoder offset", registration.estimate_joint_offsets));
   t.push_back(VSC_NUM("joint_offset_prior_rad", T::Double, "rad", 1e-6, 0.5, "1-sigma of the zero-mean prior of a joint offset; a joint the frames tell less well than this is held at 0", registration.joint_offset_prior_rad));
-  t.push_back(VSC_NUM("projective_max_points", T::Int, "points", 100, 1e6, "last refinement: pixels per frame, a regular grid over the model's image", registration.projective_max_points));
+  t.push_back(VSC_NUM("projective_max_points", T::Int, "points", 100, 1e6, "last refinement: pixels per frame, a regular grid over the model's image (half as many a frame in a solve of several frames)", registration.projective_max_points));
   t.push_back(VSC_NUM("trim_ratio", T::Double, "", 0.1, 1.0, "keep this fraction of the closest correspondences (1 = off)", registration.trim_ratio));
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
   t.push_back(VSC_NUM("rescan_translation_tolerance_m", T::Double, "m", 0, 1, "outer loop stops when the estimate moves less than this ...", registration.rescan_translation_tolerance_m));
