@@ -345,6 +345,26 @@ TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
   EXPECT_LT(errorDeg(results[0], results[1]), 0.003);
 }
 
+TEST(ProjectiveRefinement, ASolveOfSeveralFramesTakesHalfAsManyPixelsAFrame)
+{
+  // The same view twice is a solve of two frames: each keeps about half of projective_max_points, so the two together
+  // pair about as many pixels as the view alone, on a coarser grid.
+  const Eigen::Isometry3d T_true = truth();
+  const vsc::CalibrationFrame view = frame("multi_0");
+  const vsc::PosedRobot posed = sia5()->forwardKinematics(view.joints);
+  vsc::RegistrationSettings s;
+  s.projective_iterations = 1;  // the pairs of the render at the truth
+  s.projective_max_points = 1000;
+  const vsc::ProjectiveOutcome one = vsc::refineProjective(*sia5(), {posed}, {view}, {}, T_true, s, {});
+  const vsc::ProjectiveOutcome two = vsc::refineProjective(*sia5(), {posed, posed}, {view, view}, {}, T_true, s, {});
+  ASSERT_TRUE(one.ok);
+  ASSERT_TRUE(two.ok);
+  EXPECT_GT(one.stride_px, 1);
+  EXPECT_GT(two.stride_px, one.stride_px);
+  EXPECT_GT(two.points, one.points / 2);
+  EXPECT_LT(two.points, one.points * 3 / 2) << "with each frame's own cap the two would pair twice as many";
+}
+
 TEST(ProjectiveRefinement, ThreeFramesRefineTogether)
 {
   const Eigen::Isometry3d T_true = truth();
