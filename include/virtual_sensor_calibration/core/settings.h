@@ -72,7 +72,8 @@ struct RegistrationSettings
   double time_offset_prior_s = 0.05;
   bool estimate_joint_offsets = false;
   double joint_offset_prior_rad = 0.005;
-  int projective_max_points = 10000;  ///< pixels per frame, a regular grid over the model's image
+  /// Pixels per frame, a regular grid over the model's image; half as many a frame in a solve of several frames.
+  int projective_max_points = 10000;
   int max_rescans = 4;  ///< outer loop: re-scan the virtual robot from the corrected estimate
   /// The outer loop stops at a step below both. The last refinement takes the pose on from there: a re-scan moves a
   /// noisy cloud's ICP by about a millimetre either way, and tighter bounds only add re-scans (docs/BENCHMARKS.md).
