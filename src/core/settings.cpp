@@ -106,7 +106,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("transformation_epsilon", T::Double, "m^2", 0, 1, "squared translation change that ends a stage", registration.transformation_epsilon));
   t.push_back(VSC_NUM("max_normal_angle_rad", T::Double, "rad", 0, 3.1416, "reject correspondences whose normals differ more (0 = off)", registration.max_normal_angle_rad));
   t.push_back(VSC_NUM("projective_refinement", T::Bool, "", 0, 1, "last refinement: each real pixel paired with the model rendered along the same ray, reweighted by a Tukey biweight at the residuals' robust scale (organized clouds only)", registration.projective_refinement));
-  t.push_back(VSC_NUM("projective_iterations", T::Int, "iterations", 1, 100, "re-renders of the last refinement", registration.projective_iterations));
+  t.push_back(VSC_NUM("projective_iterations", T::Int, "iterations", 1, 100, "re-renders of the last refinement, at most (it stops once its step is well inside the precision its pixels give)", registration.projective_iterations));
   t.push_back(VSC_NUM("projective_gate_m", T::Double, "m", 0.001, 0.2, "last refinement: pixels whose real point is farther than this from the rendered model's surface, along its normal, are left out", registration.projective_gate_m));
   t.push_back(VSC_NUM("robust_scale_floor_m", T::Double, "m", 1e-5, 0.1, "last refinement: the robust scale of the residuals (1.4826 median absolute residual) is at least this", registration.robust_scale_floor_m));
   t.push_back(VSC_NUM("estimate_depth_offset", T::Bool, "", 0, 1, "last refinement: estimate the sensor's depth offset b (each depth z taken as s z + b)", registration.estimate_depth_offset));

@@ -56,7 +56,9 @@ struct RegistrationSettings
   /// Last refinement: real pixels paired with the model rendered along the same ray, robustly reweighted
   /// (organized clouds only).
   bool projective_refinement = true;
-  int projective_iterations = 10;
+  /// At most; it stops once its step is well inside the precision its pixels give. On the real LBR Med7 frames
+  /// some views take 15 or more, the model walking on as more of its pixels meet the robot.
+  int projective_iterations = 20;
   /// A pixel whose real point is farther than this from the model's surface (along its normal) is left out.
   double projective_gate_m = 0.03;
   double robust_scale_floor_m = 0.0005;  ///< the robust scale of the residuals is at least this
