@@ -321,6 +321,71 @@ TEST(ProjectiveRefinement, PredictsAnUncertaintyOfTheRightSize)
   EXPECT_EQ(static_cast<int>(out.robot_points_base.size()), out.inliers);
 }
 
+TEST(ProjectiveRefinement, DepthErrorsSharedByNeighbouringPixelsWidenThePredictedUncertainty)
+{
+  // A robot of one box, seen in one frame: no jackknife over links or frames can run. Its depth errors are shared by
+  // blocks of 12 x 12 pixels (a stereo matcher's window), 3 mm each, beside 0.5 mm of each pixel's own. Over many
+  // draws the result scatters as the blocks say (0.43 mm at the robot's centre); the prediction must cover that
+  // scatter. The pixels' sandwich alone, as if each pixel's error were its own, predicts a twelfth of it (0.035 mm);
+  // with the tiles' sandwich, 0.35 mm.
+  const std::string urdf =
+      "<?xml version=\"1.0\"?><robot name=\"one_box\"><link name=\"base\"><visual><geometry><box size=\"0.5 0.4 "
+      "0.3\"/></geometry></visual></link></robot>";
+  const std::shared_ptr<vsc::RobotModel> box = vsc::RobotModel::fromUrdfString(urdf);
+  std::vector<vsc::PosedRobot> posed(1);
+  box->forwardKinematics({}, posed[0]);
+  const vsc::CameraIntrinsics K;
+  const Eigen::Isometry3d T_true =
+      vsc::lookAtOptical(Eigen::Vector3d(1.1, 0.8, 0.7), Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ());
+  vsc::TriangleScene scene;
+  scene.addRobot(*box, posed[0]);
+  vsc::DepthImage image;
+  vsc::renderDepth(scene, K, T_true, true, image);
+  constexpr int kBlockPx = 12;
+  const int blocks_across = (K.width + kBlockPx - 1) / kBlockPx;
+  std::mt19937 rng(7);
+  std::normal_distribution<float> shared(0.0f, 0.003f), own(0.0f, 0.0005f);
+  Eigen::Matrix<double, 6, 6> scatter = Eigen::Matrix<double, 6, 6>::Zero(), predicted = scatter;
+  constexpr int kDraws = 16;
+  for (int draw = 0; draw < kDraws; ++draw)
+  {
+    std::vector<float> block_error(static_cast<std::size_t>(blocks_across * ((K.height + kBlockPx - 1) / kBlockPx)));
+    for (float& e : block_error)
+      e = shared(rng);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
+    for (int v = 0; v < K.height; ++v)
+      for (int u = 0; u < K.width; ++u)
+      {
+        const std::size_t k = static_cast<std::size_t>(v) * K.width + u;
+        pcl::PointXYZ& p = (*cloud)[k];
+        if (image.triangle[k] < 0)
+        {
+          p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+          continue;
+        }
+        const float z = image.depth_m[k] + block_error[static_cast<std::size_t>((v / kBlockPx) * blocks_across + u / kBlockPx)] +
+                        own(rng);
+        p = pcl::PointXYZ(static_cast<float>((u - K.cx) / K.fx) * z, static_cast<float>((v - K.cy) / K.fy) * z, z);
+      }
+    const vsc::ProjectiveOutcome out =
+        vsc::refineProjective(*box, posed, {vsc::CalibrationFrame{cloud, {}}}, K, T_true, {}, {});
+    ASSERT_TRUE(out.ok && out.covariance_valid) << "draw " << draw;
+    // The error as the covariance puts it: a small motion of the base frame about the robot's centre.
+    const Eigen::Isometry3d delta = out.T_base_camera * T_true.inverse();
+    Eigen::Matrix<double, 6, 1> e;
+    const Eigen::AngleAxisd turn(delta.linear());
+    e.head<3>() = turn.angle() * turn.axis();
+    e.tail<3>() = delta * out.centre_base - out.centre_base;
+    scatter += e * e.transpose() / kDraws;
+    predicted += out.covariance / kDraws;
+  }
+  const double actual_mm = 1e3 * std::sqrt(scatter.bottomRightCorner<3, 3>().trace());
+  const double predicted_mm = 1e3 * std::sqrt(predicted.bottomRightCorner<3, 3>().trace());
+  EXPECT_GT(actual_mm, 0.05) << "the shared errors move the result";
+  EXPECT_LT(actual_mm, 2.0 * predicted_mm) << "actual " << actual_mm << " mm, predicted " << predicted_mm << " mm";
+  EXPECT_GT(actual_mm, 0.3 * predicted_mm) << "actual " << actual_mm << " mm, predicted " << predicted_mm << " mm";
+}
+
 TEST(ProjectiveRefinement, BringsAnOffsetEstimateToTheTruth)
 {
   const Eigen::Isometry3d T_true = truth();

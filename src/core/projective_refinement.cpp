@@ -25,6 +25,9 @@ constexpr double kMadToSigma = 1.4826;
 constexpr double kSignificanceSigmas = 2.0;
 // The stretch of a pose step in a steady sequence (see refineProjective).
 constexpr double kMaxStretch = 3.0, kStretchCosine = 0.9, kStretchRatioMin = 0.2, kStretchRatioMax = 0.8;
+// The uncertainty's tiles of sensor pixels, about a stereo matcher's window and its smoothing: the depth errors of
+// neighbouring pixels are shared there (see refineProjective).
+constexpr int kTilePx = 24;
 struct Pair
 {
   Eigen::Vector3d source, target, normal;
@@ -33,6 +36,7 @@ struct Pair
   double depth_m, incidence;  ///< along the ray; |cos| of the angle between the ray and the normal
   double scale_m;  ///< the robust scale of pairs like this one
   long frame;  ///< the frame the pixel is of
+  long tile;   ///< the tile of kTilePx x kTilePx sensor pixels it is in, over all frames
 };
 
 // The scale of the residuals is taken from the residuals themselves, per class of pair: the noise of every depth
@@ -239,6 +243,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   const int threads = threadCount(s.threads);
   const int render_threads = F == 1 ? threads : 1;  // several frames: one thread each
   const int W = K.width;
+  const long tiles_across = (W + kTilePx - 1) / kTilePx;
+  const long tiles_per_frame = tiles_across * ((K.height + kTilePx - 1) / kTilePx);
   // The model is rendered on every stride-th pixel of the sensor in both directions: a camera whose pixel
   // (u, v) is the sensor's pixel (stride u, stride v) exactly. A quarter-resolution render of the coarse meshes
   // counts the model's pixels first, and the stride keeps about projective_max_points per frame (half as many in a
@@ -462,8 +468,8 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
             const double incidence = std::abs(n.dot(R * ray.normalized()));
             const int link = scenes[f].tag[tri];
             Eigen::Map<VecX> row(&rows_f[pairs_f.size() * static_cast<std::size_t>(N)], N);
-            pairs_f.push_back(
-                {source, target, n, residual, link, zr, incidence, 0.0, static_cast<long>(f)});
+            pairs_f.push_back({source, target, n, residual, link, zr, incidence, 0.0, static_cast<long>(f),
+                               static_cast<long>(f) * tiles_per_frame + (v / kTilePx) * tiles_across + u / kTilePx});
             row.segment<3>(3) = n;  // the pose part is completed about the centre below
             // The depth scale's row takes the model's depth along the ray, not the measured one that the exact
             // derivative has: the measured depth carries the pixel's noise, which is in the residual too, and as the
@@ -690,6 +696,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   //   held at 0) puts the robot somewhere else in each pose, and the frames then disagree about the camera. On frames
   //   of a robot with the right shape and encoder offsets of 0.1-0.3 deg, five frames solved together were 7 mm off,
   //   and the links' jackknife predicted about 1 mm.
+  // - The same sandwich with the pixels of each tile of kTilePx x kTilePx sensor pixels as one cluster (B summed over
+  //   the tiles' sums of w r J): the depth errors of neighbouring pixels are shared where a stereo matcher's window
+  //   and smoothing spread them, so the pixels count as fewer than they are. A model with one link in view, seen in
+  //   one frame, has no jackknife to show it.
   out.centre_base = Eigen::Vector3d::Zero();
   for (const auto& q : pairs)
     out.centre_base += q.target;
@@ -705,6 +715,10 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   weighted.clear();
   by_group.clear();
   by_frame.clear();
+  // Per tile: the sum of w r J over its pairs (the first `used` unknowns), and whether it has any.
+  const std::size_t tile_count = F * static_cast<std::size_t>(tiles_per_frame);
+  std::vector<double> tile_sum(tile_count * static_cast<std::size_t>(used), 0.0);
+  std::vector<char> tile_used(tile_count, 0);
   for (std::size_t i = 0; i < pairs.size(); ++i)
   {
     const Pair& q = pairs[i];
@@ -719,6 +733,9 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     by_group[q.group].push_back(i);
     by_frame[q.frame].push_back(i);
     out.robot_points_base.push_back(q.target);
+    Eigen::Map<VecX>(&tile_sum[static_cast<std::size_t>(q.tile) * used], used) +=
+        weighted_residual[i] * rowOf(i).head(used);
+    tile_used[static_cast<std::size_t>(q.tile)] = 1;
   }
   addNormalEquations(rows, N, used, weighted, weight, weighted_residual, A, g);
   VecX unused = VecX::Zero(N);  // B has no right-hand side
@@ -745,6 +762,22 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
     const MatX M_inv = ldlt.solve(MatX::Identity(N, N));
     const MatX sandwich = M_inv * B * M_inv;
     covariance = sandwich;
+    MatX B_tiles = MatX::Zero(N, N);
+    int tiles = 0;
+    for (std::size_t t = 0; t < tile_count; ++t)
+      if (tile_used[t])
+      {
+        const Eigen::Map<const VecX> sum(&tile_sum[t * static_cast<std::size_t>(used)], used);
+        B_tiles.topLeftCorner(used, used).noalias() += sum * sum.transpose();
+        ++tiles;
+      }
+    if (tiles >= 3)
+    {
+      const double G = static_cast<double>(tiles);
+      const MatX tiled = (G / (G - 1.0)) * (M_inv * B_tiles * M_inv);
+      if (tiled.topLeftCorner<6, 6>().trace() > covariance.topLeftCorner<6, 6>().trace())
+        covariance = tiled;
+    }
     for (const Groups* grouping : {&groups, &frame_groups})
     {
       const MatX jackknife = jackknifeCovariance(M, g, prior_pull, *grouping);
