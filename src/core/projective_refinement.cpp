@@ -687,7 +687,7 @@ ProjectiveOutcome refineProjective(const RobotModel& model, const std::vector<Po
   }
 
   // The uncertainty of the result, from the last association, for the whole state (the pose as a small motion
-  // about the robot's centre): the larger of two estimates.
+  // about the robot's centre): the largest of these estimates (by the trace of the pose block).
   // - The sandwich M^-1 B M^-1 of the reweighted least squares (M = sum w J J^T + priors, B = sum w^2 r^2 J J^T):
   //   the pixels' own scatter, as if independent.
   // - A delete-one-group jackknife, the groups being the links (over all frames): model error (a link's mesh, its
