@@ -343,13 +343,14 @@ TEST(ProjectiveRefinement, DepthErrorsSharedByNeighbouringPixelsWidenThePredicte
   vsc::renderDepth(scene, K, T_true, true, image);
   constexpr int kBlockPx = 12;
   const int blocks_across = (K.width + kBlockPx - 1) / kBlockPx;
+  const int blocks = blocks_across * ((K.height + kBlockPx - 1) / kBlockPx);
   std::mt19937 rng(7);
   std::normal_distribution<float> shared(0.0f, 0.003f), own(0.0f, 0.0005f);
   Eigen::Matrix<double, 6, 6> scatter = Eigen::Matrix<double, 6, 6>::Zero(), predicted = scatter;
   constexpr int kDraws = 16;
   for (int draw = 0; draw < kDraws; ++draw)
   {
-    std::vector<float> block_error(static_cast<std::size_t>(blocks_across * ((K.height + kBlockPx - 1) / kBlockPx)));
+    std::vector<float> block_error(static_cast<std::size_t>(blocks));
     for (float& e : block_error)
       e = shared(rng);
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>(K.width, K.height));
@@ -363,8 +364,8 @@ TEST(ProjectiveRefinement, DepthErrorsSharedByNeighbouringPixelsWidenThePredicte
           p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
           continue;
         }
-        const float z = image.depth_m[k] + block_error[static_cast<std::size_t>((v / kBlockPx) * blocks_across + u / kBlockPx)] +
-                        own(rng);
+        const std::size_t block = static_cast<std::size_t>((v / kBlockPx) * blocks_across + u / kBlockPx);
+        const float z = image.depth_m[k] + block_error[block] + own(rng);
         p = pcl::PointXYZ(static_cast<float>((u - K.cx) / K.fx) * z, static_cast<float>((v - K.cy) / K.fy) * z, z);
       }
     const vsc::ProjectiveOutcome out =
