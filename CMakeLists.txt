@@ -38,15 +38,16 @@ find_package(meshoptimizer QUIET)
 if(NOT meshoptimizer_FOUND)
   message(WARNING "meshoptimizer not found: robot meshes are used as loaded, without simplification")
 endif()
-# nanoflann (header only; Debian 12 libnanoflann-dev): the registration's neighbour search. Ubuntu 20.04 has no
-# package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the registration uses PCL's kd-tree instead.
+# nanoflann (header only; Debian 12 libnanoflann-dev): the KD-trees of the registration's neighbour search. Ubuntu
+# 20.04 has no package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the search uses the package's own
+# KD-tree (src/core/point_kd_tree.*).
 find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
 if(NANOFLANN_INCLUDE_DIR)
   set(VSC_HAVE_NANOFLANN ON)
 else()
   set(VSC_HAVE_NANOFLANN OFF)
-  message(WARNING "nanoflann.hpp not found: the registration falls back to PCL's kd-tree (about 9 times slower "
-                  "searches). Install libnanoflann-dev, or pass -DNANOFLANN_INCLUDE_DIR=DIR (nanoflann 1.3 or newer).")
+  message(STATUS "nanoflann.hpp not found: the neighbour search uses the package's own KD-tree (libnanoflann-dev, "
+                 "or -DNANOFLANN_INCLUDE_DIR=DIR for nanoflann 1.3 or newer)")
 endif()
 # Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
@@ -99,9 +100,10 @@ add_library(${PROJECT_NAME}_core
   src/core/frame_io.cpp
   src/core/camera_info.cpp
   src/core/yaml_text.cpp
+  src/core/labelled_kd_search.cpp
+  src/core/point_kd_tree.cpp
 )
 if(VSC_HAVE_NANOFLANN)
-  target_sources(${PROJECT_NAME}_core PRIVATE src/core/labelled_kd_search.cpp)
   target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${NANOFLANN_INCLUDE_DIR})
   target_compile_definitions(${PROJECT_NAME}_core PUBLIC VSC_HAVE_NANOFLANN=1)
 endif()
@@ -256,12 +258,10 @@ if(CATKIN_ENABLE_TESTING)
   foreach(t test_simulator test_intrinsics test_tools)
     target_link_libraries(${t} ${PROJECT_NAME}_sim)
   endforeach()
-  if(VSC_HAVE_NANOFLANN)
-    catkin_add_gtest(test_kd_search test/test_kd_search.cpp)
-    target_compile_definitions(test_kd_search PRIVATE ${VSC_TEST_DEFS})
-    target_compile_options(test_kd_search PRIVATE ${VSC_WARNINGS})
-    target_link_libraries(test_kd_search ${PROJECT_NAME}_core)
-  endif()
+  catkin_add_gtest(test_kd_search test/test_kd_search.cpp)
+  target_compile_definitions(test_kd_search PRIVATE ${VSC_TEST_DEFS})
+  target_compile_options(test_kd_search PRIVATE ${VSC_WARNINGS})
+  target_link_libraries(test_kd_search ${PROJECT_NAME}_core)
   catkin_add_gtest(test_realistic_world test/test_realistic_world.cpp)
   target_compile_definitions(test_realistic_world PRIVATE ${VSC_TEST_DEFS})
   target_compile_options(test_realistic_world PRIVATE ${VSC_WARNINGS})

@@ -1,5 +1,5 @@
-// LabelledKdSearch (nanoflann) against a brute force and against the labelled kd-tree inside
-// pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
+// LabelledKdSearch, with each KD-tree this build has (the package's own, and nanoflann's where installed), against
+// a brute force and against the labelled kd-tree inside pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
 #include "../src/core/labelled_kd_search.h"
 #include "../src/core/normal_angle_rejector.h"
 #include "../src/core/parallel_correspondences.h"
@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <limits>
 #include <random>
+#include <string>
 
 namespace vsc = virtual_sensor_calibration;
 
@@ -213,13 +214,18 @@ Eigen::Matrix4f smallTransform()
 }
 }  // namespace
 
-TEST(LabelledKdSearch, MatchesBruteForceAtSeveralRadii)
+// Each test of the search runs with each KD-tree.
+class LabelledKdSearchTree : public ::testing::TestWithParam<vsc::LabelledKdSearch::KdTree>
+{
+};
+
+TEST_P(LabelledKdSearchTree, MatchesBruteForceAtSeveralRadii)
 {
   std::mt19937 rng(7);
   for (int labels : {2, 3})
   {
     const Cloud::Ptr cloud = randomCloud(rng, 4000, labels);
-    vsc::LabelledKdSearch search;
+    vsc::LabelledKdSearch search(0.0, GetParam());
     search.setInputCloud(cloud);
     EXPECT_EQ(search.labelCount(), static_cast<std::size_t>(labels));
     const std::vector<Point> queries = randomQueries(rng, *cloud, 3000, labels);
@@ -233,12 +239,12 @@ TEST(LabelledKdSearch, MatchesBruteForceAtSeveralRadii)
   }
 }
 
-TEST(LabelledKdSearch, EmptyCloudAndNoValidPoint)
+TEST_P(LabelledKdSearchTree, EmptyCloudAndNoValidPoint)
 {
   const Point q = makePoint(0.0f, 0.0f, 0.0f, 0.0f);
   vsc::SearchIndices idx;
   std::vector<float> d;
-  vsc::LabelledKdSearch unset(0.1);
+  vsc::LabelledKdSearch unset(0.1, GetParam());
   EXPECT_EQ(unset.nearestKSearch(q, 1, idx, d), 0);
   ASSERT_EQ(d.size(), 1u);
   EXPECT_EQ(d[0], kFloatMax);
@@ -250,7 +256,7 @@ TEST(LabelledKdSearch, EmptyCloudAndNoValidPoint)
   for (const Cloud::Ptr& cloud : {empty, invalid})
     for (double r : {0.1, 0.0})  // bounded, and unbounded
     {
-      vsc::LabelledKdSearch search(r);
+      vsc::LabelledKdSearch search(r, GetParam());
       search.setInputCloud(cloud);
       EXPECT_EQ(search.nearestKSearch(q, 1, idx, d), 0);
       ASSERT_EQ(idx.size(), 1u);
@@ -262,11 +268,11 @@ TEST(LabelledKdSearch, EmptyCloudAndNoValidPoint)
     }
 }
 
-TEST(LabelledKdSearch, OnePoint)
+TEST_P(LabelledKdSearchTree, OnePoint)
 {
   Cloud::Ptr cloud(new Cloud);
   cloud->push_back(makePoint(0.5f, -0.2f, 1.0f, 2.0f));
-  vsc::LabelledKdSearch search(0.05);
+  vsc::LabelledKdSearch search(0.05, GetParam());
   search.setInputCloud(cloud);
   for (float dx : {0.0f, 0.01f, -0.03f, 0.049f, 0.051f, 0.2f, -5.0f})
     for (float label : {2.0f, 1.0f})
@@ -279,14 +285,14 @@ TEST(LabelledKdSearch, OnePoint)
   EXPECT_EQ(search.nearestKSearch(makePoint(0.5f, -0.2f, 1.0f, nan), 1, idx, d), 0);
 }
 
-TEST(LabelledKdSearch, QueriesOutsideTheBoundingBox)
+TEST_P(LabelledKdSearchTree, QueriesOutsideTheBoundingBox)
 {
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(0.0f, 1.0f), out(-0.04f, 0.04f);
   Cloud::Ptr cloud(new Cloud);
   for (int i = 0; i < 1000; ++i)
     cloud->push_back(makePoint(u(rng), u(rng), u(rng), static_cast<float>(i % 2)));
-  vsc::LabelledKdSearch search(0.03);
+  vsc::LabelledKdSearch search(0.03, GetParam());
   search.setInputCloud(cloud);
   for (int i = 0; i < 3000; ++i)
   {
@@ -301,7 +307,26 @@ TEST(LabelledKdSearch, QueriesOutsideTheBoundingBox)
     expectNearest(search, *cloud, makePoint(big, 0.5f, 0.5f, 0.0f), 0.03);
 }
 
-TEST(LabelledKdSearch, ClustersFarApart)
+// Many points at one place (a cell whose points do not spread along any axis) and a few around them.
+TEST_P(LabelledKdSearchTree, ManyPointsAtOnePlace)
+{
+  Cloud::Ptr cloud(new Cloud);
+  for (int i = 0; i < 300; ++i)
+    cloud->push_back(makePoint(0.5f, 0.25f, 1.0f, 0.0f));
+  for (int i = 0; i < 40; ++i)
+    cloud->push_back(makePoint(0.5f + 0.01f * static_cast<float>(i % 7), 0.25f, 1.0f - 0.005f * static_cast<float>(i),
+                               0.0f));
+  vsc::LabelledKdSearch search(0.02, GetParam());
+  search.setInputCloud(cloud);
+  for (const Point& q : {makePoint(0.5f, 0.25f, 1.0f, 0.0f), makePoint(0.51f, 0.25f, 0.99f, 0.0f),
+                         makePoint(0.47f, 0.26f, 1.01f, 0.0f), makePoint(0.6f, 0.25f, 0.9f, 0.0f)})
+    expectNearest(search, *cloud, q, 0.02);
+  vsc::SearchIndices idx;
+  std::vector<float> d;
+  EXPECT_EQ(search.radiusSearch(makePoint(0.5f, 0.25f, 1.0f, 0.0f), 1e-4, idx, d), 301);  // the 300 and one more
+}
+
+TEST_P(LabelledKdSearchTree, ClustersFarApart)
 {
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
@@ -314,7 +339,7 @@ TEST(LabelledKdSearch, ClustersFarApart)
       cloud->push_back(makePoint(centre.x() + 0.1f * u(rng), centre.y() + 0.1f * u(rng), centre.z() + 0.1f * u(rng),
                                  static_cast<float>(i % 3)));
   }
-  vsc::LabelledKdSearch search(0.01);
+  vsc::LabelledKdSearch search(0.01, GetParam());
   search.setInputCloud(cloud);
   std::uniform_int_distribution<std::size_t> pick(0, cloud->size() - 1);
   for (int i = 0; i < 2000; ++i)
@@ -327,7 +352,7 @@ TEST(LabelledKdSearch, ClustersFarApart)
   }
 }
 
-TEST(LabelledKdSearch, IndicesSubset)
+TEST_P(LabelledKdSearchTree, IndicesSubset)
 {
   std::mt19937 rng(13);
   const Cloud::Ptr cloud = randomCloud(rng, 2000, 3);
@@ -335,17 +360,17 @@ TEST(LabelledKdSearch, IndicesSubset)
   for (std::size_t i = 0; i < cloud->size(); i += 3)
     subset->push_back(static_cast<int>(i));
   const std::vector<int> plain(subset->begin(), subset->end());
-  vsc::LabelledKdSearch search(0.06);
+  vsc::LabelledKdSearch search(0.06, GetParam());
   search.setInputCloud(cloud, subset);
   for (const Point& q : randomQueries(rng, *cloud, 2000, 3))
     expectNearest(search, *cloud, q, 0.06, &plain);
 }
 
-TEST(LabelledKdSearch, OtherSearchMethods)
+TEST_P(LabelledKdSearchTree, OtherSearchMethods)
 {
   std::mt19937 rng(17);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 3);
-  vsc::LabelledKdSearch search(0.1);
+  vsc::LabelledKdSearch search(0.1, GetParam());
   search.setInputCloud(cloud);
   search.setSortedResults(true);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
@@ -411,11 +436,11 @@ TEST(LabelledKdSearch, OtherSearchMethods)
   }
 }
 
-TEST(LabelledKdSearch, NoRadiusBehavesLikeTheLabelledKdTree)
+TEST_P(LabelledKdSearchTree, NoRadiusBehavesLikeTheLabelledKdTree)
 {
   std::mt19937 rng(19);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 2);
-  vsc::LabelledKdSearch search;
+  vsc::LabelledKdSearch search(0.0, GetParam());
   search.setInputCloud(cloud);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
   vsc::SearchIndices idx, ref_idx;
@@ -441,7 +466,7 @@ TEST(LabelledKdSearch, NoRadiusBehavesLikeTheLabelledKdTree)
   EXPECT_GT(absent, 0) << "the queries include a label without points";
 }
 
-TEST(LabelledKdSearch, IcpGivesTheKdTreeResult)
+TEST_P(LabelledKdSearchTree, IcpGivesTheKdTreeResult)
 {
   std::mt19937 rng(23);
   const Eigen::Matrix4f T_true = smallTransform();
@@ -473,7 +498,7 @@ TEST(LabelledKdSearch, IcpGivesTheKdTreeResult)
   };
 
   const Eigen::Matrix4f T_tree = run(labelledKdTree(target), nullptr);
-  vsc::LabelledKdSearch::Ptr search(new vsc::LabelledKdSearch);
+  vsc::LabelledKdSearch::Ptr search(new vsc::LabelledKdSearch(0.0, GetParam()));
   search->setInputCloud(target);
   const Eigen::Matrix4f T_search = run(search, search.get());
   EXPECT_LT((T_tree - T_search).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\nnanoflann\n" << T_search;
@@ -481,6 +506,19 @@ TEST(LabelledKdSearch, IcpGivesTheKdTreeResult)
   EXPECT_LT((T_search.topRightCorner<3, 1>() - T_true.topRightCorner<3, 1>()).norm(), 2e-3);
   EXPECT_LT((T_search.topLeftCorner<3, 3>() - T_true.topLeftCorner<3, 3>()).norm(), 1e-2);
 }
+
+std::string treeTestName(const ::testing::TestParamInfo<vsc::LabelledKdSearch::KdTree>& info)
+{
+  return info.param == vsc::LabelledKdSearch::KdTree::Own ? "Own" : "Nanoflann";
+}
+#if VSC_HAVE_NANOFLANN
+INSTANTIATE_TEST_SUITE_P(EachTree, LabelledKdSearchTree,
+                         ::testing::Values(vsc::LabelledKdSearch::KdTree::Own, vsc::LabelledKdSearch::KdTree::Nanoflann),
+                         treeTestName);
+#else
+INSTANTIATE_TEST_SUITE_P(EachTree, LabelledKdSearchTree, ::testing::Values(vsc::LabelledKdSearch::KdTree::Own),
+                         treeTestName);
+#endif
 
 int main(int argc, char** argv)
 {

@@ -1,6 +1,10 @@
 #include "labelled_kd_search.h"
 
+#include "point_kd_tree.h"
+
+#if VSC_HAVE_NANOFLANN
 #include <nanoflann.hpp>
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -14,10 +18,12 @@ namespace
 {
 using PointT = LabelledKdSearch::PointT;
 
+#if VSC_HAVE_NANOFLANN
 #if NANOFLANN_VERSION >= 0x150
 using SearchParameters = nanoflann::SearchParameters;
 #else
 using SearchParameters = nanoflann::SearchParams;
+#endif
 #endif
 
 bool validPoint(const PointT& p)
@@ -104,13 +110,15 @@ float boundAbove(double r)
 }
 }  // namespace
 
-// One label's points (x, y, z, metres, contiguous) and their indices in the input cloud, with the KD-tree.
+// One label's points (x, y, z, metres, contiguous) and their indices in the input cloud, with its KD-tree:
+// nanoflann's or this package's own (point_kd_tree.h), searched the same way.
 struct LabelledKdSearch::LabelTree
 {
   float label = 0.0f;
   std::vector<float> xyz;
   std::vector<SearchIndex> cloud_index;
 
+#if VSC_HAVE_NANOFLANN
   // nanoflann's dataset interface.
   std::size_t kdtree_get_point_count() const { return cloud_index.size(); }
   float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[3 * i + dim]; }
@@ -119,20 +127,61 @@ struct LabelledKdSearch::LabelTree
   {
     return false;
   }
-
-  using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, LabelTree>, LabelTree, 3>;
-  std::unique_ptr<Tree> tree;
-
-  void build()
-  {
-    tree.reset(new Tree(3, *this, nanoflann::KDTreeSingleIndexAdaptorParams(10)));
-#if NANOFLANN_VERSION < 0x140
-    tree->buildIndex();  // from 1.4 on the constructor builds it
+  using NanoflannTree =
+      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, LabelTree>, LabelTree, 3>;
+  std::unique_ptr<NanoflannTree> nanoflann_tree;
 #endif
+  std::unique_ptr<PointKdTree> own_tree;
+
+  void build(KdTree kind)
+  {
+#if VSC_HAVE_NANOFLANN
+    if (kind == KdTree::Nanoflann)
+    {
+      nanoflann_tree.reset(new NanoflannTree(3, *this, nanoflann::KDTreeSingleIndexAdaptorParams(10)));
+#if NANOFLANN_VERSION < 0x140
+      nanoflann_tree->buildIndex();  // from 1.4 on the constructor builds it
+#endif
+      return;
+    }
+#endif
+    (void)kind;
+    own_tree.reset(new PointKdTree(xyz.data(), cloud_index.size()));
+  }
+  template <class Result>
+  void findNeighbors(Result& result, const float* query) const
+  {
+#if VSC_HAVE_NANOFLANN
+    if (nanoflann_tree)
+    {
+      nanoflann_tree->findNeighbors(result, query, SearchParameters());
+      return;
+    }
+#endif
+    own_tree->findNeighbors(result, query);
   }
 };
 
-LabelledKdSearch::LabelledKdSearch(double radius) : Base(false)
+LabelledKdSearch::KdTree LabelledKdSearch::defaultTree()
+{
+#if VSC_HAVE_NANOFLANN
+  return KdTree::Nanoflann;
+#else
+  return KdTree::Own;
+#endif
+}
+
+const char* LabelledKdSearch::treeName(KdTree kind)
+{
+#if VSC_HAVE_NANOFLANN
+  if (kind == KdTree::Nanoflann)
+    return "nanoflann KD-tree";
+#endif
+  (void)kind;
+  return "own KD-tree";
+}
+
+LabelledKdSearch::LabelledKdSearch(double radius, KdTree tree) : Base(false), tree_(tree)
 {
   setSearchRadius(radius);
 }
@@ -165,7 +214,7 @@ void LabelledKdSearch::setInputCloud(const PointCloudConstPtr& cloud, const Indi
     (*it)->cloud_index.push_back(i);
   }
   for (auto& t : trees_)
-    t->build();
+    t->build(tree_);
 }
 
 void LabelledKdSearch::setSearchRadius(double r)
@@ -206,7 +255,7 @@ int LabelledKdSearch::nearestKSearch(const PointT& point, int k, SearchIndices& 
   if (k == 1)
   {
     NearestBelow result(bound);
-    t->tree->findNeighbors(result, query, SearchParameters());
+    t->findNeighbors(result, query);
     if (!result.found)
     {
       setNone(k_indices, k_sqr_distances);
@@ -217,7 +266,7 @@ int LabelledKdSearch::nearestKSearch(const PointT& point, int k, SearchIndices& 
     return 1;
   }
   KNearestBelow result(static_cast<std::size_t>(k), bound);
-  t->tree->findNeighbors(result, query, SearchParameters());
+  t->findNeighbors(result, query);
   if (result.hits.empty())
   {
     setNone(k_indices, k_sqr_distances);
@@ -244,7 +293,7 @@ int LabelledKdSearch::radiusSearch(const PointT& point, double radius, SearchInd
   const float query[3] = {point.x, point.y, point.z};
   const float r2 = static_cast<float>(radius * radius);
   AllBelow result(std::nextafter(r2, std::numeric_limits<float>::infinity()));
-  t->tree->findNeighbors(result, query, SearchParameters());
+  t->findNeighbors(result, query);
   auto& hits = result.hits;
   if (sorted_results_ || (max_nn > 0 && hits.size() > max_nn))
   {

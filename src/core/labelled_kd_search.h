@@ -1,6 +1,6 @@
 // A nearest-neighbour search over a labelled registration target (pcl::PointXYZINormal whose `intensity`
-// holds the frame label), for the "nearest point of the same label within r" question of ICP: one nanoflann
-// KD-tree per label.
+// holds the frame label), for the "nearest point of the same label within r" question of ICP: one KD-tree per
+// label, nanoflann's where it is installed, else the package's own (point_kd_tree.h).
 #pragma once
 
 #include <pcl/point_types.h>
@@ -13,8 +13,8 @@
 
 namespace virtual_sensor_calibration
 {
-/// Exact nearest-neighbour search, per label, for pcl::IterativeClosestPoint: a nanoflann KD-tree over the
-/// x, y, z of each label's points (metres). Points match only points with the same `intensity` (compared
+/// Exact nearest-neighbour search, per label, for pcl::IterativeClosestPoint: a KD-tree over the x, y, z of each
+/// label's points (metres). Points match only points with the same `intensity` (compared
 /// exactly).
 ///
 /// Derives from pcl::search::KdTree so that it can be given to `icp.setSearchMethodTarget(tree, true)`.
@@ -58,8 +58,19 @@ public:
   using Ptr = pcl::shared_ptr<LabelledKdSearch>;
   using ConstPtr = pcl::shared_ptr<const LabelledKdSearch>;
 
+  /// Whose KD-trees: nanoflann's (only where it is installed: VSC_HAVE_NANOFLANN) or the package's own. The
+  /// answers are the same but for which of two points at the same distance is the nearest.
+  enum class KdTree
+  {
+    Nanoflann,
+    Own
+  };
+  /// nanoflann's where it is installed, else the own.
+  static KdTree defaultTree();
+  static const char* treeName(KdTree tree);
+
   /// `radius` as for setSearchRadius (<= 0: none).
-  explicit LabelledKdSearch(double radius = 0.0);
+  explicit LabelledKdSearch(double radius = 0.0, KdTree tree = defaultTree());
   ~LabelledKdSearch() override;
 
   LabelledKdSearch(const LabelledKdSearch&) = delete;
@@ -90,6 +101,7 @@ private:
   const LabelTree* treeOf(float label) const;
 
   double radius_ = 0.0;
+  KdTree tree_;
   std::vector<std::unique_ptr<LabelTree>> trees_;
 };
 

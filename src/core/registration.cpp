@@ -3,9 +3,7 @@
 #include "labelled_representation.h"
 #include "normal_angle_rejector.h"
 #include "parallel_correspondences.h"
-#ifdef VSC_HAVE_NANOFLANN
 #include "labelled_kd_search.h"
-#endif
 
 #include <pcl/registration/correspondence_rejection_trimmed.h>
 #include <pcl/registration/icp.h>
@@ -69,16 +67,11 @@ private:
   Base::Ptr inner_;
 };
 
-// The nanoflann search is bounded by the radius set per query distance; PCL's kd-tree needs nothing.
+// The labelled KD-trees' search is bounded by the radius set per query distance; PCL's kd-tree needs nothing.
 void setSearchRadius(RegTree& tree, double radius_m)
 {
-#ifdef VSC_HAVE_NANOFLANN
   if (auto* search = dynamic_cast<LabelledKdSearch*>(&tree))
     search->setSearchRadius(radius_m);
-#else
-  (void)tree;
-  (void)radius_m;
-#endif
 }
 }  // namespace
 
@@ -100,14 +93,12 @@ RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, 
 {
   if (grid && searchFactory())
     return searchFactory()(target);
-#ifdef VSC_HAVE_NANOFLANN
   if (grid)
   {
     RegTree::Ptr search(new LabelledKdSearch());
     search->setInputCloud(target);
     return search;
   }
-#endif
   RegTree::Ptr tree(new RegTree(false));
   tree->setEpsilon(static_cast<float>(epsilon));
   tree->setPointRepresentation(pcl::PointRepresentation<RegPoint>::ConstPtr(new LabelledRepresentation));

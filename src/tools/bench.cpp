@@ -14,9 +14,7 @@
 #include "tool_common.h"
 
 #include <pcl/console/print.h>
-#ifdef VSC_HAVE_NANOFLANN
 #include "core/labelled_kd_search.h"
-#endif
 #include "core/pipeline.h"
 #include "virtual_sensor_calibration/sim/realistic_world.h"
 #include "virtual_sensor_calibration/core/calibrator.h"
@@ -142,7 +140,6 @@ double peakRssMb()
 }
 
 
-#ifdef VSC_HAVE_NANOFLANN
 // ---- bench --search-timing: the registration's own searches, recorded and replayed ------------------------
 
 /// One call of the registration's target search: the query (base frame, metres, and its label), the radius the
@@ -251,25 +248,27 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
     return radii;
   };
   // The first is the registration's own (the reference of the ratios and of the agreement check).
-  const std::vector<SearchMethod> methods = {
-      {"nanoflann KD-tree, bounded by the radius",
-       [](const RecordedSearch& rec) {
-         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
-         s->setInputCloud(rec.target);
-         return s;
-       },
-       [](vsc::RegTree& s, double r) { static_cast<vsc::LabelledKdSearch&>(s).setSearchRadius(r); }},
-      {"nanoflann KD-tree, unbounded",
-       [](const RecordedSearch& rec) {
-         vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
-         s->setInputCloud(rec.target);
-         return s;
-       },
-       [](vsc::RegTree&, double) {}},
-      {"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
-       [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
-       [](vsc::RegTree&, double) {}},
+  using Tree = vsc::LabelledKdSearch::KdTree;
+  auto labelled = [](Tree tree, bool bounded) {
+    return SearchMethod{std::string(vsc::LabelledKdSearch::treeName(tree)) +
+                            (bounded ? ", bounded by the radius" : ", unbounded"),
+                        [tree](const RecordedSearch& rec) {
+                          vsc::RegTree::Ptr s(new vsc::LabelledKdSearch(0.0, tree));
+                          s->setInputCloud(rec.target);
+                          return s;
+                        },
+                        [bounded](vsc::RegTree& s, double r) {
+                          if (bounded)
+                            static_cast<vsc::LabelledKdSearch&>(s).setSearchRadius(r);
+                        }};
   };
+  std::vector<SearchMethod> methods = {labelled(vsc::LabelledKdSearch::defaultTree(), true)};
+  if (vsc::LabelledKdSearch::defaultTree() != Tree::Own)
+    methods.push_back(labelled(Tree::Own, true));
+  methods.push_back(labelled(vsc::LabelledKdSearch::defaultTree(), false));
+  methods.push_back({"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
+                     [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
+                     [](vsc::RegTree&, double) {}});
   std::size_t nearest_ops = 0, radius_ops = 0, target_points = 0, radii = 0, max_radii = 0;
   for (const auto& rec : recorded)
   {
@@ -347,7 +346,6 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
       .add("methods", out_methods);
   return j;
 }
-#endif  // VSC_HAVE_NANOFLANN
 
 void usage(std::ostream& out = std::cerr)
 {
@@ -366,7 +364,8 @@ void usage(std::ostream& out = std::cerr)
          "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
          "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
          "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
-         "             with nanoflann, bounded and not, and PCL's kd-tree; after the suites)\n"
+         "             with the labelled KD-trees (nanoflann's where installed, the own), bounded and not, and\n"
+         "             PCL's kd-tree; after the suites)\n"
          "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
@@ -579,7 +578,6 @@ int main(int argc, char** argv)
 
   // --search-timing: every target search the registration builds is recorded (its own search, logging its
   // queries), to be replayed by each method after the suites.
-#ifdef VSC_HAVE_NANOFLANN
   std::vector<std::unique_ptr<RecordedSearch>> recorded_searches;
   if (search_timing)
     vsc::setLabelledSearchFactory([&recorded_searches](const vsc::RegCloud::ConstPtr& target) {
@@ -589,14 +587,6 @@ int main(int argc, char** argv)
       search->setInputCloud(target);
       return search;
     });
-#else
-  if (search_timing)
-  {
-    std::cerr << "bench: --search-timing needs nanoflann (this build has none)\n";
-    (void)search_repeats;
-    return 2;
-  }
-#endif
 
   std::map<std::string, std::map<std::string, Samples>> samples;  // the ideal suite
   std::vector<double> tracking_ms;
@@ -871,7 +861,6 @@ int main(int argc, char** argv)
   }
 
   Json search_json;
-#ifdef VSC_HAVE_NANOFLANN
   if (search_timing)
   {
     vsc::setLabelledSearchFactory(nullptr);
@@ -879,7 +868,6 @@ int main(int argc, char** argv)
     search_json = searchTiming(recorded_searches, search_repeats, json ? nullptr : stdout);
     recorded_searches.clear();
   }
-#endif
 
   auto pipelinesJson = [&](std::map<std::string, std::map<std::string, Samples>>& suite) {
     Json pipes;
