@@ -41,13 +41,16 @@ endif()
 # nanoflann (header only; Debian 12 libnanoflann-dev): the KD-trees of the registration's neighbour search. Ubuntu
 # 20.04 has no package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the search uses the package's own
 # KD-tree (src/core/point_kd_tree.*).
-find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
-if(NANOFLANN_INCLUDE_DIR)
+option(VSC_NANOFLANN "nanoflann's KD-trees where nanoflann.hpp is found (OFF: the package's own everywhere)" ON)
+if(VSC_NANOFLANN)
+  find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
+endif()
+if(VSC_NANOFLANN AND NANOFLANN_INCLUDE_DIR)
   set(VSC_HAVE_NANOFLANN ON)
 else()
   set(VSC_HAVE_NANOFLANN OFF)
-  message(STATUS "nanoflann.hpp not found: the neighbour search uses the package's own KD-tree (libnanoflann-dev, "
-                 "or -DNANOFLANN_INCLUDE_DIR=DIR for nanoflann 1.3 or newer)")
+  message(STATUS "the neighbour search uses the package's own KD-tree (nanoflann.hpp not found or VSC_NANOFLANN off; "
+                 "libnanoflann-dev or -DNANOFLANN_INCLUDE_DIR=DIR gives nanoflann's, 1.3 or newer)")
 endif()
 # Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
