@@ -38,20 +38,6 @@ find_package(meshoptimizer QUIET)
 if(NOT meshoptimizer_FOUND)
   message(WARNING "meshoptimizer not found: robot meshes are used as loaded, without simplification")
 endif()
-# nanoflann (header only; Debian 12 libnanoflann-dev): the KD-trees of the registration's neighbour search. Ubuntu
-# 20.04 has no package: without the header (or -DNANOFLANN_INCLUDE_DIR=DIR) the search uses the package's own
-# KD-tree (src/core/point_kd_tree.*).
-option(VSC_NANOFLANN "nanoflann's KD-trees where nanoflann.hpp is found (OFF: the package's own everywhere)" ON)
-if(VSC_NANOFLANN)
-  find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
-endif()
-if(VSC_NANOFLANN AND NANOFLANN_INCLUDE_DIR)
-  set(VSC_HAVE_NANOFLANN ON)
-else()
-  set(VSC_HAVE_NANOFLANN OFF)
-  message(STATUS "the neighbour search uses the package's own KD-tree (nanoflann.hpp not found or VSC_NANOFLANN off; "
-                 "libnanoflann-dev or -DNANOFLANN_INCLUDE_DIR=DIR gives nanoflann's, 1.3 or newer)")
-endif()
 # Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
@@ -106,10 +92,6 @@ add_library(${PROJECT_NAME}_core
   src/core/labelled_kd_search.cpp
   src/core/point_kd_tree.cpp
 )
-if(VSC_HAVE_NANOFLANN)
-  target_include_directories(${PROJECT_NAME}_core SYSTEM PRIVATE ${NANOFLANN_INCLUDE_DIR})
-  target_compile_definitions(${PROJECT_NAME}_core PUBLIC VSC_HAVE_NANOFLANN=1)
-endif()
 # GCC 12 reports a false -Warray-bounds inside Eigen's umeyama, instantiated by PCL's SVD estimation.
 set_source_files_properties(src/core/registration.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 # The table plane's inlier test sums as PCL's model does (plane_model.h): no fused multiply-adds there.

@@ -31,9 +31,6 @@
   <depend>assimp</depend>
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>
-  <!-- nanoflann (header only): the KD-trees of the registration's neighbour search. The rosdep key maps Ubuntu
-       20.04 to nothing (no such package there); without the header the package's own KD-tree serves (as fast) -->
-  <build_depend>libnanoflann-dev</build_depend>
   <!-- meshoptimizer (mesh_simplification_m) is optional: Debian 12's libmeshoptimizer-dev, installed by
        scripts/install_deps.sh; it has no rosdep key, and without it the meshes are used as loaded. -->
 

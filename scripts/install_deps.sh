@@ -12,7 +12,7 @@ debian_packages=(
   build-essential cmake catkin python3-catkin-pkg python3-rospkg
   ros-base-dev libroscpp-dev libnodelet-dev pluginlib-dev librosconsole-dev
   libtf2-dev libtf2-ros-dev libtf2-eigen-dev libtf2-msgs-dev librosbag-storage-dev libeigen3-dev
-  libpcl-dev libpcl-conversions-dev liburdfdom-dev liburdfdom-headers-dev libassimp-dev libyaml-cpp-dev libopencv-dev libnanoflann-dev libmeshoptimizer-dev
+  libpcl-dev libpcl-conversions-dev liburdfdom-dev liburdfdom-headers-dev libassimp-dev libyaml-cpp-dev libopencv-dev libmeshoptimizer-dev
   libsensor-msgs-dev libgeometry-msgs-dev libstd-srvs-dev libdiagnostic-updater-dev libdiagnostic-msgs-dev
   python3-rostest libgtest-dev googletest ros-robot-state-publisher rviz librviz-dev
   catkin-lint xvfb x11-apps imagemagick python3-yaml python3-matplotlib

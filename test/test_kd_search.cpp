@@ -1,5 +1,5 @@
-// LabelledKdSearch, with each KD-tree this build has (the package's own, and nanoflann's where installed), against
-// a brute force and against the labelled kd-tree inside pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
+// LabelledKdSearch (the package's own KD-trees) against a brute force and against the labelled kd-tree inside
+// pcl::IterativeClosestPoint; the ICP's normal-angle rejection against PCL's surface-normal rejector.
 #include "../src/core/labelled_kd_search.h"
 #include "../src/core/normal_angle_rejector.h"
 #include "../src/core/parallel_correspondences.h"
@@ -17,7 +17,6 @@
 #include <cstdio>
 #include <limits>
 #include <random>
-#include <string>
 
 namespace vsc = virtual_sensor_calibration;
 
@@ -214,18 +213,13 @@ Eigen::Matrix4f smallTransform()
 }
 }  // namespace
 
-// Each test of the search runs with each KD-tree.
-class LabelledKdSearchTree : public ::testing::TestWithParam<vsc::LabelledKdSearch::KdTree>
-{
-};
-
-TEST_P(LabelledKdSearchTree, MatchesBruteForceAtSeveralRadii)
+TEST(LabelledKdSearch, MatchesBruteForceAtSeveralRadii)
 {
   std::mt19937 rng(7);
   for (int labels : {2, 3})
   {
     const Cloud::Ptr cloud = randomCloud(rng, 4000, labels);
-    vsc::LabelledKdSearch search(0.0, GetParam());
+    vsc::LabelledKdSearch search;
     search.setInputCloud(cloud);
     EXPECT_EQ(search.labelCount(), static_cast<std::size_t>(labels));
     const std::vector<Point> queries = randomQueries(rng, *cloud, 3000, labels);
@@ -239,12 +233,12 @@ TEST_P(LabelledKdSearchTree, MatchesBruteForceAtSeveralRadii)
   }
 }
 
-TEST_P(LabelledKdSearchTree, EmptyCloudAndNoValidPoint)
+TEST(LabelledKdSearch, EmptyCloudAndNoValidPoint)
 {
   const Point q = makePoint(0.0f, 0.0f, 0.0f, 0.0f);
   vsc::SearchIndices idx;
   std::vector<float> d;
-  vsc::LabelledKdSearch unset(0.1, GetParam());
+  vsc::LabelledKdSearch unset(0.1);
   EXPECT_EQ(unset.nearestKSearch(q, 1, idx, d), 0);
   ASSERT_EQ(d.size(), 1u);
   EXPECT_EQ(d[0], kFloatMax);
@@ -256,7 +250,7 @@ TEST_P(LabelledKdSearchTree, EmptyCloudAndNoValidPoint)
   for (const Cloud::Ptr& cloud : {empty, invalid})
     for (double r : {0.1, 0.0})  // bounded, and unbounded
     {
-      vsc::LabelledKdSearch search(r, GetParam());
+      vsc::LabelledKdSearch search(r);
       search.setInputCloud(cloud);
       EXPECT_EQ(search.nearestKSearch(q, 1, idx, d), 0);
       ASSERT_EQ(idx.size(), 1u);
@@ -268,11 +262,11 @@ TEST_P(LabelledKdSearchTree, EmptyCloudAndNoValidPoint)
     }
 }
 
-TEST_P(LabelledKdSearchTree, OnePoint)
+TEST(LabelledKdSearch, OnePoint)
 {
   Cloud::Ptr cloud(new Cloud);
   cloud->push_back(makePoint(0.5f, -0.2f, 1.0f, 2.0f));
-  vsc::LabelledKdSearch search(0.05, GetParam());
+  vsc::LabelledKdSearch search(0.05);
   search.setInputCloud(cloud);
   for (float dx : {0.0f, 0.01f, -0.03f, 0.049f, 0.051f, 0.2f, -5.0f})
     for (float label : {2.0f, 1.0f})
@@ -285,14 +279,14 @@ TEST_P(LabelledKdSearchTree, OnePoint)
   EXPECT_EQ(search.nearestKSearch(makePoint(0.5f, -0.2f, 1.0f, nan), 1, idx, d), 0);
 }
 
-TEST_P(LabelledKdSearchTree, QueriesOutsideTheBoundingBox)
+TEST(LabelledKdSearch, QueriesOutsideTheBoundingBox)
 {
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(0.0f, 1.0f), out(-0.04f, 0.04f);
   Cloud::Ptr cloud(new Cloud);
   for (int i = 0; i < 1000; ++i)
     cloud->push_back(makePoint(u(rng), u(rng), u(rng), static_cast<float>(i % 2)));
-  vsc::LabelledKdSearch search(0.03, GetParam());
+  vsc::LabelledKdSearch search(0.03);
   search.setInputCloud(cloud);
   for (int i = 0; i < 3000; ++i)
   {
@@ -308,7 +302,7 @@ TEST_P(LabelledKdSearchTree, QueriesOutsideTheBoundingBox)
 }
 
 // Many points at one place (a cell whose points do not spread along any axis) and a few around them.
-TEST_P(LabelledKdSearchTree, ManyPointsAtOnePlace)
+TEST(LabelledKdSearch, ManyPointsAtOnePlace)
 {
   Cloud::Ptr cloud(new Cloud);
   for (int i = 0; i < 300; ++i)
@@ -316,7 +310,7 @@ TEST_P(LabelledKdSearchTree, ManyPointsAtOnePlace)
   for (int i = 0; i < 40; ++i)
     cloud->push_back(makePoint(0.5f + 0.01f * static_cast<float>(i % 7), 0.25f, 1.0f - 0.005f * static_cast<float>(i),
                                0.0f));
-  vsc::LabelledKdSearch search(0.02, GetParam());
+  vsc::LabelledKdSearch search(0.02);
   search.setInputCloud(cloud);
   for (const Point& q : {makePoint(0.5f, 0.25f, 1.0f, 0.0f), makePoint(0.51f, 0.25f, 0.99f, 0.0f),
                          makePoint(0.47f, 0.26f, 1.01f, 0.0f), makePoint(0.6f, 0.25f, 0.9f, 0.0f)})
@@ -326,7 +320,7 @@ TEST_P(LabelledKdSearchTree, ManyPointsAtOnePlace)
   EXPECT_EQ(search.radiusSearch(makePoint(0.5f, 0.25f, 1.0f, 0.0f), 1e-4, idx, d), 301);  // the 300 and one more
 }
 
-TEST_P(LabelledKdSearchTree, ClustersFarApart)
+TEST(LabelledKdSearch, ClustersFarApart)
 {
   std::mt19937 rng(5);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
@@ -339,7 +333,7 @@ TEST_P(LabelledKdSearchTree, ClustersFarApart)
       cloud->push_back(makePoint(centre.x() + 0.1f * u(rng), centre.y() + 0.1f * u(rng), centre.z() + 0.1f * u(rng),
                                  static_cast<float>(i % 3)));
   }
-  vsc::LabelledKdSearch search(0.01, GetParam());
+  vsc::LabelledKdSearch search(0.01);
   search.setInputCloud(cloud);
   std::uniform_int_distribution<std::size_t> pick(0, cloud->size() - 1);
   for (int i = 0; i < 2000; ++i)
@@ -352,7 +346,7 @@ TEST_P(LabelledKdSearchTree, ClustersFarApart)
   }
 }
 
-TEST_P(LabelledKdSearchTree, IndicesSubset)
+TEST(LabelledKdSearch, IndicesSubset)
 {
   std::mt19937 rng(13);
   const Cloud::Ptr cloud = randomCloud(rng, 2000, 3);
@@ -360,17 +354,17 @@ TEST_P(LabelledKdSearchTree, IndicesSubset)
   for (std::size_t i = 0; i < cloud->size(); i += 3)
     subset->push_back(static_cast<int>(i));
   const std::vector<int> plain(subset->begin(), subset->end());
-  vsc::LabelledKdSearch search(0.06, GetParam());
+  vsc::LabelledKdSearch search(0.06);
   search.setInputCloud(cloud, subset);
   for (const Point& q : randomQueries(rng, *cloud, 2000, 3))
     expectNearest(search, *cloud, q, 0.06, &plain);
 }
 
-TEST_P(LabelledKdSearchTree, OtherSearchMethods)
+TEST(LabelledKdSearch, OtherSearchMethods)
 {
   std::mt19937 rng(17);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 3);
-  vsc::LabelledKdSearch search(0.1, GetParam());
+  vsc::LabelledKdSearch search(0.1);
   search.setInputCloud(cloud);
   search.setSortedResults(true);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
@@ -436,11 +430,11 @@ TEST_P(LabelledKdSearchTree, OtherSearchMethods)
   }
 }
 
-TEST_P(LabelledKdSearchTree, NoRadiusBehavesLikeTheLabelledKdTree)
+TEST(LabelledKdSearch, NoRadiusBehavesLikeTheLabelledKdTree)
 {
   std::mt19937 rng(19);
   const Cloud::Ptr cloud = randomCloud(rng, 1500, 2);
-  vsc::LabelledKdSearch search(0.0, GetParam());
+  vsc::LabelledKdSearch search;
   search.setInputCloud(cloud);
   const pcl::search::KdTree<Point>::Ptr tree = labelledKdTree(cloud);
   vsc::SearchIndices idx, ref_idx;
@@ -466,7 +460,7 @@ TEST_P(LabelledKdSearchTree, NoRadiusBehavesLikeTheLabelledKdTree)
   EXPECT_GT(absent, 0) << "the queries include a label without points";
 }
 
-TEST_P(LabelledKdSearchTree, IcpGivesTheKdTreeResult)
+TEST(LabelledKdSearch, IcpGivesTheKdTreeResult)
 {
   std::mt19937 rng(23);
   const Eigen::Matrix4f T_true = smallTransform();
@@ -498,27 +492,14 @@ TEST_P(LabelledKdSearchTree, IcpGivesTheKdTreeResult)
   };
 
   const Eigen::Matrix4f T_tree = run(labelledKdTree(target), nullptr);
-  vsc::LabelledKdSearch::Ptr search(new vsc::LabelledKdSearch(0.0, GetParam()));
+  vsc::LabelledKdSearch::Ptr search(new vsc::LabelledKdSearch);
   search->setInputCloud(target);
   const Eigen::Matrix4f T_search = run(search, search.get());
-  EXPECT_LT((T_tree - T_search).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\nnanoflann\n" << T_search;
+  EXPECT_LT((T_tree - T_search).cwiseAbs().maxCoeff(), 1e-5) << "kd-tree\n" << T_tree << "\nLabelledKdSearch\n" << T_search;
   // Sanity: the registration recovers the transform.
   EXPECT_LT((T_search.topRightCorner<3, 1>() - T_true.topRightCorner<3, 1>()).norm(), 2e-3);
   EXPECT_LT((T_search.topLeftCorner<3, 3>() - T_true.topLeftCorner<3, 3>()).norm(), 1e-2);
 }
-
-std::string treeTestName(const ::testing::TestParamInfo<vsc::LabelledKdSearch::KdTree>& info)
-{
-  return info.param == vsc::LabelledKdSearch::KdTree::Own ? "Own" : "Nanoflann";
-}
-#if VSC_HAVE_NANOFLANN
-INSTANTIATE_TEST_SUITE_P(EachTree, LabelledKdSearchTree,
-                         ::testing::Values(vsc::LabelledKdSearch::KdTree::Own, vsc::LabelledKdSearch::KdTree::Nanoflann),
-                         treeTestName);
-#else
-INSTANTIATE_TEST_SUITE_P(EachTree, LabelledKdSearchTree, ::testing::Values(vsc::LabelledKdSearch::KdTree::Own),
-                         treeTestName);
-#endif
 
 int main(int argc, char** argv)
 {

@@ -2,10 +2,6 @@
 
 #include "point_kd_tree.h"
 
-#if VSC_HAVE_NANOFLANN
-#include <nanoflann.hpp>
-#endif
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -18,14 +14,6 @@ namespace
 {
 using PointT = LabelledKdSearch::PointT;
 
-#if VSC_HAVE_NANOFLANN
-#if NANOFLANN_VERSION >= 0x150
-using SearchParameters = nanoflann::SearchParameters;
-#else
-using SearchParameters = nanoflann::SearchParams;
-#endif
-#endif
-
 bool validPoint(const PointT& p)
 {
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) && std::isfinite(p.intensity);
@@ -37,7 +25,7 @@ void setNone(SearchIndices& k_indices, std::vector<float>& k_sqr_distances)
   k_sqr_distances.assign(1, std::numeric_limits<float>::max());
 }
 
-// nanoflann's result-set interface: the tree offers a point only when its squared distance is below
+// The tree's result sets (point_kd_tree.h): the tree offers a point only when its squared distance is below
 // worstDist(), and prunes every branch whose box is farther than that.
 
 // The nearest point below a bound (the bound shrinks to the best distance found).
@@ -101,7 +89,7 @@ struct KNearestBelow
   std::vector<std::pair<float, std::size_t>> hits;
 };
 
-// A squared bound that admits distances equal to r * r (nanoflann offers only those strictly below).
+// A squared bound that admits distances equal to r * r (the tree offers only those strictly below).
 float boundAbove(double r)
 {
   if (!(r > 0.0) || !std::isfinite(r))
@@ -110,78 +98,18 @@ float boundAbove(double r)
 }
 }  // namespace
 
-// One label's points (x, y, z, metres, contiguous) and their indices in the input cloud, with its KD-tree:
-// nanoflann's or this package's own (point_kd_tree.h), searched the same way.
+// One label's points (x, y, z, metres, contiguous) and their indices in the input cloud, with its KD-tree.
 struct LabelledKdSearch::LabelTree
 {
   float label = 0.0f;
   std::vector<float> xyz;
   std::vector<SearchIndex> cloud_index;
+  std::unique_ptr<PointKdTree> tree;
 
-#if VSC_HAVE_NANOFLANN
-  // nanoflann's dataset interface.
-  std::size_t kdtree_get_point_count() const { return cloud_index.size(); }
-  float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[3 * i + dim]; }
-  template <class Box>
-  bool kdtree_get_bbox(Box&) const
-  {
-    return false;
-  }
-  using NanoflannTree =
-      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, LabelTree>, LabelTree, 3>;
-  std::unique_ptr<NanoflannTree> nanoflann_tree;
-#endif
-  std::unique_ptr<PointKdTree> own_tree;
-
-  void build(KdTree kind)
-  {
-#if VSC_HAVE_NANOFLANN
-    if (kind == KdTree::Nanoflann)
-    {
-      nanoflann_tree.reset(new NanoflannTree(3, *this, nanoflann::KDTreeSingleIndexAdaptorParams(10)));
-#if NANOFLANN_VERSION < 0x140
-      nanoflann_tree->buildIndex();  // from 1.4 on the constructor builds it
-#endif
-      return;
-    }
-#endif
-    (void)kind;
-    own_tree.reset(new PointKdTree(xyz.data(), cloud_index.size()));
-  }
-  template <class Result>
-  void findNeighbors(Result& result, const float* query) const
-  {
-#if VSC_HAVE_NANOFLANN
-    if (nanoflann_tree)
-    {
-      nanoflann_tree->findNeighbors(result, query, SearchParameters());
-      return;
-    }
-#endif
-    own_tree->findNeighbors(result, query);
-  }
+  void build() { tree.reset(new PointKdTree(xyz.data(), cloud_index.size())); }
 };
 
-LabelledKdSearch::KdTree LabelledKdSearch::defaultTree()
-{
-#if VSC_HAVE_NANOFLANN
-  return KdTree::Nanoflann;
-#else
-  return KdTree::Own;
-#endif
-}
-
-const char* LabelledKdSearch::treeName(KdTree kind)
-{
-#if VSC_HAVE_NANOFLANN
-  if (kind == KdTree::Nanoflann)
-    return "nanoflann KD-tree";
-#endif
-  (void)kind;
-  return "own KD-tree";
-}
-
-LabelledKdSearch::LabelledKdSearch(double radius, KdTree tree) : Base(false), tree_(tree)
+LabelledKdSearch::LabelledKdSearch(double radius) : Base(false)
 {
   setSearchRadius(radius);
 }
@@ -214,7 +142,7 @@ void LabelledKdSearch::setInputCloud(const PointCloudConstPtr& cloud, const Indi
     (*it)->cloud_index.push_back(i);
   }
   for (auto& t : trees_)
-    t->build(tree_);
+    t->build();
 }
 
 void LabelledKdSearch::setSearchRadius(double r)
@@ -255,7 +183,7 @@ int LabelledKdSearch::nearestKSearch(const PointT& point, int k, SearchIndices& 
   if (k == 1)
   {
     NearestBelow result(bound);
-    t->findNeighbors(result, query);
+    t->tree->findNeighbors(result, query);
     if (!result.found)
     {
       setNone(k_indices, k_sqr_distances);
@@ -266,7 +194,7 @@ int LabelledKdSearch::nearestKSearch(const PointT& point, int k, SearchIndices& 
     return 1;
   }
   KNearestBelow result(static_cast<std::size_t>(k), bound);
-  t->findNeighbors(result, query);
+  t->tree->findNeighbors(result, query);
   if (result.hits.empty())
   {
     setNone(k_indices, k_sqr_distances);
@@ -293,7 +221,7 @@ int LabelledKdSearch::radiusSearch(const PointT& point, double radius, SearchInd
   const float query[3] = {point.x, point.y, point.z};
   const float r2 = static_cast<float>(radius * radius);
   AllBelow result(std::nextafter(r2, std::numeric_limits<float>::infinity()));
-  t->findNeighbors(result, query);
+  t->tree->findNeighbors(result, query);
   auto& hits = result.hits;
   if (sorted_results_ || (max_nn > 0 && hits.size() > max_nn))
   {

@@ -1,6 +1,6 @@
 // A nearest-neighbour search over a labelled registration target (pcl::PointXYZINormal whose `intensity`
-// holds the frame label), for the "nearest point of the same label within r" question of ICP: one KD-tree per
-// label, nanoflann's where it is installed, else the package's own (point_kd_tree.h).
+// holds the frame label), for the "nearest point of the same label within r" question of ICP: one KD-tree
+// (point_kd_tree.h) per label.
 #pragma once
 
 #include <pcl/point_types.h>
@@ -58,19 +58,8 @@ public:
   using Ptr = pcl::shared_ptr<LabelledKdSearch>;
   using ConstPtr = pcl::shared_ptr<const LabelledKdSearch>;
 
-  /// Whose KD-trees: nanoflann's (only where it is installed: VSC_HAVE_NANOFLANN) or the package's own. The
-  /// answers are the same but for which of two points at the same distance is the nearest.
-  enum class KdTree
-  {
-    Nanoflann,
-    Own
-  };
-  /// nanoflann's where it is installed, else the own.
-  static KdTree defaultTree();
-  static const char* treeName(KdTree tree);
-
   /// `radius` as for setSearchRadius (<= 0: none).
-  explicit LabelledKdSearch(double radius = 0.0, KdTree tree = defaultTree());
+  explicit LabelledKdSearch(double radius = 0.0);
   ~LabelledKdSearch() override;
 
   LabelledKdSearch(const LabelledKdSearch&) = delete;
@@ -101,7 +90,6 @@ private:
   const LabelTree* treeOf(float label) const;
 
   double radius_ = 0.0;
-  KdTree tree_;
   std::vector<std::unique_ptr<LabelTree>> trees_;
 };
 

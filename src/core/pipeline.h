@@ -30,7 +30,7 @@ void preprocessVirtual(const VirtualScan& scan, const PreprocessSettings& settin
                        double margin_m, const Eigen::Vector3d& camera_base, float label, RegCloud& out);
 
 /// A search tree over a labelled target: points of different labels are never neighbours.
-/// `grid` (the setting `grid_search`): nanoflann KD-trees per label, bounded by the radius each query needs
+/// `grid` (the setting `grid_search`): the package's KD-trees, one per label, bounded by the radius each query needs
 /// (see labelled_kd_search.h), else PCL's 4-D labelled kd-tree; `epsilon` > 0 makes the latter's search
 /// approximate (within a factor 1 + epsilon of the nearest).
 RegTree::Ptr makeLabelledTree(const RegCloud::ConstPtr& target, double epsilon, bool grid);

@@ -1,6 +1,5 @@
-// A static KD-tree over 3-D points (metres, float), for the labelled neighbour search where nanoflann is not
-// installed (Ubuntu 20.04 has no package of it). The search takes a result set with nanoflann's interface, so
-// LabelledKdSearch drives either tree the same way.
+// A static KD-tree over 3-D points (metres, float), for the labelled neighbour search of the registration
+// (labelled_kd_search.h). Its search takes a result set: the nearest, the k nearest, or all within a bound.
 #pragma once
 
 #include <array>

@@ -122,7 +122,7 @@ std::vector<Entry> buildTable()
   t.push_back(VSC_NUM("max_rescans", T::Int, "scans", 0, 50, "outer loop: re-scans of the virtual robot from the corrected estimate", registration.max_rescans));
   t.push_back(VSC_NUM("rescan_translation_tolerance_m", T::Double, "m", 0, 1, "outer loop stops when the estimate moves less than this ...", registration.rescan_translation_tolerance_m));
   t.push_back(VSC_NUM("rescan_rotation_tolerance_rad", T::Double, "rad", 0, 1, "... and turns less than this", registration.rescan_rotation_tolerance_rad));
-  t.push_back(VSC_NUM("grid_search", T::Bool, "", 0, 1, "nearest neighbours from nanoflann KD-trees of the virtual scan, bounded by each stage's correspondence distance (exact); false: PCL's kd-tree", registration.grid_search));
+  t.push_back(VSC_NUM("grid_search", T::Bool, "", 0, 1, "nearest neighbours from KD-trees of the virtual scan (one per frame), bounded by each stage's correspondence distance (exact); false: PCL's kd-tree", registration.grid_search));
   t.push_back(VSC_NUM("search_epsilon", T::Double, "", 0, 10, "kd-tree only: approximate nearest-neighbour search, a neighbour within (1 + this) times the nearest distance is accepted (0 = exact)", registration.search_epsilon));
   t.push_back(VSC_NUM("threads", T::Int, "threads", 0, 64, "threads for the frames of a solve, a tracking update's refinement beside its checks, the start search and a render of 16k triangles or more (0: one per core, or OMP_NUM_THREADS when set; 1: single-core); the results do not depend on it", registration.threads));
   t.push_back(VSC_NUM("start_search", T::Bool, "", 0, 1, "refine the guess by a low-resolution depth-image search (turns up to about 10 deg) before ICP", registration.start_search));

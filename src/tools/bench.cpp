@@ -248,12 +248,10 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
     return radii;
   };
   // The first is the registration's own (the reference of the ratios and of the agreement check).
-  using Tree = vsc::LabelledKdSearch::KdTree;
-  auto labelled = [](Tree tree, bool bounded) {
-    return SearchMethod{std::string(vsc::LabelledKdSearch::treeName(tree)) +
-                            (bounded ? ", bounded by the radius" : ", unbounded"),
-                        [tree](const RecordedSearch& rec) {
-                          vsc::RegTree::Ptr s(new vsc::LabelledKdSearch(0.0, tree));
+  auto labelled = [](bool bounded) {
+    return SearchMethod{bounded ? "the package's KD-tree, bounded by the radius" : "the package's KD-tree, unbounded",
+                        [](const RecordedSearch& rec) {
+                          vsc::RegTree::Ptr s(new vsc::LabelledKdSearch());
                           s->setInputCloud(rec.target);
                           return s;
                         },
@@ -262,13 +260,11 @@ Json searchTiming(const std::vector<std::unique_ptr<RecordedSearch>>& recorded, 
                             static_cast<vsc::LabelledKdSearch&>(s).setSearchRadius(r);
                         }};
   };
-  std::vector<SearchMethod> methods = {labelled(vsc::LabelledKdSearch::defaultTree(), true)};
-  if (vsc::LabelledKdSearch::defaultTree() != Tree::Own)
-    methods.push_back(labelled(Tree::Own, true));
-  methods.push_back(labelled(vsc::LabelledKdSearch::defaultTree(), false));
-  methods.push_back({"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
-                     [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
-                     [](vsc::RegTree&, double) {}});
+  const std::vector<SearchMethod> methods = {
+      labelled(true), labelled(false),
+      {"PCL KdTreeFLANN, 4-D labelled (grid_search: false)",
+       [](const RecordedSearch& rec) { return vsc::makeLabelledTree(rec.target, 0.0, false); },
+       [](vsc::RegTree&, double) {}}};
   std::size_t nearest_ops = 0, radius_ops = 0, target_points = 0, radii = 0, max_radii = 0;
   for (const auto& rec : recorded)
   {
@@ -364,8 +360,7 @@ void usage(std::ostream& out = std::cerr)
          "             axial_noise,depth_steps,fixed_pattern,lateral_jitter]\n"
          "             [--real DIR ...] [--real-singles] (recorded frames, see README; only these when given)\n"
          "             [--search-timing [--search-repeats N]] (replays the registration's searches of the run\n"
-         "             with the labelled KD-trees (nanoflann's where installed, the own), bounded and not, and\n"
-         "             PCL's kd-tree; after the suites)\n"
+         "             with the package's KD-trees, bounded and not, and PCL's kd-tree; after the suites)\n"
          "Charts: bench --json > bench.json; scripts/plot_bench.py bench.json --out DIR (or make bench)\n";
 }
 }  // namespace
