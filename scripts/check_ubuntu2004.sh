@@ -90,10 +90,11 @@ copy=/root/virtual_sensor_calibration
 mkdir -p "$root$copy"
 rsync -a --delete --exclude .catkin_ws --exclude .git "$here/" "$root$copy/"
 # The package's own scripts, as on a user's machine; install_deps.sh is not run (it would add packages.ros.org).
-chroot "$root" env CCACHE_DIR=/root/.ccache bash -c "cd $copy && scripts/build.sh tests" ||
+# The workspace is the copy's own: `make check-ubuntu2004` exports VSC_WS (this root's host path), and env.sh takes it.
+chroot "$root" env -u VSC_WS -u ROS_HOME CCACHE_DIR=/root/.ccache bash -c "cd $copy && scripts/build.sh tests" ||
   { echo "[focal] build FAILED (log: $root$copy/.catkin_ws/build.log)" >&2; exit 1; }
 $build_only && exit 0
-chroot "$root" env CCACHE_DIR=/root/.ccache bash -c "
+chroot "$root" env -u VSC_WS -u ROS_HOME CCACHE_DIR=/root/.ccache bash -c "
   source $copy/scripts/env.sh && source $copy/.catkin_ws/devel/setup.bash && cd $copy/.catkin_ws &&
   rm -rf build/test_results/virtual_sensor_calibration &&
   start=\$(date +%s) && { catkin_make run_tests_virtual_sensor_calibration -j1 >test.log 2>&1 || true; } &&
