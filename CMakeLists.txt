@@ -33,10 +33,11 @@ find_package(assimp REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
 # Mesh simplification when a model is loaded (RobotModelOptions::mesh_simplification_m). Debian 12 has it;
-# without it (Ubuntu 20.04), meshes are used as loaded.
+# without it (Ubuntu 20.04), the package's own edge collapses (collapseEdges in src/core/mesh.cpp).
 find_package(meshoptimizer QUIET)
 if(NOT meshoptimizer_FOUND)
-  message(WARNING "meshoptimizer not found: robot meshes are used as loaded, without simplification")
+  message(WARNING "meshoptimizer not found: robot meshes are simplified by the package's own edge collapses, which "
+                  "keep more triangles (libmeshoptimizer-dev)")
 endif()
 # Pictures of the tools only (calibrate --report, the masks of bench --real); the core does not link OpenCV.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)

@@ -32,7 +32,8 @@
   <depend>yaml-cpp</depend>
   <depend>libopencv-dev</depend>
   <!-- meshoptimizer (mesh_simplification_m) is optional: Debian 12's libmeshoptimizer-dev, installed by
-       scripts/install_deps.sh; it has no rosdep key, and without it the meshes are used as loaded. -->
+       scripts/install_deps.sh; it has no rosdep key, and without it the package's own simplifier serves (fewer
+       triangles go for the same error). -->
 
   <exec_depend>rviz</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>

@@ -497,6 +497,47 @@ TEST(Simplification, SplitVerticesAreWeldedFirst)
   EXPECT_NEAR(simplifyMesh(split, 0.001).surfaceArea(), dense.surfaceArea(), 0.02 * dense.surfaceArea());
 }
 
+// The package's own simplifier (a build without meshoptimizer): the original surface stays within the bound of it,
+// its vertices are original ones (on the sphere), no triangle turns inwards, and a coarser bound keeps fewer.
+TEST(Simplification, CollapsedEdgesStayWithinTheErrorBound)
+{
+  const TriangleMesh dense = makeSphere(0.1, 120, 240);  // 0.1 m radius, ~57k triangles
+  auto distance = [](const TriangleMesh& m, const Eigen::Vector3f& p) {
+    double best = 1e9;
+    for (const auto& t : m.triangles)
+      best = std::min(best, pointTriangleDistance(p.cast<double>(), m.vertices[t[0]].cast<double>(),
+                                                       m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
+    return best;
+  };
+  std::size_t previous = dense.triangles.size();
+  for (const double bound_m : {0.0002, 0.001, 0.01})
+  {
+    const TriangleMesh simple = collapseEdges(dense, bound_m);
+    EXPECT_LT(simple.triangles.size(), previous) << bound_m;
+    EXPECT_GT(simple.triangles.size(), 20u) << bound_m;
+    previous = simple.triangles.size();
+    double off_sphere = 0.0, off_surface = 0.0;
+    for (const auto& v : simple.vertices)
+      off_sphere = std::max(off_sphere, std::abs(v.norm() - 0.1));
+    for (std::size_t i = 0; i < dense.vertices.size(); i += 37)
+      off_surface = std::max(off_surface, distance(simple, dense.vertices[i]));
+    EXPECT_LT(off_sphere, 1e-6) << bound_m;
+    EXPECT_LT(off_surface, bound_m) << bound_m;
+    int inwards = 0;
+    for (const auto& t : simple.triangles)
+    {
+      const Eigen::Vector3f a = simple.vertices[t[0]], b = simple.vertices[t[1]], c = simple.vertices[t[2]];
+      inwards += (b - a).cross(c - a).dot(a + b + c) <= 0.0f;
+    }
+    EXPECT_EQ(inwards, 0) << bound_m;
+    EXPECT_NEAR(simple.surfaceArea(), dense.surfaceArea(), 0.05 * dense.surfaceArea()) << bound_m;
+  }
+  EXPECT_LT(collapseEdges(dense, 0.001).triangles.size(), dense.triangles.size() / 8);
+  EXPECT_EQ(collapseEdges(dense, 0.0).triangles.size(), dense.triangles.size());
+  const TriangleMesh box = makeBox({0.2, 0.1, 0.3});
+  EXPECT_EQ(collapseEdges(box, 0.001).triangles.size(), box.triangles.size()) << "a box's corners all carry planes";
+}
+
 int main(int argc, char** argv)
 {
   ::testing::InitGoogleTest(&argc, argv);

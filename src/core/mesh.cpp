@@ -1,9 +1,13 @@
 #include "virtual_sensor_calibration/core/mesh.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <functional>
+#include <iterator>
 #include <map>
+#include <queue>
 #include <vector>
 
 #ifdef VSC_HAVE_MESHOPTIMIZER
@@ -186,6 +190,192 @@ TriangleMesh weldVertices(const TriangleMesh& mesh)
   return out;
 }
 
+namespace
+{
+using Quadric = Eigen::Matrix4d;
+
+// The squared distance of p from the planes a quadric sums.
+double quadricError(const Quadric& q, const Eigen::Vector3f& p)
+{
+  const Eigen::Vector4d h(p.x(), p.y(), p.z(), 1.0);
+  return std::max(0.0, h.dot(q * h));
+}
+}  // namespace
+
+TriangleMesh collapseEdges(const TriangleMesh& input, double max_error_m)
+{
+  if (!(max_error_m > 0.0) || input.triangles.size() < 4)
+    return input;
+  TriangleMesh mesh = weldVertices(input);
+  const std::size_t V = mesh.vertices.size(), T = mesh.triangles.size();
+  auto normalOf = [&](const std::array<std::uint32_t, 3>& t) {
+    const Eigen::Vector3f& a = mesh.vertices[t[0]];
+    return Eigen::Vector3f((mesh.vertices[t[1]] - a).cross(mesh.vertices[t[2]] - a));
+  };
+  // Each vertex's quadric: the planes of the triangles around it (each plane's squared distance, unweighted).
+  std::vector<Quadric> quadric(V, Quadric::Zero());
+  std::vector<std::vector<std::uint32_t>> around(V);  // each vertex's triangles
+  for (std::uint32_t t = 0; t < T; ++t)
+  {
+    const auto& tri = mesh.triangles[t];
+    const Eigen::Vector3f n_raw = normalOf(tri);
+    const float len = n_raw.norm();
+    if (len > 0.0f)
+    {
+      const Eigen::Vector3d n = (n_raw / len).cast<double>();
+      const Eigen::Vector4d plane(n.x(), n.y(), n.z(), -n.dot(mesh.vertices[tri[0]].cast<double>()));
+      const Quadric q = plane * plane.transpose();
+      for (const std::uint32_t v : tri)
+        quadric[v] += q;
+    }
+    for (const std::uint32_t v : tri)
+      around[v].push_back(t);
+  }
+  // A vertex on an open or shared-by-more-than-two edge stays where it is: the outline of the surface is kept.
+  std::vector<bool> fixed(V, false);
+  {
+    std::map<std::pair<std::uint32_t, std::uint32_t>, int> edge_faces;
+    for (const auto& tri : mesh.triangles)
+      for (int k = 0; k < 3; ++k)
+        ++edge_faces[std::minmax(tri[static_cast<std::size_t>(k)], tri[static_cast<std::size_t>((k + 1) % 3)])];
+    for (const auto& e : edge_faces)
+      if (e.second != 2)
+        fixed[e.first.first] = fixed[e.first.second] = true;
+  }
+  std::vector<bool> removed_triangle(T, false), removed_vertex(V, false);
+  auto neighbours = [&](std::uint32_t v) {
+    std::vector<std::uint32_t> out;
+    for (const std::uint32_t t : around[v])
+      for (const std::uint32_t w : mesh.triangles[t])
+        if (w != v)
+          out.push_back(w);
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+  };
+  // The moves of a vertex u onto a neighbour v, cheapest first: u's and v's planes at v. A move's cost only grows
+  // (a vertex keeps its place and its quadric only gains planes), so one is checked again when it comes up.
+  struct Move
+  {
+    double cost;
+    std::uint32_t u, v;
+    bool operator>(const Move& o) const { return cost > o.cost; }
+  };
+  std::priority_queue<Move, std::vector<Move>, std::greater<Move>> moves;
+  const double limit = max_error_m * max_error_m;
+  auto offer = [&](std::uint32_t u, std::uint32_t v) {
+    if (fixed[u])
+      return;
+    const double cost = quadricError(quadric[u] + quadric[v], mesh.vertices[v]);
+    if (cost <= limit)
+      moves.push({cost, u, v});
+  };
+  for (std::uint32_t u = 0; u < V; ++u)
+    for (const std::uint32_t v : neighbours(u))
+      offer(u, v);
+  while (!moves.empty())
+  {
+    const Move m = moves.top();
+    moves.pop();
+    const std::uint32_t u = m.u, v = m.v;
+    if (removed_vertex[u] || removed_vertex[v])
+      continue;
+    const double cost = quadricError(quadric[u] + quadric[v], mesh.vertices[v]);
+    if (cost > m.cost)
+    {
+      if (cost <= limit)
+        moves.push({cost, u, v});
+      continue;
+    }
+    // The link condition: u and v share no neighbour but the third corners of their common triangles (else the
+    // surface would pinch).
+    std::vector<std::uint32_t> opposite;
+    bool edge = false;
+    for (const std::uint32_t t : around[u])
+    {
+      const auto& tri = mesh.triangles[t];
+      if (std::find(tri.begin(), tri.end(), v) == tri.end())
+        continue;
+      edge = true;
+      for (const std::uint32_t w : tri)
+        if (w != u && w != v)
+          opposite.push_back(w);
+    }
+    if (!edge)
+      continue;
+    std::sort(opposite.begin(), opposite.end());
+    const std::vector<std::uint32_t> nu = neighbours(u), nv = neighbours(v);
+    std::vector<std::uint32_t> common;
+    std::set_intersection(nu.begin(), nu.end(), nv.begin(), nv.end(), std::back_inserter(common));
+    if (common != opposite)
+      continue;
+    // No triangle that stays may turn over or collapse.
+    bool folds = false;
+    for (const std::uint32_t t : around[u])
+    {
+      auto tri = mesh.triangles[t];
+      if (std::find(tri.begin(), tri.end(), v) != tri.end())
+        continue;
+      const Eigen::Vector3f before = normalOf(tri);
+      std::replace(tri.begin(), tri.end(), u, v);
+      const Eigen::Vector3f after = normalOf(tri);
+      if (!(after.dot(before) > 0.2f * after.norm() * before.norm()))
+      {
+        folds = true;
+        break;
+      }
+    }
+    if (folds)
+      continue;
+    // u onto v: u's triangles with v go, the others take v.
+    for (const std::uint32_t t : around[u])
+    {
+      auto& tri = mesh.triangles[t];
+      if (std::find(tri.begin(), tri.end(), v) != tri.end())
+      {
+        removed_triangle[t] = true;
+        for (const std::uint32_t w : tri)
+          if (w != u)
+            around[w].erase(std::remove(around[w].begin(), around[w].end(), t), around[w].end());
+      }
+      else
+      {
+        std::replace(tri.begin(), tri.end(), u, v);
+        around[v].push_back(t);
+      }
+    }
+    around[u].clear();
+    removed_vertex[u] = true;
+    quadric[v] += quadric[u];
+    // u's neighbours are v's now: the moves between them and v.
+    for (const std::uint32_t w : neighbours(v))
+    {
+      offer(w, v);
+      offer(v, w);
+    }
+  }
+  TriangleMesh out;
+  std::vector<std::uint32_t> remap(V, UINT32_MAX);
+  for (std::uint32_t t = 0; t < T; ++t)
+  {
+    if (removed_triangle[t])
+      continue;
+    std::array<std::uint32_t, 3> c;
+    for (std::size_t k = 0; k < 3; ++k)
+    {
+      std::uint32_t& r = remap[mesh.triangles[t][k]];
+      if (r == UINT32_MAX)
+      {
+        r = static_cast<std::uint32_t>(out.vertices.size());
+        out.vertices.push_back(mesh.vertices[mesh.triangles[t][k]]);
+      }
+      c[k] = r;
+    }
+    out.triangles.push_back(c);
+  }
+  return out.triangles.size() < input.triangles.size() ? out : input;
+}
+
 TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
 {
 #ifdef VSC_HAVE_MESHOPTIMIZER
@@ -224,8 +414,9 @@ TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
   }
   return out;
 #else
-  (void)max_error_m;
-  return input;
+  if (!(max_error_m > 0.0) || input.triangles.size() < 64)
+    return input;
+  return collapseEdges(input, max_error_m);
 #endif
 }
 

@@ -40,10 +40,19 @@ TriangleMesh weldVertices(const TriangleMesh& mesh);
 
 /// The mesh with fewer triangles, within `max_error_m` of the original surface (meshoptimizer's simplifier,
 /// its error bound converted from the mesh's extent to metres), its vertices welded first (weldVertices: the
-/// simplifier does not join surfaces across a seam of split vertices); the mesh as it is when max_error_m <= 0 or
-/// the package was built without meshoptimizer (meshSimplificationAvailable()).
+/// simplifier does not join surfaces across a seam of split vertices); the mesh as it is when max_error_m <= 0.
+/// Built without meshoptimizer (meshSimplificationAvailable() false), it is collapseEdges(), which keeps more
+/// triangles for the same bound.
 TriangleMesh simplifyMesh(const TriangleMesh& mesh, double max_error_m);
+/// Whether simplifyMesh() is meshoptimizer's.
 bool meshSimplificationAvailable();
+
+/// The package's own simplifier, what simplifyMesh() does in a build without meshoptimizer (Ubuntu 20.04 has no
+/// package of it): vertices moved onto a neighbour, cheapest first by the squared distances from the planes of the
+/// triangles they carried (quadrics, which only add up, so that the bound holds for every plane), as long as that is
+/// within `max_error_m`, the surface stays a manifold there and no triangle turns over. Vertices on open edges stay.
+/// The remaining vertices are original ones. Welded first; the mesh as it is when max_error_m <= 0 or nothing moves.
+TriangleMesh collapseEdges(const TriangleMesh& mesh, double max_error_m);
 
 /// Loads every mesh of a file through assimp (STL binary/ASCII, COLLADA, OBJ, PLY, ...), in metres.
 /// Like rviz and MoveIt, the transform of assimp's root node (its up-axis conversion) is skipped, and a
