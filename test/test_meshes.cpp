@@ -106,6 +106,15 @@ const double kTetVertices[4][3] = {
     {0, 0, 0}, {vsc_test::kTetA, 0, 0}, {0, vsc_test::kTetB, 0}, {0, 0, vsc_test::kTetC}};
 const int kTetFaces[4][3] = {{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}};
 
+// The distance from p to the nearest triangle of m.
+double distanceToMesh(const TriangleMesh& m, const Eigen::Vector3f& p)
+{
+  double best = 1e9;
+  for (const auto& t : m.triangles)
+    best = std::min(best, pointTriangleDistance(p.cast<double>(), m.vertices[t[0]].cast<double>(),
+                                                m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
+  return best;
+}
 }  // namespace
 
 // ---- Primitives -------------------------------------------------------------------------------------------
@@ -447,16 +456,9 @@ TEST(Simplification, FewerTrianglesWithinTheErrorBound)
   const TriangleMesh simple = simplifyMesh(dense, bound_m);
   EXPECT_LT(simple.triangles.size(), dense.triangles.size() / 10) << simple.triangles.size();
   EXPECT_GT(simple.triangles.size(), 20u);
-  auto distance = [](const TriangleMesh& m, const Eigen::Vector3f& p) {
-    double best = 1e9;
-    for (const auto& t : m.triangles)
-      best = std::min(best, pointTriangleDistance(p.cast<double>(), m.vertices[t[0]].cast<double>(),
-                                                       m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
-    return best;
-  };
   double worst = 0.0;
   for (std::size_t i = 0; i < dense.vertices.size(); i += 37)
-    worst = std::max(worst, distance(simple, dense.vertices[i]));
+    worst = std::max(worst, distanceToMesh(simple, dense.vertices[i]));
   for (const auto& v : simple.vertices)
     worst = std::max(worst, std::abs(v.norm() - 0.1));  // the simplified vertices lie on the sphere too
   // meshoptimizer bounds the error in its own metric; allow a factor for the sphere's curvature.
@@ -502,13 +504,6 @@ TEST(Simplification, SplitVerticesAreWeldedFirst)
 TEST(Simplification, CollapsedEdgesStayWithinTheErrorBound)
 {
   const TriangleMesh dense = makeSphere(0.1, 120, 240);  // 0.1 m radius, ~57k triangles
-  auto distance = [](const TriangleMesh& m, const Eigen::Vector3f& p) {
-    double best = 1e9;
-    for (const auto& t : m.triangles)
-      best = std::min(best, pointTriangleDistance(p.cast<double>(), m.vertices[t[0]].cast<double>(),
-                                                       m.vertices[t[1]].cast<double>(), m.vertices[t[2]].cast<double>()));
-    return best;
-  };
   std::size_t previous = dense.triangles.size();
   for (const double bound_m : {0.0002, 0.001, 0.01})
   {
@@ -520,7 +515,7 @@ TEST(Simplification, CollapsedEdgesStayWithinTheErrorBound)
     for (const auto& v : simple.vertices)
       off_sphere = std::max(off_sphere, std::abs(v.norm() - 0.1));
     for (std::size_t i = 0; i < dense.vertices.size(); i += 37)
-      off_surface = std::max(off_surface, distance(simple, dense.vertices[i]));
+      off_surface = std::max(off_surface, distanceToMesh(simple, dense.vertices[i]));
     EXPECT_LT(off_sphere, 1e-6) << bound_m;
     EXPECT_LT(off_surface, bound_m) << bound_m;
     int inwards = 0;
