@@ -289,19 +289,17 @@ TriangleMesh collapseEdges(const TriangleMesh& input, double max_error_m)
     }
     // The link condition: u and v share no neighbour but the third corners of their common triangles (else the
     // surface would pinch).
-    std::vector<std::uint32_t> opposite;
-    bool edge = false;
+    std::vector<std::uint32_t> opposite;  // none: u and v no longer share an edge
     for (const std::uint32_t t : around[u])
     {
       const auto& tri = mesh.triangles[t];
       if (std::find(tri.begin(), tri.end(), v) == tri.end())
         continue;
-      edge = true;
       for (const std::uint32_t w : tri)
         if (w != u && w != v)
           opposite.push_back(w);
     }
-    if (!edge)
+    if (opposite.empty())
       continue;
     std::sort(opposite.begin(), opposite.end());
     const std::vector<std::uint32_t> nu = neighbours(u), nv = neighbours(v);
@@ -378,9 +376,9 @@ TriangleMesh collapseEdges(const TriangleMesh& input, double max_error_m)
 
 TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
 {
-#ifdef VSC_HAVE_MESHOPTIMIZER
   if (!(max_error_m > 0.0) || input.triangles.size() < 64)
     return input;
+#ifdef VSC_HAVE_MESHOPTIMIZER
   const TriangleMesh mesh = weldVertices(input);
   const float* positions = mesh.vertices.front().data();
   const std::size_t stride = sizeof(Eigen::Vector3f);
@@ -414,8 +412,6 @@ TriangleMesh simplifyMesh(const TriangleMesh& input, double max_error_m)
   }
   return out;
 #else
-  if (!(max_error_m > 0.0) || input.triangles.size() < 64)
-    return input;
   return collapseEdges(input, max_error_m);
 #endif
 }

@@ -24,8 +24,6 @@ public:
   /// `xyz`: n points, x y z each; copied, in the tree's leaf order.
   PointKdTree(const float* xyz, std::size_t n);
 
-  std::size_t size() const { return index_.size(); }
-
   template <class Result>
   void findNeighbors(Result& result, const float* query) const
   {
